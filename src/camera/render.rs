@@ -1,0 +1,456 @@
+//! CPU renderer of the robot's camera: the level's floor, markers, walls and parts, drawn into
+//! an 8-bit grayscale frame. Deterministic (same inputs → identical bytes): single-threaded,
+//! fixed evaluation order, seeded noise.
+//!
+//! Written here rather than on a GPU so that headless runs, CI and datasets get bit-identical
+//! frames on any machine. The scene is small (one floor plane, a few dozen boxes), so it is a ray
+//! caster: a per-camera table of undistorted ray directions (lens distortion costs nothing per
+//! frame), the floor as a plane with a bucket grid of decals, boxes tested only in the screen
+//! tiles their projected bounds cover, and anti-aliasing by adaptive supersampling (4 × 4
+//! samples where neighbouring pixels differ).
+
+use glam::{DMat3, DVec2, DVec3, Mat3, Vec3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use super::CameraConfig;
+use super::scene::{PartBox, Scene, SceneBox};
+use crate::math::Pose2;
+
+/// An 8-bit grayscale image, row-major.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<u8>,
+}
+
+impl Frame {
+    pub fn get(&self, x: u32, y: u32) -> u8 {
+        self.pixels[(y * self.width + x) as usize]
+    }
+
+    /// Encodes as an 8-bit grayscale PNG.
+    pub fn to_png(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        let enc = image::codecs::png::PngEncoder::new(&mut out);
+        // Writing into a Vec cannot fail for a well-formed buffer.
+        let _ = image::ImageEncoder::write_image(
+            enc,
+            &self.pixels,
+            self.width,
+            self.height,
+            image::ExtendedColorType::L8,
+        );
+        out
+    }
+}
+
+/// Image effects applied after shading.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderOptions {
+    /// Exposure gain (1 = nominal).
+    pub gain: f32,
+    /// Gaussian blur sigma (px); 0 = none.
+    pub blur_sigma: f32,
+    /// Gaussian pixel noise sigma (grey levels); 0 = none.
+    pub noise_sigma: f32,
+    /// Seed of the pixel noise.
+    pub noise_seed: u64,
+    /// Supersample edges (off only for benchmarks and tests of the raw pass).
+    pub antialias: bool,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            gain: 1.0,
+            blur_sigma: 0.0,
+            noise_sigma: 0.0,
+            noise_seed: 0,
+            antialias: true,
+        }
+    }
+}
+
+/// Grey level of full white at gain 1.
+const WHITE_LEVEL: f32 = 250.0;
+/// Grey level of rays that leave the field upwards (the hall).
+const HALL_LEVEL: f32 = 0.35;
+/// Past this distance (m) the hall floor gives way to the hall wall.
+const HALL_RADIUS: f32 = 4.0;
+/// Light direction for box shading (floor and tops get full light).
+const LIGHT: Vec3 = Vec3::new(0.3, -0.4, 0.866);
+const TILE: usize = 16;
+/// Neighbouring first-pass values further apart than this (in 0..1 units) get supersampled.
+const EDGE_THRESHOLD: f32 = 0.01;
+const SUBSAMPLES: usize = 4;
+
+fn face_shade(n: Vec3) -> f32 {
+    0.75 + 0.29 * n.dot(LIGHT)
+}
+
+/// A renderer for one camera: owns the ray table and scratch buffers (reused across frames).
+pub struct Renderer {
+    camera: CameraConfig,
+    /// Undistorted normalised coordinates (x/z, y/z) of each pixel centre.
+    rays: Vec<[f32; 2]>,
+    base: Vec<f32>,
+    tiles: Vec<Vec<u16>>,
+    /// Per tile: bounds (x min, y min, x max, y max) of its rays' normalised coordinates,
+    /// including the neighbouring pixels that supersampling reaches into.
+    tile_bounds: Vec<[f32; 4]>,
+    tiles_x: usize,
+    tiles_y: usize,
+}
+
+impl Renderer {
+    pub fn new(camera: &CameraConfig) -> Self {
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let mut rays = Vec::with_capacity(w * h);
+        for v in 0..h {
+            for u in 0..w {
+                let p = camera.undistort_pixel(DVec2::new(u as f64, v as f64));
+                rays.push([p.x as f32, p.y as f32]);
+            }
+        }
+        let tiles_x = w.div_ceil(TILE);
+        let tiles_y = h.div_ceil(TILE);
+        let mut tile_bounds = Vec::with_capacity(tiles_x * tiles_y);
+        for ty in 0..tiles_y {
+            for tx in 0..tiles_x {
+                let mut b = [
+                    f32::INFINITY,
+                    f32::INFINITY,
+                    f32::NEG_INFINITY,
+                    f32::NEG_INFINITY,
+                ];
+                for v in (ty * TILE).saturating_sub(1)..((ty + 1) * TILE + 1).min(h) {
+                    for u in (tx * TILE).saturating_sub(1)..((tx + 1) * TILE + 1).min(w) {
+                        let [x, y] = rays[v * w + u];
+                        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+                    }
+                }
+                tile_bounds.push(b);
+            }
+        }
+        Self {
+            camera: camera.clone(),
+            rays,
+            base: vec![0.0; w * h],
+            tiles: vec![Vec::new(); tiles_x * tiles_y],
+            tile_bounds,
+            tiles_x,
+            tiles_y,
+        }
+    }
+
+    pub fn camera(&self) -> &CameraConfig {
+        &self.camera
+    }
+
+    /// Renders the view of a robot standing at `robot`, with `parts` where they are now.
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        parts: &[PartBox],
+        robot: &Pose2,
+        opts: &RenderOptions,
+    ) -> Frame {
+        let (r_wc, c) = self.camera.world_pose(robot);
+        self.render_from(scene, parts, &r_wc, c, opts)
+    }
+
+    /// Renders from an explicit camera pose (R_world_cam, centre).
+    pub fn render_from(
+        &mut self,
+        scene: &Scene,
+        parts: &[PartBox],
+        r_wc: &DMat3,
+        c: DVec3,
+        opts: &RenderOptions,
+    ) -> Frame {
+        let part_boxes = Scene::part_boxes(parts);
+        let o = c.as_vec3();
+        let boxes: Vec<FrameBox> = scene
+            .boxes
+            .iter()
+            .chain(part_boxes.iter())
+            .map(|b| FrameBox::new(b, o))
+            .collect();
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        self.bin_boxes(&boxes, r_wc, c);
+        let view = View {
+            o: c.as_vec3(),
+            cx: r_wc.x_axis.as_vec3(),
+            cy: r_wc.y_axis.as_vec3(),
+            cz: r_wc.z_axis.as_vec3(),
+        };
+
+        // Pass 1: one sample at each pixel centre.
+        for ty in 0..self.tiles_y {
+            for tx in 0..self.tiles_x {
+                let list = &self.tiles[ty * self.tiles_x + tx];
+                for v in ty * TILE..((ty + 1) * TILE).min(h) {
+                    for u in tx * TILE..((tx + 1) * TILE).min(w) {
+                        let [x, y] = self.rays[v * w + u];
+                        self.base[v * w + u] = shade(scene, &boxes, list, &view, x, y);
+                    }
+                }
+            }
+        }
+
+        // Pass 2: supersample pixels on edges.
+        let mut out = self.base.clone();
+        if opts.antialias {
+            for v in 0..h {
+                for u in 0..w {
+                    let i = v * w + u;
+                    let b = self.base[i];
+                    let differs = |j: usize| (self.base[j] - b).abs() > EDGE_THRESHOLD;
+                    let edge = (u > 0 && differs(i - 1))
+                        || (u + 1 < w && differs(i + 1))
+                        || (v > 0 && differs(i - w))
+                        || (v + 1 < h && differs(i + w));
+                    if !edge {
+                        continue;
+                    }
+                    // Ray derivatives across the pixel from the neighbours' table entries.
+                    let at = |uu: usize, vv: usize| self.rays[vv * w + uu];
+                    let (ul, ur) = (u.saturating_sub(1), (u + 1).min(w - 1));
+                    let (vu, vd) = (v.saturating_sub(1), (v + 1).min(h - 1));
+                    let (a, bb) = (at(ur, v), at(ul, v));
+                    let span_u = (ur - ul) as f32;
+                    let ddu = [(a[0] - bb[0]) / span_u, (a[1] - bb[1]) / span_u];
+                    let (a, bb) = (at(u, vd), at(u, vu));
+                    let span_v = (vd - vu) as f32;
+                    let ddv = [(a[0] - bb[0]) / span_v, (a[1] - bb[1]) / span_v];
+                    let [x0, y0] = self.rays[i];
+                    let list = &self.tiles[(v / TILE) * self.tiles_x + u / TILE];
+                    let mut sum = 0.0;
+                    for sy in 0..SUBSAMPLES {
+                        let dv = (sy as f32 + 0.5) / SUBSAMPLES as f32 - 0.5;
+                        for sx in 0..SUBSAMPLES {
+                            let du = (sx as f32 + 0.5) / SUBSAMPLES as f32 - 0.5;
+                            let x = x0 + du * ddu[0] + dv * ddv[0];
+                            let y = y0 + du * ddu[1] + dv * ddv[1];
+                            sum += shade(scene, &boxes, list, &view, x, y);
+                        }
+                    }
+                    out[i] = sum / (SUBSAMPLES * SUBSAMPLES) as f32;
+                }
+            }
+        }
+        finish(out, w, h, opts)
+    }
+
+    /// Lists, per screen tile, the boxes whose projection may cover it. Works in undistorted
+    /// normalised coordinates, where box edges stay straight: the box, clipped to the near plane,
+    /// projects inside the bounds of its clipped vertices; tiles know their own bounds.
+    fn bin_boxes(&mut self, boxes: &[FrameBox], r_wc: &DMat3, c: DVec3) {
+        const NEAR: f64 = 1e-3;
+        for t in &mut self.tiles {
+            t.clear();
+        }
+        let r_cw = r_wc.transpose();
+        for (bi, b) in boxes.iter().enumerate() {
+            let cam: Vec<DVec3> = b
+                .corners
+                .iter()
+                .map(|p| r_cw * (p.as_dvec3() - c))
+                .collect();
+            let mut lo = [f64::INFINITY; 2];
+            let mut hi = [f64::NEG_INFINITY; 2];
+            let mut add = |p: DVec3| {
+                let (x, y) = (p.x / p.z, p.y / p.z);
+                lo = [lo[0].min(x), lo[1].min(y)];
+                hi = [hi[0].max(x), hi[1].max(y)];
+            };
+            for (i, p) in cam.iter().enumerate() {
+                if p.z >= NEAR {
+                    add(*p);
+                }
+                for bit in [1usize, 2, 4] {
+                    let q = cam[i | bit];
+                    if i & bit == 0 && (p.z >= NEAR) != (q.z >= NEAR) {
+                        let t = (NEAR - p.z) / (q.z - p.z);
+                        add(p.lerp(q, t));
+                    }
+                }
+            }
+            if lo[0] > hi[0] {
+                continue; // wholly behind the camera
+            }
+            let (lo, hi) = ([lo[0] as f32, lo[1] as f32], [hi[0] as f32, hi[1] as f32]);
+            for (t, tb) in self.tiles.iter_mut().zip(&self.tile_bounds) {
+                if lo[0] <= tb[2] && hi[0] >= tb[0] && lo[1] <= tb[3] && hi[1] >= tb[1] {
+                    t.push(bi as u16);
+                }
+            }
+        }
+    }
+}
+
+/// A box prepared for one frame: its bounds relative to the camera, in its own frame.
+struct FrameBox<'a> {
+    src: &'a SceneBox,
+    corners: [Vec3; 8],
+    /// Box-from-world rotation; `None` for axis-aligned boxes (most of the level).
+    rot_t: Option<Mat3>,
+    /// Box min and max corners minus the camera centre, in the box frame.
+    rel_min: Vec3,
+    rel_max: Vec3,
+}
+
+impl<'a> FrameBox<'a> {
+    fn new(src: &'a SceneBox, o: Vec3) -> Self {
+        let aligned = src.axes == Mat3::IDENTITY;
+        let rot_t = (!aligned).then(|| src.axes.transpose());
+        let ol = match rot_t {
+            Some(r) => r * (o - src.centre),
+            None => o - src.centre,
+        };
+        Self {
+            src,
+            corners: src.corners(),
+            rot_t,
+            rel_min: -src.half - ol,
+            rel_max: src.half - ol,
+        }
+    }
+
+    /// Entry distance and face for the ray `o + t·d` (`inv` = 1/d, for aligned boxes).
+    #[inline(always)]
+    fn hit(&self, d: Vec3, inv: Vec3) -> Option<(f32, usize)> {
+        let (inv, neg) = match self.rot_t {
+            Some(r) => {
+                let dl = r * d;
+                (dl.recip(), dl.cmplt(Vec3::ZERO))
+            }
+            None => (inv, d.cmplt(Vec3::ZERO)),
+        };
+        let t1 = self.rel_min * inv;
+        let t2 = self.rel_max * inv;
+        let near = t1.min(t2);
+        let far = t1.max(t2);
+        let tmin = near.max_element();
+        let tmax = far.min_element();
+        if !(tmin <= tmax && tmin > 0.0) {
+            return None;
+        }
+        let axis = if near.x == tmin {
+            0
+        } else if near.y == tmin {
+            1
+        } else {
+            2
+        };
+        Some((tmin, 2 * axis + usize::from(neg.test(axis))))
+    }
+}
+
+struct View {
+    o: Vec3,
+    cx: Vec3,
+    cy: Vec3,
+    cz: Vec3,
+}
+
+/// Brightness (0..1 at gain 1) seen along the ray through normalised coordinates (x, y).
+#[inline]
+fn shade(scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, x: f32, y: f32) -> f32 {
+    let d = view.cz + view.cx * x + view.cy * y;
+    let mut best_t = f32::INFINITY;
+    let mut value = HALL_LEVEL;
+    if d.z < 0.0 {
+        let t = -view.o.z / d.z;
+        let px = view.o.x + t * d.x;
+        let py = view.o.y + t * d.y;
+        if px.abs() < HALL_RADIUS && py.abs() < HALL_RADIUS {
+            best_t = t;
+            value = scene.floor_albedo_at(px, py);
+        }
+    }
+    if list.is_empty() {
+        return value;
+    }
+    let inv = d.recip();
+    let mut hit: Option<(&FrameBox, usize)> = None;
+    for &bi in list {
+        let b = &boxes[bi as usize];
+        if let Some((t, face)) = b.hit(d, inv)
+            && t < best_t
+        {
+            best_t = t;
+            hit = Some((b, face));
+        }
+    }
+    if let Some((b, face)) = hit {
+        let p = view.o + d * best_t;
+        value = Scene::face_albedo_at(b.src, face, p) * face_shade(b.src.face_normal(face));
+    }
+    value
+}
+
+/// Gain, blur, noise and quantisation.
+fn finish(mut img: Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame {
+    let scale = WHITE_LEVEL * opts.gain;
+    for p in &mut img {
+        *p *= scale;
+    }
+    if opts.blur_sigma > 0.0 {
+        img = gaussian_blur(&img, w, h, opts.blur_sigma);
+    }
+    if opts.noise_sigma > 0.0 {
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.noise_seed);
+        if let Ok(n) = Normal::new(0.0f32, opts.noise_sigma) {
+            for p in &mut img {
+                *p += n.sample(&mut rng);
+            }
+        }
+    }
+    Frame {
+        width: w as u32,
+        height: h as u32,
+        pixels: img
+            .iter()
+            .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+            .collect(),
+    }
+}
+
+/// Separable Gaussian blur with clamped borders.
+fn gaussian_blur(img: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil() as isize;
+    let kernel: Vec<f32> = (-r..=r)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect();
+    let norm: f32 = kernel.iter().sum();
+    let kernel: Vec<f32> = kernel.iter().map(|k| k / norm).collect();
+    let mut tmp = vec![0.0; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut s = 0.0;
+            for (k, kv) in kernel.iter().enumerate() {
+                let xx = (x as isize + k as isize - r).clamp(0, w as isize - 1) as usize;
+                s += kv * img[y * w + xx];
+            }
+            tmp[y * w + x] = s;
+        }
+    }
+    let mut out = vec![0.0; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let mut s = 0.0;
+            for (k, kv) in kernel.iter().enumerate() {
+                let yy = (y as isize + k as isize - r).clamp(0, h as isize - 1) as usize;
+                s += kv * tmp[yy * w + x];
+            }
+            out[y * w + x] = s;
+        }
+    }
+    out
+}

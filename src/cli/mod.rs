@@ -1,0 +1,91 @@
+//! The command line: one file per subcommand, each a thin layer over the library. Bad input
+//! (a malformed level, an unreadable file, a bad argument) exits 2 with a message naming the file
+//! and place; anything else that fails exits 1. Output files are written atomically.
+
+mod bench;
+mod drive;
+mod level;
+mod render;
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+/// A failure with the exit code it deserves.
+#[derive(Debug)]
+pub struct CliError {
+    pub code: u8,
+    pub message: String,
+}
+
+impl CliError {
+    /// Bad input from the user: exit 2.
+    pub fn input(message: impl std::fmt::Display) -> Self {
+        Self {
+            code: 2,
+            message: message.to_string(),
+        }
+    }
+
+    /// Something else went wrong (e.g. an output could not be written): exit 1.
+    pub fn failed(message: impl std::fmt::Display) -> Self {
+        Self {
+            code: 1,
+            message: message.to_string(),
+        }
+    }
+}
+
+impl From<crate::level::LevelError> for CliError {
+    fn from(e: crate::level::LevelError) -> Self {
+        Self::input(e)
+    }
+}
+
+pub type CliResult = Result<(), CliError>;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "rafsim",
+    version,
+    about = "RobotAtFactory 4.0 simulator and localization lab"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render the robot camera's frame at a pose, with the ground truth of every marker in view.
+    Render(render::Args),
+    /// Drive a scripted route headless; write per-tick true and odometry poses as CSV.
+    Drive(drive::Args),
+    /// Level files: check.
+    #[command(subcommand)]
+    Level(level::LevelCommand),
+    /// Benchmarks (ratios against a baseline, measured side by side).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> CliResult {
+    match cli.command {
+        Command::Render(a) => render::run(a),
+        Command::Drive(a) => drive::run(a),
+        Command::Level(c) => level::run(c),
+        Command::Bench(c) => bench::run(c),
+    }
+}
+
+/// Loads a level, naming the file in errors.
+fn load_level(path: &PathBuf) -> Result<crate::level::LoadedLevel, CliError> {
+    Ok(crate::level::load(path)?)
+}
+
+/// Writes a file atomically, naming it in errors.
+fn write_file(path: &std::path::Path, bytes: &[u8]) -> CliResult {
+    crate::io::write_atomic(path, bytes)
+        .map_err(|e| CliError::failed(format!("{}: cannot write: {e}", path.display())))
+}

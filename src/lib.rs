@@ -1,0 +1,21 @@
+//! rafsim: a simulator game and lab of the RobotAtFactory 4.0 competition on Bevy's ECS.
+//!
+//! Everything a system computes lives in a plain module callable without an `App`:
+//! [`level`] (the field as data), [`robot`] (drive, encoders, odometry, routes), [`physics`]
+//! (rapier3d), [`camera`] (model and CPU renderer), [`vision`] (ArUco dictionary), [`sim`] (one
+//! fixed tick, and `SimPlugin`), [`telemetry`]. See `docs/architecture.md`.
+
+pub mod bench;
+pub mod camera;
+pub mod cli;
+pub mod io;
+pub mod level;
+pub mod math;
+pub mod physics;
+pub mod robot;
+pub mod sim;
+pub mod telemetry;
+pub mod vision;
+
+pub use sim::plugin::{SimPlugin, SimSet, headless_app};
+pub use sim::{Sim, SimConfig};

@@ -1,0 +1,214 @@
+//! The robot: differential-drive kinematics with wheel speed and acceleration limits, wheel
+//! encoders, the odometry model, and route controllers.
+//!
+//! Owns the robot's own state (wheel speeds, encoder counts, odometry). It does not move bodies:
+//! [`crate::physics`] turns the wheel speeds into motion and reports the true pose back.
+
+pub mod odometry;
+pub mod route;
+
+use serde::{Deserialize, Serialize};
+
+/// Robot parameters. Defaults are the SimTwo AGV of the competition's simulator (field spec §7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    pub name: String,
+    /// Wheel radius (m).
+    pub wheel_radius: f64,
+    /// Distance between the wheel contact points (m).
+    pub track: f64,
+    /// Top wheel rim speed (m/s).
+    pub max_wheel_speed: f64,
+    /// Wheel rim acceleration limit (m/s²).
+    pub max_wheel_accel: f64,
+    /// Body box: length (x), width (y), height (z) in m.
+    pub body: [f64; 3],
+    /// Body centre ahead of the wheel axle (m).
+    pub body_offset: f64,
+    /// Body bottom above the floor (m).
+    pub body_clearance: f64,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Encoder counts per wheel revolution.
+    pub encoder_ppr: u32,
+    pub odometry: OdometryNoise,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            name: "simtwo_agv".into(),
+            wheel_radius: 0.0325,
+            track: 0.135,
+            max_wheel_speed: 1.0,
+            max_wheel_accel: 3.0,
+            body: [0.14, 0.105, 0.08],
+            body_offset: 0.0,
+            body_clearance: 0.005,
+            mass: 1.0,
+            encoder_ppr: 360,
+            odometry: OdometryNoise::default(),
+        }
+    }
+}
+
+impl RobotConfig {
+    pub fn preset(name: &str) -> Option<Self> {
+        (name == "simtwo_agv").then(Self::default)
+    }
+
+    pub const PRESETS: &'static [&'static str] = &["simtwo_agv"];
+
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("wheel_radius", self.wheel_radius),
+            ("track", self.track),
+            ("max_wheel_speed", self.max_wheel_speed),
+            ("max_wheel_accel", self.max_wheel_accel),
+            ("body length", self.body[0]),
+            ("body width", self.body[1]),
+            ("body height", self.body[2]),
+            ("mass", self.mass),
+        ];
+        for (name, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("robot {name} must be a positive number, got {v}"));
+            }
+        }
+        if self.encoder_ppr == 0 {
+            return Err("robot encoder_ppr must be at least 1".into());
+        }
+        if self.body.iter().any(|&d| d > 0.30) {
+            return Err("robot body must fit the rules' 30 cm cube".into());
+        }
+        if !(self.odometry.slip_sigma >= 0.0 && self.odometry.slip_sigma < 0.5) {
+            return Err("odometry slip_sigma must be in [0, 0.5)".into());
+        }
+        Ok(())
+    }
+}
+
+/// How the odometry model departs from the wheels' true motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OdometryNoise {
+    /// Relative standard deviation of each wheel's travel per tick (random slip).
+    pub slip_sigma: f64,
+    /// Systematic scale errors of the wheel radii the odometry assumes (1.0 = exact).
+    pub left_scale: f64,
+    pub right_scale: f64,
+}
+
+impl Default for OdometryNoise {
+    fn default() -> Self {
+        Self {
+            slip_sigma: 0.01,
+            left_scale: 1.0,
+            right_scale: 1.0,
+        }
+    }
+}
+
+/// What the controller asks of the wheels: rim speeds (m/s), before limits.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct DriveCommand {
+    pub left: f64,
+    pub right: f64,
+}
+
+impl DriveCommand {
+    /// From a body twist: forward speed `v` (m/s) and turn rate `omega` (rad/s, CCW).
+    pub fn from_twist(v: f64, omega: f64, track: f64) -> Self {
+        Self {
+            left: v - omega * track / 2.0,
+            right: v + omega * track / 2.0,
+        }
+    }
+
+    pub const STOP: Self = Self {
+        left: 0.0,
+        right: 0.0,
+    };
+}
+
+/// The wheels' actual rim speeds after the motor limits.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WheelState {
+    pub left: f64,
+    pub right: f64,
+}
+
+impl WheelState {
+    /// Moves the wheel speeds towards `cmd` within the speed and acceleration limits.
+    pub fn step(&mut self, cmd: DriveCommand, cfg: &RobotConfig, dt: f64) {
+        let max_dv = cfg.max_wheel_accel * dt;
+        let approach = |cur: f64, target: f64| {
+            let target = target.clamp(-cfg.max_wheel_speed, cfg.max_wheel_speed);
+            cur + (target - cur).clamp(-max_dv, max_dv)
+        };
+        // NaN commands (a broken controller) stop the wheels instead of poisoning the state.
+        let sane = |v: f64| if v.is_finite() { v } else { 0.0 };
+        self.left = approach(self.left, sane(cmd.left));
+        self.right = approach(self.right, sane(cmd.right));
+    }
+
+    /// Body twist (v, ω) of these wheel speeds.
+    pub fn twist(&self, track: f64) -> (f64, f64) {
+        (
+            (self.left + self.right) / 2.0,
+            (self.right - self.left) / track,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wheels_respect_speed_and_acceleration_limits() {
+        let cfg = RobotConfig::default();
+        let mut w = WheelState::default();
+        w.step(
+            DriveCommand {
+                left: 5.0,
+                right: -5.0,
+            },
+            &cfg,
+            0.01,
+        );
+        assert!((w.left - 0.03).abs() < 1e-12 && (w.right + 0.03).abs() < 1e-12);
+        for _ in 0..100 {
+            w.step(
+                DriveCommand {
+                    left: 5.0,
+                    right: -5.0,
+                },
+                &cfg,
+                0.01,
+            );
+        }
+        assert_eq!((w.left, w.right), (1.0, -1.0));
+        w.step(
+            DriveCommand {
+                left: f64::NAN,
+                right: 0.0,
+            },
+            &cfg,
+            0.01,
+        );
+        assert!(w.left.is_finite());
+    }
+
+    #[test]
+    fn twist_round_trips() {
+        let c = DriveCommand::from_twist(0.3, 1.2, 0.135);
+        let w = WheelState {
+            left: c.left,
+            right: c.right,
+        };
+        let (v, om) = w.twist(0.135);
+        assert!((v - 0.3).abs() < 1e-12 && (om - 1.2).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,3 @@
+//! Vision: ArUco dictionaries (data), and later the detector and marker pose.
+
+pub mod dictionary;

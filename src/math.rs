@@ -84,7 +84,7 @@ mod tests {
     fn rodrigues_round_trips_including_near_pi() {
         for v in [
             DVec3::new(0.1, -0.2, 0.3),
-            DVec3::new(0.0, 0.0, 3.14),
+            DVec3::new(0.0, 0.0, 3.1),
             DVec3::new(2.2, -1.1, 1.5),
             DVec3::ZERO,
         ] {

@@ -176,12 +176,41 @@ impl CameraConfig {
         ]
     }
 
-    /// Projects a point in the camera frame to pixels; `None` behind the camera.
+    /// Projects a point in the camera frame to pixels; `None` behind the camera, or beyond the
+    /// radius where the lens polynomial folds back (see [`Self::max_radius2`]).
     pub fn project(&self, p: DVec3) -> Option<DVec2> {
         if p.z <= 1e-9 {
             return None;
         }
-        Some(self.distort_normalized(DVec2::new(p.x / p.z, p.y / p.z)))
+        let n = DVec2::new(p.x / p.z, p.y / p.z);
+        if self.has_distortion() && n.length_squared() > self.max_radius2() {
+            return None;
+        }
+        Some(self.distort_normalized(n))
+    }
+
+    /// The largest r² = (x/z)² + (y/z)² up to which the radial distortion r·(1 + k1 r² + k2 r⁴ +
+    /// k3 r⁶) still grows with r. Past it the polynomial folds back and would map points far
+    /// outside the field of view into the image (OpenCV's `projectPoints` does exactly that);
+    /// the simulator treats them as unseen. Infinite for lenses that never fold.
+    pub fn max_radius2(&self) -> f64 {
+        let [k1, k2, _, _, k3] = self.distortion;
+        // d/dr of the radial mapping, as a polynomial in s = r².
+        let slope = |s: f64| 1.0 + s * (3.0 * k1 + s * (5.0 * k2 + s * 7.0 * k3));
+        let mut lo = 0.0;
+        let mut hi = 0.01;
+        while slope(hi) > 0.0 {
+            lo = hi;
+            hi *= 1.25;
+            if hi > 100.0 {
+                return f64::INFINITY;
+            }
+        }
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if slope(mid) > 0.0 { lo = mid } else { hi = mid }
+        }
+        lo
     }
 
     /// Pixel → normalised undistorted coordinates (x/z, y/z), by Newton's method on the
@@ -264,6 +293,23 @@ mod tests {
         assert!((cam.rotation_in_robot().x_axis - DVec3::NEG_Y).length() < 1e-12);
         let (_, c) = cam.world_pose(&Pose2::new(1.0, 2.0, std::f64::consts::FRAC_PI_2));
         assert!((c - DVec3::new(1.0, 2.05, 0.117)).length() < 1e-12);
+    }
+
+    #[test]
+    fn points_past_the_lens_fold_are_not_projected_into_the_image() {
+        let cam = CameraConfig::rpi_v2();
+        let limit = cam.max_radius2();
+        assert!(limit.is_finite() && limit > 0.9, "{limit}");
+        // Inside the image the limit is never reached.
+        let corner = cam.undistort_pixel(DVec2::new(0.0, 0.0));
+        assert!(corner.length_squared() < limit);
+        // A point at x/z = 1.42 would fold back into the image; it is refused.
+        assert!(cam.project(DVec3::new(0.498, -0.183, 0.351)).is_none());
+        assert!(
+            CameraConfig::simtwo()
+                .project(DVec3::new(0.498, -0.183, 0.351))
+                .is_some()
+        );
     }
 
     #[test]

@@ -7,7 +7,6 @@ mod drive;
 mod level;
 mod render;
 
-use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
@@ -80,7 +79,7 @@ pub fn run(cli: Cli) -> CliResult {
 }
 
 /// Loads a level, naming the file in errors.
-fn load_level(path: &PathBuf) -> Result<crate::level::LoadedLevel, CliError> {
+fn load_level(path: &std::path::Path) -> Result<crate::level::LoadedLevel, CliError> {
     Ok(crate::level::load(path)?)
 }
 

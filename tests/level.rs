@@ -1,0 +1,204 @@
+//! The level format: the official field is exactly the spec's, and bad files give located errors.
+
+mod common;
+
+use std::path::Path;
+
+use rafsim::level::{LevelError, load_str};
+
+#[test]
+fn official_field_has_the_spec_markers_solids_and_slots() {
+    let l = common::official();
+    let lv = &l.level;
+    let mut floor: Vec<u32> = lv.floor_markers.iter().map(|m| m.id).collect();
+    floor.sort();
+    let expected: Vec<u32> = (0..=26).chain(30..=35).collect();
+    assert_eq!(floor, expected);
+    let wall: Vec<u32> = lv.wall_markers.iter().map(|m| m.id).collect();
+    assert_eq!(wall, (50..=65).collect::<Vec<_>>());
+    assert!(lv.floor_markers.iter().all(|m| m.size == 0.06));
+    assert!(
+        lv.wall_markers
+            .iter()
+            .all(|m| m.size == 0.04 && m.centre.2 == 0.1)
+    );
+    // Spot checks against the rules' tables (mm).
+    let f = |id| lv.floor_markers.iter().find(|m| m.id == id).unwrap().centre;
+    assert_eq!(f(13), (0.0, 0.0));
+    assert_eq!(f(23), (0.245, -0.355));
+    assert_eq!(f(34), (-0.695, 0.15));
+    let w = |id| lv.wall_markers.iter().find(|m| m.id == id).unwrap();
+    assert_eq!(w(54).centre.1, 0.15, "discrepancy 1: 54/55 at Y = 150");
+    assert_eq!(w(62).centre.0, 0.245, "discrepancy 2: 62 at x = 245");
+    assert_eq!(w(50).rot_deg, (90.0, 0.0, 0.0));
+    assert_eq!(lv.slots.len(), 16);
+    assert_eq!(lv.parts.len(), 4);
+    assert_eq!(lv.dictionary, "DICT_5X5_100");
+    assert_eq!(l.camera.fx, 227.0);
+    assert_eq!(l.robot.track, 0.135);
+}
+
+#[test]
+fn wall_markers_face_the_aisles() {
+    let l = common::official();
+    for m in &l.level.wall_markers {
+        let (rx, ry, rz) = m.rot_deg;
+        let r = rafsim::math::rotation_fixed_zyx(rx.to_radians(), ry.to_radians(), rz.to_radians());
+        assert!(
+            (r.y_axis.z - 1.0).abs() < 1e-12,
+            "marker {} is upright",
+            m.id
+        );
+        let n = r.z_axis;
+        let expected = match m.id {
+            50..=53 => glam::DVec3::NEG_Y,
+            62..=65 => glam::DVec3::Y,
+            54 | 56 | 58 | 60 => glam::DVec3::NEG_X,
+            _ => glam::DVec3::X,
+        };
+        assert!(
+            (n - expected).length() < 1e-12,
+            "marker {} normal {n}",
+            m.id
+        );
+    }
+}
+
+fn err_of(text: &str) -> LevelError {
+    load_str(text, Path::new("bad.ron")).expect_err("the level must be refused")
+}
+
+/// The 1-based (line, column) of the `nth` occurrence of `needle` in `text`.
+fn position(text: &str, needle: &str, nth: usize) -> (usize, usize) {
+    let at = text
+        .match_indices(needle)
+        .nth(nth)
+        .expect("needle present")
+        .0;
+    let before = &text[..at];
+    let line = before.matches('\n').count() + 1;
+    let col = at - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+    (line, col)
+}
+
+fn assert_one(e: &LevelError, line: usize, col: usize, contains: &str) {
+    assert!(
+        e.problems
+            .iter()
+            .any(|p| p.line == line && p.col == col && p.message.contains(contains)),
+        "expected {line}:{col} `{contains}` in:\n{e}"
+    );
+    assert!(e.to_string().starts_with("bad.ron:"), "{e}");
+}
+
+#[test]
+fn duplicate_id_is_located_at_the_second_use() {
+    let text = common::official_text()
+        .replace("(id: 13, centre: (0.0, 0.0)", "(id: 12, centre: (0.0, 0.0)");
+    let e = err_of(&text);
+    let (line, col) = position(&text, "(id: 12,", 1);
+    assert_one(&e, line, col, "marker id 12 is used twice");
+}
+
+#[test]
+fn id_outside_the_dictionary_is_located() {
+    let text = common::official_text().replace("(id: 35,", "(id: 120,");
+    let e = err_of(&text);
+    let (line, col) = position(&text, "(id: 120,", 0);
+    assert_one(&e, line, col, "outside DICT_5X5_100");
+}
+
+#[test]
+fn marker_off_the_floor_is_located() {
+    let text = common::official_text().replace(
+        "(id: 5, centre: (0.695, 0.355)",
+        "(id: 5, centre: (0.83, 0.355)",
+    );
+    let e = err_of(&text);
+    let (line, col) = position(&text, "(id: 5,", 0);
+    assert_one(&e, line, col, "off the");
+}
+
+#[test]
+fn marker_inside_a_solid_is_located() {
+    // Floor marker under machine B's wall, and a wall marker buried in the incoming wall.
+    let text = common::official_text()
+        .replace(
+            "(id: 15, centre: (0.468, 0.0)",
+            "(id: 15, centre: (0.347, 0.0)",
+        )
+        .replace(
+            "(id: 51, centre: (-0.545, 0.565, 0.1)",
+            "(id: 51, centre: (-0.545, 0.575, 0.1)",
+        );
+    let e = err_of(&text);
+    let (line, col) = position(&text, "(id: 15,", 0);
+    assert_one(&e, line, col, "lies under solid `machine B wall`");
+    let (line, col) = position(&text, "(id: 51,", 0);
+    assert_one(&e, line, col, "inside solid `incoming warehouse wall`");
+}
+
+#[test]
+fn malformed_number_is_located() {
+    let text = common::official_text().replace(
+        "(id: 7, centre: (0.227, 0.15)",
+        "(id: 7, centre: (0.2.27, 0.15)",
+    );
+    let e = err_of(&text);
+    let (line, _) = position(&text, "0.2.27", 0);
+    assert_eq!(e.problems.len(), 1);
+    assert_eq!(e.problems[0].line, line, "{e}");
+}
+
+#[test]
+fn unknown_field_is_located() {
+    let text = common::official_text().replace("(id: 9, centre:", "(id: 9, colour: 3, centre:");
+    let e = err_of(&text);
+    let (line, col) = position(&text, "colour", 0);
+    assert_eq!(e.problems.len(), 1);
+    let p = &e.problems[0];
+    assert_eq!(p.line, line, "{e}");
+    assert!(p.col >= col.saturating_sub(1) && p.col <= col + 7, "{e}");
+    assert!(p.message.contains("colour"), "{e}");
+}
+
+#[test]
+fn unknown_presets_and_dictionaries_are_named() {
+    let text = common::official_text()
+        .replace("camera: Preset(\"simtwo\")", "camera: Preset(\"gopro\")")
+        .replace(
+            "dictionary: \"DICT_5X5_100\"",
+            "dictionary: \"DICT_4X4_50\"",
+        );
+    let e = err_of(&text);
+    let (line, col) = position(&text, "camera: Preset", 0);
+    assert_one(&e, line, col, "unknown camera preset `gopro`");
+    let (line, col) = position(&text, "dictionary:", 0);
+    assert_one(&e, line, col, "unknown dictionary `DICT_4X4_50`");
+}
+
+#[test]
+fn cli_level_check_exits_2_with_the_location() {
+    let dir = common::tmp();
+    let bad = dir.path().join("bad.ron");
+    let text = common::official_text()
+        .replace("(id: 13, centre: (0.0, 0.0)", "(id: 12, centre: (0.0, 0.0)");
+    std::fs::write(&bad, &text).unwrap();
+    let out = common::run(&["level", "check", common::p(&bad)]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let (line, col) = position(&text, "(id: 12,", 1);
+    assert!(
+        stderr.contains(&format!("bad.ron:{line}:{col}: marker id 12 is used twice")),
+        "{stderr}"
+    );
+
+    let ok = common::run(&["level", "check", "levels/robotatfactory4.ron"]);
+    assert_eq!(ok.status.code(), Some(0));
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert!(stdout.contains("33 floor + 16 wall = 49"), "{stdout}");
+
+    let missing = common::run(&["level", "check", "levels/nope.ron"]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("levels/nope.ron"));
+}

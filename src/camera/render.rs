@@ -99,6 +99,7 @@ pub struct Renderer {
     /// Undistorted normalised coordinates (x/z, y/z) of each pixel centre.
     rays: Vec<[f32; 2]>,
     base: Vec<f32>,
+    out: Vec<f32>,
     tiles: Vec<Vec<u16>>,
     /// Per tile: bounds (x min, y min, x max, y max) of its rays' normalised coordinates,
     /// including the neighbouring pixels that supersampling reaches into.
@@ -141,6 +142,7 @@ impl Renderer {
             camera: camera.clone(),
             rays,
             base: vec![0.0; w * h],
+            out: vec![0.0; w * h],
             tiles: vec![Vec::new(); tiles_x * tiles_y],
             tile_bounds,
             tiles_x,
@@ -190,61 +192,95 @@ impl Renderer {
             cz: r_wc.z_axis.as_vec3(),
         };
 
-        // Pass 1: one sample at each pixel centre.
+        // Pass 1: one sample at each pixel centre; whole tiles at once where nothing varies.
         for ty in 0..self.tiles_y {
             for tx in 0..self.tiles_x {
-                let list = &self.tiles[ty * self.tiles_x + tx];
+                let t = ty * self.tiles_x + tx;
+                let list = &self.tiles[t];
+                let constant = if list.is_empty() {
+                    constant_tile(scene, &view, &self.tile_bounds[t])
+                } else {
+                    None
+                };
                 for v in ty * TILE..((ty + 1) * TILE).min(h) {
-                    for u in tx * TILE..((tx + 1) * TILE).min(w) {
-                        let [x, y] = self.rays[v * w + u];
-                        self.base[v * w + u] = shade(scene, &boxes, list, &view, x, y);
+                    let row = v * w;
+                    let (u0, u1) = (tx * TILE, ((tx + 1) * TILE).min(w));
+                    match constant {
+                        Some(c) => self.base[row + u0..row + u1].fill(c),
+                        None => {
+                            for u in u0..u1 {
+                                let [x, y] = self.rays[row + u];
+                                self.base[row + u] = shade(scene, &boxes, list, &view, x, y);
+                            }
+                        }
                     }
                 }
             }
         }
 
         // Pass 2: supersample pixels on edges.
-        let mut out = self.base.clone();
+        let mut out = std::mem::take(&mut self.out);
+        out.copy_from_slice(&self.base);
         if opts.antialias {
             for v in 0..h {
+                let row = v * w;
                 for u in 0..w {
-                    let i = v * w + u;
+                    let i = row + u;
                     let b = self.base[i];
                     let differs = |j: usize| (self.base[j] - b).abs() > EDGE_THRESHOLD;
                     let edge = (u > 0 && differs(i - 1))
                         || (u + 1 < w && differs(i + 1))
                         || (v > 0 && differs(i - w))
                         || (v + 1 < h && differs(i + w));
-                    if !edge {
-                        continue;
+                    if edge {
+                        let list = &self.tiles[(v / TILE) * self.tiles_x + u / TILE];
+                        out[i] = self.supersample(scene, &boxes, list, &view, u, v);
                     }
-                    // Ray derivatives across the pixel from the neighbours' table entries.
-                    let at = |uu: usize, vv: usize| self.rays[vv * w + uu];
-                    let (ul, ur) = (u.saturating_sub(1), (u + 1).min(w - 1));
-                    let (vu, vd) = (v.saturating_sub(1), (v + 1).min(h - 1));
-                    let (a, bb) = (at(ur, v), at(ul, v));
-                    let span_u = (ur - ul) as f32;
-                    let ddu = [(a[0] - bb[0]) / span_u, (a[1] - bb[1]) / span_u];
-                    let (a, bb) = (at(u, vd), at(u, vu));
-                    let span_v = (vd - vu) as f32;
-                    let ddv = [(a[0] - bb[0]) / span_v, (a[1] - bb[1]) / span_v];
-                    let [x0, y0] = self.rays[i];
-                    let list = &self.tiles[(v / TILE) * self.tiles_x + u / TILE];
-                    let mut sum = 0.0;
-                    for sy in 0..SUBSAMPLES {
-                        let dv = (sy as f32 + 0.5) / SUBSAMPLES as f32 - 0.5;
-                        for sx in 0..SUBSAMPLES {
-                            let du = (sx as f32 + 0.5) / SUBSAMPLES as f32 - 0.5;
-                            let x = x0 + du * ddu[0] + dv * ddv[0];
-                            let y = y0 + du * ddu[1] + dv * ddv[1];
-                            sum += shade(scene, &boxes, list, &view, x, y);
-                        }
-                    }
-                    out[i] = sum / (SUBSAMPLES * SUBSAMPLES) as f32;
                 }
             }
         }
-        finish(out, w, h, opts)
+        let frame = finish(&mut out, w, h, opts);
+        self.out = out;
+        frame
+    }
+
+    /// The mean of a 4 × 4 grid of samples over pixel (u, v). Its four corner samples go first;
+    /// when they agree the pixel is taken as uniform (the edge that flagged it lies in the
+    /// neighbour), which halves the cost of anti-aliasing.
+    fn supersample(&self, scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, u: usize, v: usize) -> f32 {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let i = v * w + u;
+        // Ray derivatives across the pixel from the neighbours' table entries.
+        let at = |uu: usize, vv: usize| self.rays[vv * w + uu];
+        let (ul, ur) = (u.saturating_sub(1), (u + 1).min(w - 1));
+        let (vu, vd) = (v.saturating_sub(1), (v + 1).min(h - 1));
+        let (a, b) = (at(ur, v), at(ul, v));
+        let span_u = (ur - ul) as f32;
+        let ddu = [(a[0] - b[0]) / span_u, (a[1] - b[1]) / span_u];
+        let (a, b) = (at(u, vd), at(u, vu));
+        let span_v = (vd - vu) as f32;
+        let ddv = [(a[0] - b[0]) / span_v, (a[1] - b[1]) / span_v];
+        let [x0, y0] = self.rays[i];
+        let n = SUBSAMPLES;
+        let offset = |k: usize| (k as f32 + 0.5) / n as f32 - 0.5;
+        let sample = |sx: usize, sy: usize| {
+            let (du, dv) = (offset(sx), offset(sy));
+            shade(scene, boxes, list, view, x0 + du * ddu[0] + dv * ddv[0], y0 + du * ddu[1] + dv * ddv[1])
+        };
+        let corners = [sample(0, 0), sample(n - 1, 0), sample(0, n - 1), sample(n - 1, n - 1)];
+        if corners.iter().all(|&c| c == corners[0]) {
+            return corners[0];
+        }
+        let mut sum: f32 = corners.iter().sum();
+        for sy in 0..n {
+            for sx in 0..n {
+                let corner = (sx == 0 || sx == n - 1) && (sy == 0 || sy == n - 1);
+                if !corner {
+                    sum += sample(sx, sy);
+                }
+            }
+        }
+        sum / (n * n) as f32
     }
 
     /// Lists, per screen tile, the boxes whose projection may cover it. Works in undistorted
@@ -395,19 +431,42 @@ fn shade(scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, x: f32, y
     value
 }
 
+/// The value of every pixel of a tile without boxes when it provably has one: all its rays leave
+/// upwards (the hall), or all land on the sheet in floor buckets with nothing printed. Exact: the
+/// tile's rays lie in the rectangle `b` of normalised coordinates, whose floor footprint is the
+/// convex quad of its corners' hits.
+fn constant_tile(scene: &Scene, view: &View, b: &[f32; 4]) -> Option<f32> {
+    let corners = [(b[0], b[1]), (b[2], b[1]), (b[2], b[3]), (b[0], b[3])];
+    let dirs = corners.map(|(x, y)| view.cz + view.cx * x + view.cy * y);
+    if dirs.iter().all(|d| d.z >= 0.0) {
+        return Some(HALL_LEVEL);
+    }
+    if !dirs.iter().all(|d| d.z < 0.0) {
+        return None;
+    }
+    let (mut lo, mut hi) = (glam::Vec2::splat(f32::INFINITY), glam::Vec2::splat(f32::NEG_INFINITY));
+    for d in dirs {
+        let t = -view.o.z / d.z;
+        let p = glam::Vec2::new(view.o.x + t * d.x, view.o.y + t * d.y);
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    scene.floor_is_plain(lo, hi).then_some(scene.floor_albedo)
+}
+
 /// Gain, blur, noise and quantisation.
-fn finish(mut img: Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame {
+fn finish(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame {
     let scale = WHITE_LEVEL * opts.gain;
-    for p in &mut img {
+    for p in img.iter_mut() {
         *p *= scale;
     }
     if opts.blur_sigma > 0.0 {
-        img = gaussian_blur(&img, w, h, opts.blur_sigma);
+        *img = gaussian_blur(img, w, h, opts.blur_sigma);
     }
     if opts.noise_sigma > 0.0 {
         let mut rng = ChaCha8Rng::seed_from_u64(opts.noise_seed);
         if let Ok(n) = Normal::new(0.0f32, opts.noise_sigma) {
-            for p in &mut img {
+            for p in img.iter_mut() {
                 *p += n.sample(&mut rng);
             }
         }

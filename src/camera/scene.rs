@@ -322,14 +322,34 @@ impl Scene {
         self.grid_start.push(self.grid_items.len() as u32);
     }
 
+    /// Whether the floor rectangle [lo, hi] lies on the sheet with nothing printed in its buckets
+    /// (a margin covers rounding at bucket edges).
+    pub fn floor_is_plain(&self, lo: Vec2, hi: Vec2) -> bool {
+        let m = 1e-4;
+        let (lo, hi) = (lo - Vec2::splat(m), hi + Vec2::splat(m));
+        if lo.x < -self.floor_half.x || lo.y < -self.floor_half.y || hi.x > self.floor_half.x || hi.y > self.floor_half.y {
+            return false;
+        }
+        let inv = 1.0 / self.grid_cell;
+        let c0 = (((lo.x + self.floor_half.x) * inv) as usize).min(self.grid_cols - 1);
+        let c1 = (((hi.x + self.floor_half.x) * inv) as usize).min(self.grid_cols - 1);
+        let r0 = (((lo.y + self.floor_half.y) * inv) as usize).min(self.grid_rows - 1);
+        let r1 = (((hi.y + self.floor_half.y) * inv) as usize).min(self.grid_rows - 1);
+        (r0..=r1).all(|r| {
+            let (a, b) = (r * self.grid_cols + c0, r * self.grid_cols + c1 + 1);
+            self.grid_start[a] == self.grid_start[b]
+        })
+    }
+
     /// Albedo of the floor at (x, y).
     #[inline]
     pub fn floor_albedo_at(&self, x: f32, y: f32) -> f32 {
         if x.abs() > self.floor_half.x || y.abs() > self.floor_half.y {
             return self.surround_albedo;
         }
-        let col = (((x + self.floor_half.x) / self.grid_cell) as usize).min(self.grid_cols - 1);
-        let row = (((y + self.floor_half.y) / self.grid_cell) as usize).min(self.grid_rows - 1);
+        let inv = 1.0 / self.grid_cell;
+        let col = (((x + self.floor_half.x) * inv) as usize).min(self.grid_cols - 1);
+        let row = (((y + self.floor_half.y) * inv) as usize).min(self.grid_rows - 1);
         let b = row * self.grid_cols + col;
         let n = self.floor_decals.len() as u32;
         for &item in &self.grid_items[self.grid_start[b] as usize..self.grid_start[b + 1] as usize]

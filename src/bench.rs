@@ -130,3 +130,107 @@ impl std::fmt::Display for RenderReport {
         )
     }
 }
+
+/// The parity set scored for each available backend, as a markdown table (and the raw scores).
+pub fn vision_report(
+    level: &LoadedLevel,
+    per_condition: usize,
+) -> Result<String, crate::vision::VisionError> {
+    use crate::vision::Backend;
+    use crate::vision::parity::{common_corner_rms, conditions, frames, score};
+    let set = frames(level, per_condition);
+    let mut backends = vec![Backend::Rust];
+    if cfg!(feature = "opencv") {
+        backends.push(Backend::Opencv);
+    }
+    let mut out = format!(
+        "parity set: {} frames ({} conditions x {per_condition}), {} fully visible markers\n\n",
+        set.len(),
+        conditions().len(),
+        set.iter()
+            .map(|f| f.truth.markers.iter().filter(|m| m.fully_visible).count())
+            .sum::<usize>()
+    );
+    out += "| backend | recall | precision | wrong ids | corner RMS px | median tvec err mm | median rot err deg | detect+pose ms/frame |\n|---|---|---|---|---|---|---|---|\n";
+    let mut scores = Vec::new();
+    for b in backends {
+        let s = score(level, &set, b)?;
+        out += &format!(
+            "| {b:?} | {:.2} % | {:.2} % | {} | {:.3} | {:.2} | {:.3} | {:.3} |\n",
+            100.0 * s.recall(),
+            100.0 * s.precision(),
+            s.wrong.len(),
+            s.corner_rms(),
+            s.median_tvec_mm(),
+            s.median_rot_deg(),
+            1000.0 * s.seconds / set.len() as f64
+        );
+        if std::env::var_os("RAFSIM_DEBUG_WRONG").is_some() {
+            for &(fi, id) in &s.wrong {
+                eprintln!("{b:?} wrong: frame {fi} ({:?}) id {id}", set[fi].pose);
+            }
+        }
+        scores.push(s);
+    }
+    if scores.len() == 2 {
+        let (a, b, n) = common_corner_rms(&scores[0], &scores[1]);
+        out += &format!(
+            "\nOn the {n} markers both found: corner RMS Rust {a:.3} px, OpenCV {b:.3} px. Time ratio Rust / OpenCV: {:.2}x\n",
+            scores[0].seconds / scores[1].seconds
+        );
+    }
+    out += "\nPer condition (recall):\n\n| condition | frames | markers |";
+    for s in &scores {
+        let _ = s;
+    }
+    let names: Vec<String> = if scores.len() == 2 {
+        vec!["Rust".into(), "OpenCV".into()]
+    } else {
+        vec!["Rust".into()]
+    };
+    for n in &names {
+        out += &format!(" {n} |");
+    }
+    out += "\n|---|---|---|";
+    for _ in &names {
+        out += "---|";
+    }
+    out += "\n";
+    for (ci, c) in conditions().iter().enumerate() {
+        let frames_in: Vec<usize> = set
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| f.condition == ci)
+            .map(|(i, _)| i)
+            .collect();
+        let truth: usize = frames_in
+            .iter()
+            .map(|&i| {
+                set[i]
+                    .truth
+                    .markers
+                    .iter()
+                    .filter(|m| m.fully_visible)
+                    .count()
+            })
+            .sum();
+        out += &format!("| {} | {} | {} |", c.name, frames_in.len(), truth);
+        for s in &scores {
+            let found = s
+                .matches
+                .iter()
+                .filter(|m| frames_in.contains(&m.frame))
+                .filter(|m| {
+                    set[m.frame]
+                        .truth
+                        .markers
+                        .iter()
+                        .any(|t| t.id == m.id && t.fully_visible)
+                })
+                .count();
+            out += &format!(" {:.1} % |", 100.0 * found as f64 / truth.max(1) as f64);
+        }
+        out += "\n";
+    }
+    Ok(out)
+}

@@ -247,7 +247,15 @@ impl Renderer {
     /// The mean of a 4 × 4 grid of samples over pixel (u, v). Its four corner samples go first;
     /// when they agree the pixel is taken as uniform (the edge that flagged it lies in the
     /// neighbour), which halves the cost of anti-aliasing.
-    fn supersample(&self, scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, u: usize, v: usize) -> f32 {
+    fn supersample(
+        &self,
+        scene: &Scene,
+        boxes: &[FrameBox],
+        list: &[u16],
+        view: &View,
+        u: usize,
+        v: usize,
+    ) -> f32 {
         let (w, h) = (self.camera.width as usize, self.camera.height as usize);
         let i = v * w + u;
         // Ray derivatives across the pixel from the neighbours' table entries.
@@ -265,9 +273,21 @@ impl Renderer {
         let offset = |k: usize| (k as f32 + 0.5) / n as f32 - 0.5;
         let sample = |sx: usize, sy: usize| {
             let (du, dv) = (offset(sx), offset(sy));
-            shade(scene, boxes, list, view, x0 + du * ddu[0] + dv * ddv[0], y0 + du * ddu[1] + dv * ddv[1])
+            shade(
+                scene,
+                boxes,
+                list,
+                view,
+                x0 + du * ddu[0] + dv * ddv[0],
+                y0 + du * ddu[1] + dv * ddv[1],
+            )
         };
-        let corners = [sample(0, 0), sample(n - 1, 0), sample(0, n - 1), sample(n - 1, n - 1)];
+        let corners = [
+            sample(0, 0),
+            sample(n - 1, 0),
+            sample(0, n - 1),
+            sample(n - 1, n - 1),
+        ];
         if corners.iter().all(|&c| c == corners[0]) {
             return corners[0];
         }
@@ -444,7 +464,10 @@ fn constant_tile(scene: &Scene, view: &View, b: &[f32; 4]) -> Option<f32> {
     if !dirs.iter().all(|d| d.z < 0.0) {
         return None;
     }
-    let (mut lo, mut hi) = (glam::Vec2::splat(f32::INFINITY), glam::Vec2::splat(f32::NEG_INFINITY));
+    let (mut lo, mut hi) = (
+        glam::Vec2::splat(f32::INFINITY),
+        glam::Vec2::splat(f32::NEG_INFINITY),
+    );
     for d in dirs {
         let t = -view.o.z / d.z;
         let p = glam::Vec2::new(view.o.x + t * d.x, view.o.y + t * d.y);

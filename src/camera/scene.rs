@@ -327,7 +327,11 @@ impl Scene {
     pub fn floor_is_plain(&self, lo: Vec2, hi: Vec2) -> bool {
         let m = 1e-4;
         let (lo, hi) = (lo - Vec2::splat(m), hi + Vec2::splat(m));
-        if lo.x < -self.floor_half.x || lo.y < -self.floor_half.y || hi.x > self.floor_half.x || hi.y > self.floor_half.y {
+        if lo.x < -self.floor_half.x
+            || lo.y < -self.floor_half.y
+            || hi.x > self.floor_half.x
+            || hi.y > self.floor_half.y
+        {
             return false;
         }
         let inv = 1.0 / self.grid_cell;

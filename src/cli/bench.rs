@@ -6,6 +6,14 @@ use super::{CliResult, load_level};
 
 #[derive(clap::Subcommand, Debug)]
 pub enum BenchCommand {
+    /// Detector parity and speed on the parity set: every backend built in, side by side.
+    Vision {
+        #[arg(long, default_value = "levels/robotatfactory4.ron")]
+        level: PathBuf,
+        /// Frames per imaging condition (6 conditions).
+        #[arg(long, default_value_t = 90)]
+        per_condition: usize,
+    },
     /// Render time per frame: median over poses across the field, one core.
     Render {
         #[arg(long, default_value = "levels/robotatfactory4.ron")]
@@ -22,6 +30,14 @@ pub enum BenchCommand {
 
 pub fn run(c: BenchCommand) -> CliResult {
     match c {
+        BenchCommand::Vision {
+            level,
+            per_condition,
+        } => {
+            let l = load_level(&level)?;
+            println!("{}", crate::bench::vision_report(&l, per_condition)?);
+            Ok(())
+        }
         BenchCommand::Render {
             level,
             camera,

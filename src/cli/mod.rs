@@ -3,10 +3,10 @@
 //! and place; anything else that fails exits 1. Output files are written atomically.
 
 mod bench;
+mod detect;
 mod drive;
 mod level;
 mod render;
-
 
 use clap::{Parser, Subcommand};
 
@@ -35,6 +35,18 @@ impl CliError {
     }
 }
 
+impl From<crate::camera::config_io::CameraFileError> for CliError {
+    fn from(e: crate::camera::config_io::CameraFileError) -> Self {
+        Self::input(e)
+    }
+}
+
+impl From<crate::vision::VisionError> for CliError {
+    fn from(e: crate::vision::VisionError) -> Self {
+        Self::input(e)
+    }
+}
+
 impl From<crate::level::LevelError> for CliError {
     fn from(e: crate::level::LevelError) -> Self {
         Self::input(e)
@@ -58,6 +70,8 @@ pub struct Cli {
 pub enum Command {
     /// Render the robot camera's frame at a pose, with the ground truth of every marker in view.
     Render(render::Args),
+    /// Detect ArUco markers in an image: ids, sub-pixel corners, poses.
+    Detect(detect::Args),
     /// Drive a scripted route headless; write per-tick true and odometry poses as CSV.
     Drive(drive::Args),
     /// Level files: check.
@@ -72,6 +86,7 @@ pub enum Command {
 pub fn run(cli: Cli) -> CliResult {
     match cli.command {
         Command::Render(a) => render::run(a),
+        Command::Detect(a) => detect::run(a),
         Command::Drive(a) => drive::run(a),
         Command::Level(c) => level::run(c),
         Command::Bench(c) => bench::run(c),

@@ -26,6 +26,8 @@ pub enum SimSet {
     Drive,
     Physics,
     Sensors,
+    /// Camera frames → observations (`VisionPlugin`); empty without it.
+    Perception,
     Telemetry,
 }
 

@@ -1,3 +1,178 @@
-//! Vision: ArUco dictionaries (data), and later the detector and marker pose.
+//! Vision: ArUco dictionaries (data), the pure-Rust detector, marker pose (IPPE), and what the
+//! localizers receive: timestamped [`Observation`]s. The `opencv` feature adds OpenCV 4.6 as a
+//! second backend, the yardstick for ours.
+//!
+//! Owns pixels → markers → poses. Knows nothing of the ECS (see `plugin` for that) or the level
+//! beyond marker sizes.
 
+pub mod detect;
 pub mod dictionary;
+pub mod geometry;
+#[cfg(feature = "opencv")]
+pub mod opencv_backend;
+pub mod parity;
+pub mod plugin;
+pub mod pose;
+
+use std::collections::HashMap;
+
+use glam::DVec2;
+use image::GrayImage;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::CameraConfig;
+use crate::camera::render::Frame;
+use detect::{DetectorParams, detect};
+use dictionary::Dictionary;
+
+/// One marker seen in one frame, with its pose in the camera frame (OpenCV conventions).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Observation {
+    pub id: u32,
+    /// Printed top-left, top-right, bottom-right, bottom-left (px, OpenCV convention).
+    pub corners: [[f64; 2]; 4],
+    pub rvec: [f64; 3],
+    pub tvec: [f64; 3],
+    /// RMS reprojection error of the chosen pose (px).
+    pub reprojection_error: f64,
+    /// Whether the two planar pose solutions explain the corners about equally well.
+    pub ambiguous: bool,
+    /// The other IPPE solution.
+    pub alternative: pose::PoseSolution,
+}
+
+/// Which detector runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Backend {
+    /// The pure-Rust detector (every platform).
+    #[default]
+    Rust,
+    /// OpenCV 4.6's `aruco::detectMarkers` with default parameters and
+    /// `solvePnP(SOLVEPNP_IPPE_SQUARE)` (feature `opencv`).
+    Opencv,
+}
+
+/// Marker sides by id, and the side used for ids not listed.
+#[derive(Debug, Clone, Default)]
+pub struct MarkerSizes {
+    pub by_id: HashMap<u32, f64>,
+    pub default: Option<f64>,
+}
+
+impl MarkerSizes {
+    pub fn from_level(level: &crate::level::Level) -> Self {
+        let mut by_id = HashMap::new();
+        for m in &level.floor_markers {
+            by_id.insert(m.id, m.size);
+        }
+        for m in &level.wall_markers {
+            by_id.insert(m.id, m.size);
+        }
+        Self {
+            by_id,
+            default: None,
+        }
+    }
+
+    pub fn uniform(size: f64) -> Self {
+        Self {
+            by_id: HashMap::new(),
+            default: Some(size),
+        }
+    }
+
+    pub fn get(&self, id: u32) -> Option<f64> {
+        self.by_id.get(&id).copied().or(self.default)
+    }
+}
+
+/// A vision failure: a backend that is not built, or an image that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum VisionError {
+    #[error("backend `opencv` is not built in: rebuild with `--features opencv`")]
+    BackendMissing,
+    #[error("OpenCV: {0}")]
+    OpenCv(String),
+}
+
+/// Detector + pose, configured once.
+#[derive(Debug, Clone)]
+pub struct Vision {
+    pub backend: Backend,
+    pub dictionary: &'static Dictionary,
+    pub params: DetectorParams,
+    pub sizes: MarkerSizes,
+}
+
+/// Corners of one detection (before pose).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Corners {
+    pub id: u32,
+    pub corners: [DVec2; 4],
+}
+
+impl Vision {
+    pub fn new(backend: Backend, dictionary: &'static Dictionary, sizes: MarkerSizes) -> Self {
+        Self {
+            backend,
+            dictionary,
+            params: DetectorParams::default(),
+            sizes,
+        }
+    }
+
+    /// Detected ids and corners.
+    pub fn detect_corners(&self, img: &GrayImage) -> Result<Vec<Corners>, VisionError> {
+        match self.backend {
+            Backend::Rust => Ok(detect(img, self.dictionary, &self.params)
+                .into_iter()
+                .map(|d| Corners {
+                    id: d.id,
+                    corners: d.corners,
+                })
+                .collect()),
+            #[cfg(feature = "opencv")]
+            Backend::Opencv => opencv_backend::detect(img, self.dictionary),
+            #[cfg(not(feature = "opencv"))]
+            Backend::Opencv => Err(VisionError::BackendMissing),
+        }
+    }
+
+    /// Detections with poses. Markers of unknown size get no pose and are left out.
+    pub fn observe(
+        &self,
+        img: &GrayImage,
+        cam: &CameraConfig,
+    ) -> Result<Vec<Observation>, VisionError> {
+        let mut out = Vec::new();
+        for c in self.detect_corners(img)? {
+            let Some(size) = self.sizes.get(c.id) else {
+                continue;
+            };
+            let pose = match self.backend {
+                #[cfg(feature = "opencv")]
+                Backend::Opencv => opencv_backend::solve_square(cam, &c.corners, size)?,
+                _ => pose::solve_square(cam, &c.corners, size),
+            };
+            if let Some(p) = pose {
+                out.push(Observation {
+                    id: c.id,
+                    corners: c.corners.map(|q| [q.x, q.y]),
+                    rvec: p.best.rvec,
+                    tvec: p.best.tvec,
+                    reprojection_error: p.best.reprojection_error,
+                    ambiguous: p.ambiguous,
+                    alternative: p.alternative,
+                });
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// A rendered frame as an `image` buffer.
+pub fn frame_image(f: &Frame) -> GrayImage {
+    // Frame guarantees pixels.len() == width * height.
+    GrayImage::from_raw(f.width, f.height, f.pixels.clone())
+        .unwrap_or_else(|| GrayImage::new(f.width, f.height))
+}

@@ -1,0 +1,525 @@
+//! The ArUco detector in pure Rust (no threads, no C: it builds for wasm32). It follows OpenCV
+//! 4.6's `aruco::detectMarkers` step by step, with OpenCV's default parameters, so the two can
+//! be compared candidate for candidate:
+//!
+//! 1. adaptive threshold (mean over a window, minus 7, inverted) at windows 3, 13 and 23 px;
+//! 2. contours of each binary image (imageproc's Suzuki–Abe border following, as OpenCV's
+//!    `findContours`), polygon approximation (Douglas–Peucker, ε = 3 % of the contour length,
+//!    started as OpenCV starts it on closed curves, each vertex then moved to the true corner) to
+//!    convex quadrilaterals, with perimeter, corner-distance and image-border limits;
+//! 3. near-identical quads (from the different windows) grouped, the largest kept;
+//! 4. each quad's perspective removed: the 7 × 7 cell grid sampled through the homography,
+//!    Otsu's threshold on the cell means, the black border checked, the 5 × 5 bits looked up in
+//!    the dictionary in all four rotations with error correction;
+//! 5. nested and duplicate detections suppressed; corners refined to sub-pixel (gradient-based,
+//!    as OpenCV's `cornerSubPix`; OpenCV's default is no refinement).
+//!
+//! Written here because no maintained crate detects OpenCV's DICT_5X5 family; imageproc provides
+//! the generic contour and polygon steps. The adaptive threshold is our own (a summed-area table)
+//! to match OpenCV's exact semantics (rounded box mean, replicated border, `src ≤ mean − 7`),
+//! which imageproc's `adaptive_threshold` does not. Known divergences: `docs/vision.md`.
+
+use glam::DVec2;
+use image::GrayImage;
+use imageproc::contours::{BorderType, find_contours};
+use imageproc::geometry::approximate_polygon_dp;
+use imageproc::point::Point;
+use serde::{Deserialize, Serialize};
+
+use super::dictionary::Dictionary;
+use super::geometry::{apply, homography, otsu};
+
+/// Detector parameters; the defaults are OpenCV 4.6's, except sub-pixel refinement (on here).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorParams {
+    pub adaptive_thresh_win_size_min: u32,
+    pub adaptive_thresh_win_size_max: u32,
+    pub adaptive_thresh_win_size_step: u32,
+    pub adaptive_thresh_constant: f64,
+    pub min_marker_perimeter_rate: f64,
+    pub max_marker_perimeter_rate: f64,
+    pub polygonal_approx_accuracy_rate: f64,
+    pub min_corner_distance_rate: f64,
+    pub min_distance_to_border: f64,
+    pub min_marker_distance_rate: f64,
+    /// Samples per cell side when reading bits.
+    pub cell_samples: u32,
+    pub perspective_remove_ignored_margin_per_cell: f64,
+    pub max_erroneous_bits_in_border_rate: f64,
+    pub min_otsu_std_dev: f64,
+    /// Fraction of the dictionary's correction capacity used (OpenCV: 0.6 → 1 bit for 5 × 5).
+    pub error_correction_rate: f64,
+    pub corner_refinement: bool,
+    pub corner_refinement_win_size: u32,
+    pub corner_refinement_max_iterations: u32,
+    pub corner_refinement_min_accuracy: f64,
+}
+
+impl Default for DetectorParams {
+    fn default() -> Self {
+        Self {
+            adaptive_thresh_win_size_min: 3,
+            adaptive_thresh_win_size_max: 23,
+            adaptive_thresh_win_size_step: 10,
+            adaptive_thresh_constant: 7.0,
+            min_marker_perimeter_rate: 0.03,
+            max_marker_perimeter_rate: 4.0,
+            polygonal_approx_accuracy_rate: 0.03,
+            min_corner_distance_rate: 0.05,
+            min_distance_to_border: 3.0,
+            min_marker_distance_rate: 0.05,
+            cell_samples: 4,
+            perspective_remove_ignored_margin_per_cell: 0.13,
+            max_erroneous_bits_in_border_rate: 0.35,
+            min_otsu_std_dev: 5.0,
+            error_correction_rate: 0.6,
+            corner_refinement: true,
+            corner_refinement_win_size: 5,
+            corner_refinement_max_iterations: 30,
+            corner_refinement_min_accuracy: 0.01,
+        }
+    }
+}
+
+/// A decoded marker: id, corners (printed top-left, top-right, bottom-right, bottom-left; OpenCV's
+/// pixel convention) and how many bits were corrected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    pub id: u32,
+    pub corners: [DVec2; 4],
+    pub hamming: u32,
+}
+
+/// A quadrilateral that may be a marker, corners clockwise in the image.
+#[derive(Debug, Clone)]
+struct Candidate {
+    corners: [DVec2; 4],
+    /// Contour length in pixels (OpenCV's `contour.size()`).
+    perimeter: usize,
+}
+
+/// Detects markers of `dict` in `img`.
+pub fn detect(img: &GrayImage, dict: &Dictionary, params: &DetectorParams) -> Vec<Detection> {
+    let groups = filter_too_close(
+        find_candidates(img, params),
+        params.min_marker_distance_rate,
+    );
+    let max_bits =
+        (f64::from(dict.max_correction_bits) * params.error_correction_rate).floor() as u32;
+    let mut found: Vec<(Detection, usize)> = groups
+        .iter()
+        .filter_map(|g| {
+            g.iter()
+                .find_map(|c| identify(img, c, dict, max_bits, params).map(|d| (d, c.perimeter)))
+        })
+        .collect();
+    suppress_nested(&mut found);
+    let mut out: Vec<Detection> = found.into_iter().map(|(d, _)| d).collect();
+    if params.corner_refinement {
+        for d in &mut out {
+            let side = (0..4)
+                .map(|i| (d.corners[(i + 1) % 4] - d.corners[i]).length())
+                .fold(f64::MAX, f64::min);
+            let win =
+                ((side / 7.0).floor() as i32).clamp(2, params.corner_refinement_win_size as i32);
+            for c in &mut d.corners {
+                *c = refine_corner(img, *c, win, params);
+            }
+        }
+    }
+    out.sort_by_key(|d| d.id);
+    out
+}
+
+/// OpenCV's adaptive threshold, `ADAPTIVE_THRESH_MEAN_C` + `THRESH_BINARY_INV`: 255 where the
+/// pixel is at least `c` below the (rounded) mean of its `win × win` window, borders replicated.
+pub fn adaptive_threshold(img: &GrayImage, win: u32, c: f64) -> GrayImage {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let r = i64::from(win / 2);
+    let (pw, ph) = (w + 2 * r, h + 2 * r);
+    // Summed-area table of the replicate-padded image.
+    let mut sat = vec![0u64; ((pw + 1) * (ph + 1)) as usize];
+    let px = |x: i64, y: i64| {
+        u64::from(
+            img.get_pixel(x.clamp(0, w - 1) as u32, y.clamp(0, h - 1) as u32)
+                .0[0],
+        )
+    };
+    for y in 0..ph {
+        let mut row = 0u64;
+        for x in 0..pw {
+            row += px(x - r, y - r);
+            let i = ((y + 1) * (pw + 1) + x + 1) as usize;
+            sat[i] = sat[i - (pw + 1) as usize] + row;
+        }
+    }
+    let area = (win * win) as f64;
+    let idelta = c.floor() as i64;
+    let mut out = GrayImage::new(w as u32, h as u32);
+    let stride = (pw + 1) as usize;
+    for y in 0..h {
+        for x in 0..w {
+            // Window [x, x + win) × [y, y + win) in padded coordinates.
+            let (x0, y0, x1, y1) = (
+                x as usize,
+                y as usize,
+                (x + 2 * r + 1) as usize,
+                (y + 2 * r + 1) as usize,
+            );
+            let sum = sat[y1 * stride + x1] + sat[y0 * stride + x0]
+                - sat[y0 * stride + x1]
+                - sat[y1 * stride + x0];
+            let mean = (sum as f64 / area).round() as i64;
+            let v = i64::from(img.get_pixel(x as u32, y as u32).0[0]);
+            if v - mean <= -idelta {
+                out.put_pixel(x as u32, y as u32, image::Luma([255]));
+            }
+        }
+    }
+    out
+}
+
+fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
+    let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+    let max_dim = w.max(h);
+    let min_perimeter = (p.min_marker_perimeter_rate * max_dim) as usize;
+    let max_perimeter = (p.max_marker_perimeter_rate * max_dim) as usize;
+    let mut out = Vec::new();
+    let mut win = p.adaptive_thresh_win_size_min.max(3) | 1;
+    while win <= p.adaptive_thresh_win_size_max {
+        let binary = adaptive_threshold(img, win, p.adaptive_thresh_constant);
+        for contour in find_contours::<i32>(&binary) {
+            // Markers are dark squares on light ground: their outline is an outer border.
+            if contour.border_type != BorderType::Outer {
+                continue;
+            }
+            let n = contour.points.len();
+            if n < min_perimeter || n > max_perimeter {
+                continue;
+            }
+            let approx =
+                approximate_closed(&contour.points, n as f64 * p.polygonal_approx_accuracy_rate);
+            if approx.len() != 4 {
+                continue;
+            }
+            let approx = polish(&contour.points, &approx);
+            if let Some(corners) = quad(&approx, n, w, h, p) {
+                out.push(Candidate {
+                    corners,
+                    perimeter: n,
+                });
+            }
+        }
+        win += p.adaptive_thresh_win_size_step.max(1);
+    }
+    out
+}
+
+/// Douglas–Peucker on a closed contour, as OpenCV's `approxPolyDP(closed = true)` starts it: from
+/// two far-apart points (the point farthest from the first, then the point farthest from that),
+/// simplifying both arcs between them with imageproc's open-curve DP. imageproc's own closed mode
+/// simplifies from the contour's first point to its last (two neighbouring pixels: a degenerate
+/// chord) and keeps the first point as a vertex, which turns clean squares into pentagons.
+fn approximate_closed(points: &[Point<i32>], epsilon: f64) -> Vec<Point<i32>> {
+    let n = points.len();
+    if n < 4 {
+        return points.to_vec();
+    }
+    let d2 = |a: Point<i32>, b: Point<i32>| {
+        let (dx, dy) = (f64::from(a.x - b.x), f64::from(a.y - b.y));
+        dx * dx + dy * dy
+    };
+    let farthest = |from: usize| {
+        (0..n)
+            .max_by(|&i, &j| d2(points[from], points[i]).total_cmp(&d2(points[from], points[j])))
+            .unwrap_or(0)
+    };
+    let a = farthest(0);
+    let b = farthest(a);
+    let (a, b) = (a.min(b), a.max(b));
+    if a == b {
+        return vec![points[a]];
+    }
+    let arc1: Vec<Point<i32>> = points[a..=b].to_vec();
+    let arc2: Vec<Point<i32>> = points[b..]
+        .iter()
+        .chain(points[..=a].iter())
+        .copied()
+        .collect();
+    let mut out = approximate_polygon_dp(&arc1, epsilon, false);
+    out.pop();
+    let mut second = approximate_polygon_dp(&arc2, epsilon, false);
+    second.pop();
+    out.extend(second);
+    out
+}
+
+/// Moves each of the four vertices to the contour point farthest from the line through its two
+/// neighbours, between them: the true corner. Douglas–Peucker may leave a vertex partway along an
+/// edge next to a blunt (foreshortened) corner; OpenCV's `approxPolyDP` splits the contour
+/// differently and does not always agree with imageproc's, so this makes the result independent
+/// of where the split fell.
+fn polish(contour: &[Point<i32>], approx: &[Point<i32>]) -> Vec<Point<i32>> {
+    let n = contour.len();
+    let mut idx: Vec<usize> = approx
+        .iter()
+        .filter_map(|a| contour.iter().position(|c| c == a))
+        .collect();
+    if idx.len() != 4 {
+        return approx.to_vec();
+    }
+    let pt = |i: usize| DVec2::new(f64::from(contour[i].x), f64::from(contour[i].y));
+    for _ in 0..2 {
+        for k in 0..4 {
+            let (prev, next) = (idx[(k + 3) % 4], idx[(k + 1) % 4]);
+            let (a, b) = (pt(prev), pt(next));
+            let dir = (b - a).normalize_or_zero();
+            let mut best = (f64::NEG_INFINITY, idx[k]);
+            let mut i = (prev + 1) % n;
+            while i != next {
+                let d = (pt(i) - a).perp_dot(dir).abs();
+                if d > best.0 {
+                    best = (d, i);
+                }
+                i = (i + 1) % n;
+            }
+            idx[k] = best.1;
+        }
+    }
+    idx.iter().map(|&i| contour[i]).collect()
+}
+
+/// A convex quadrilateral from an approximated contour, clockwise in the image, or `None`.
+fn quad(approx: &[Point<i32>], n: usize, w: f64, h: f64, p: &DetectorParams) -> Option<[DVec2; 4]> {
+    if approx.len() != 4 {
+        return None;
+    }
+    let c: Vec<DVec2> = approx
+        .iter()
+        .map(|q| DVec2::new(f64::from(q.x), f64::from(q.y)))
+        .collect();
+    let cross = |i: usize| {
+        let (a, b, d) = (c[i], c[(i + 1) % 4], c[(i + 2) % 4]);
+        (b - a).perp_dot(d - b)
+    };
+    let signs: Vec<f64> = (0..4).map(cross).collect();
+    if !(signs.iter().all(|&s| s > 0.0) || signs.iter().all(|&s| s < 0.0)) {
+        return None;
+    }
+    let min_dist = (0..4)
+        .map(|i| (c[(i + 1) % 4] - c[i]).length())
+        .fold(f64::MAX, f64::min);
+    if min_dist < n as f64 * p.min_corner_distance_rate {
+        return None;
+    }
+    let b = p.min_distance_to_border;
+    if c.iter()
+        .any(|q| q.x < b || q.y < b || q.x > w - 1.0 - b || q.y > h - 1.0 - b)
+    {
+        return None;
+    }
+    let mut corners = [c[0], c[1], c[2], c[3]];
+    // Clockwise in image coordinates (y down) means a positive cross product.
+    if (corners[1] - corners[0]).perp_dot(corners[2] - corners[0]) < 0.0 {
+        corners.swap(1, 3);
+    }
+    Some(corners)
+}
+
+fn area(c: &[DVec2; 4]) -> f64 {
+    0.5 * (0..4)
+        .map(|i| c[i].perp_dot(c[(i + 1) % 4]))
+        .sum::<f64>()
+        .abs()
+}
+
+/// Groups candidates whose corners nearly coincide (OpenCV's `minMarkerDistanceRate`). Each group
+/// is ordered by area, largest first (OpenCV keeps only the largest; we fall back to the next
+/// when it does not decode).
+fn filter_too_close(cands: Vec<Candidate>, rate: f64) -> Vec<Vec<Candidate>> {
+    let n = cands.len();
+    let mut group: Vec<usize> = (0..n).collect();
+    fn root(g: &mut [usize], mut i: usize) -> usize {
+        while g[i] != i {
+            g[i] = g[g[i]];
+            i = g[i];
+        }
+        i
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            let min_perimeter = cands[i].perimeter.min(cands[j].perimeter) as f64;
+            let limit = (min_perimeter * rate).powi(2);
+            let close = (0..4).any(|shift| {
+                let d: f64 = (0..4)
+                    .map(|c| {
+                        (cands[i].corners[(c + shift) % 4] - cands[j].corners[c]).length_squared()
+                    })
+                    .sum::<f64>()
+                    / 4.0;
+                d < limit
+            });
+            if close {
+                let (a, b) = (root(&mut group, i), root(&mut group, j));
+                group[a.max(b)] = a.min(b);
+            }
+        }
+    }
+    let mut groups: std::collections::BTreeMap<usize, Vec<Candidate>> =
+        std::collections::BTreeMap::new();
+    for i in 0..n {
+        let r = root(&mut group, i);
+        groups.entry(r).or_default().push(cands[i].clone());
+    }
+    groups
+        .into_values()
+        .map(|mut g| {
+            g.sort_by(|a, b| area(&b.corners).total_cmp(&area(&a.corners)));
+            g
+        })
+        .collect()
+}
+
+/// Bilinear sample with clamped borders.
+fn sample(img: &GrayImage, p: DVec2) -> f64 {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let x = p.x.clamp(0.0, (w - 1) as f64);
+    let y = p.y.clamp(0.0, (h - 1) as f64);
+    let (x0, y0) = (x.floor() as i64, y.floor() as i64);
+    let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
+    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+    let g = |xx: i64, yy: i64| f64::from(img.get_pixel(xx as u32, yy as u32).0[0]);
+    let top = g(x0, y0) * (1.0 - fx) + g(x1, y0) * fx;
+    let bottom = g(x0, y1) * (1.0 - fx) + g(x1, y1) * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// Reads the candidate's cells and looks the bits up.
+fn identify(
+    img: &GrayImage,
+    cand: &Candidate,
+    dict: &Dictionary,
+    max_bits: u32,
+    p: &DetectorParams,
+) -> Option<Detection> {
+    let cells = dict.marker_size + 2;
+    let side = cells as f64;
+    let square = [
+        DVec2::ZERO,
+        DVec2::new(side, 0.0),
+        DVec2::new(side, side),
+        DVec2::new(0.0, side),
+    ];
+    let h = homography(&square, &cand.corners)?;
+    let k = p.cell_samples.max(1) as usize;
+    let m = p.perspective_remove_ignored_margin_per_cell;
+    let mut means = Vec::with_capacity(cells * cells);
+    for r in 0..cells {
+        for c in 0..cells {
+            let mut sum = 0.0;
+            for i in 0..k {
+                for j in 0..k {
+                    let u = c as f64 + m + (j as f64 + 0.5) / k as f64 * (1.0 - 2.0 * m);
+                    let v = r as f64 + m + (i as f64 + 0.5) / k as f64 * (1.0 - 2.0 * m);
+                    sum += sample(img, apply(&h, DVec2::new(u, v)));
+                }
+            }
+            means.push(sum / (k * k) as f64);
+        }
+    }
+    let mean = means.iter().sum::<f64>() / means.len() as f64;
+    let std = (means.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / means.len() as f64).sqrt();
+    if std < p.min_otsu_std_dev {
+        return None;
+    }
+    let thr = otsu(&means)?;
+    let white = |r: usize, c: usize| means[r * cells + c] > thr;
+    let mut border_errors = 0;
+    for r in 0..cells {
+        for c in 0..cells {
+            if (r == 0 || c == 0 || r == cells - 1 || c == cells - 1) && white(r, c) {
+                border_errors += 1;
+            }
+        }
+    }
+    let n = dict.marker_size;
+    let max_border = ((n * n) as f64 * p.max_erroneous_bits_in_border_rate) as usize;
+    if border_errors > max_border {
+        return None;
+    }
+    let mut code = 0u32;
+    for r in 0..n {
+        for c in 0..n {
+            code = (code << 1) | u32::from(white(r + 1, c + 1));
+        }
+    }
+    let found = dict.identify(code, max_bits)?;
+    // The observed grid is the printed one turned `rotation` quarter turns clockwise, so the
+    // printed top-left sits at candidate corner `rotation`.
+    let k = found.rotation as usize;
+    let corners = std::array::from_fn(|j| cand.corners[(j + k) % 4]);
+    Some(Detection {
+        id: found.id,
+        corners,
+        hamming: found.hamming,
+    })
+}
+
+fn contains(poly: &[DVec2; 4], p: DVec2) -> bool {
+    (0..4).all(|i| (poly[(i + 1) % 4] - poly[i]).perp_dot(p - poly[i]) >= 0.0)
+}
+
+/// Drops detections nested inside a larger one (a marker's inner square read as another) and
+/// repeated detections of one marker.
+fn suppress_nested(found: &mut Vec<(Detection, usize)>) {
+    found.sort_by(|a, b| b.1.cmp(&a.1));
+    let mut kept: Vec<(Detection, usize)> = Vec::new();
+    for (d, per) in found.drain(..) {
+        let centre = d.corners.iter().copied().sum::<DVec2>() / 4.0;
+        if kept.iter().any(|(k, _)| contains(&k.corners, centre)) {
+            continue;
+        }
+        kept.push((d, per));
+    }
+    *found = kept;
+}
+
+/// Gradient-based sub-pixel corner refinement (the method of OpenCV's `cornerSubPix`): the corner
+/// is the point to which every nearby image gradient is orthogonal.
+fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) -> DVec2 {
+    let mut q = start;
+    let inv_w2 = 1.0 / f64::from(win * win);
+    for _ in 0..p.corner_refinement_max_iterations {
+        let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for j in -win..=win {
+            for i in -win..=win {
+                let o = DVec2::new(f64::from(i), f64::from(j));
+                let at = q + o;
+                let gx = (sample(img, at + DVec2::X) - sample(img, at - DVec2::X)) * 0.5;
+                let gy = (sample(img, at + DVec2::Y) - sample(img, at - DVec2::Y)) * 0.5;
+                let m = (-(o.length_squared()) * inv_w2).exp();
+                let (gxx, gxy, gyy) = (gx * gx * m, gx * gy * m, gy * gy * m);
+                a += gxx;
+                b += gxy;
+                c += gyy;
+                bb1 += gxx * o.x + gxy * o.y;
+                bb2 += gxy * o.x + gyy * o.y;
+            }
+        }
+        let det = a * c - b * b;
+        if det.abs() < 1e-9 {
+            break;
+        }
+        let step = DVec2::new(c * bb1 - b * bb2, a * bb2 - b * bb1) / det;
+        q += step;
+        if step.length() < p.corner_refinement_min_accuracy {
+            break;
+        }
+    }
+    if (q - start).length() > f64::from(win) {
+        start
+    } else {
+        q
+    }
+}

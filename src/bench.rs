@@ -139,8 +139,12 @@ pub fn vision_report(
     use crate::vision::Backend;
     use crate::vision::parity::{common_corner_rms, conditions, frames, score};
     let set = frames(level, per_condition);
+    #[cfg_attr(not(feature = "opencv"), allow(unused_mut))]
     let mut backends = vec![Backend::Rust];
-    if cfg!(feature = "opencv") {
+    #[cfg(feature = "opencv")]
+    {
+        // One core for both: OpenCV would otherwise spread detectMarkers over every core.
+        crate::vision::opencv_backend::single_thread()?;
         backends.push(Backend::Opencv);
     }
     let mut out = format!(

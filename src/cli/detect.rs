@@ -49,15 +49,10 @@ pub fn load_gray(path: &Path) -> Result<image::GrayImage, CliError> {
             img.height()
         )));
     }
-    use image::DynamicImage as D;
+    // Grey, colour, with or without alpha, 8 or 16 bit or float: all converted to 8-bit grey.
     match img {
-        D::ImageLuma8(g) => Ok(g),
-        D::ImageLumaA8(_) | D::ImageRgb8(_) | D::ImageRgba8(_) => Ok(img.to_luma8()),
-        other => Err(CliError::input(format!(
-            "{}: {:?} images are not supported: use 8-bit grey or colour",
-            path.display(),
-            other.color()
-        ))),
+        image::DynamicImage::ImageLuma8(g) => Ok(g),
+        other => Ok(other.to_luma8()),
     }
 }
 

@@ -91,6 +91,7 @@ impl Plugin for SimPlugin {
                     SimSet::Drive,
                     SimSet::Physics,
                     SimSet::Sensors,
+                    SimSet::Perception,
                     SimSet::Telemetry,
                 )
                     .chain(),

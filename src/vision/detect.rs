@@ -3,8 +3,8 @@
 //! be compared candidate for candidate:
 //!
 //! 1. adaptive threshold (mean over a window, minus 7, inverted) at windows 3, 13 and 23 px;
-//! 2. contours of each binary image (imageproc's Suzuki–Abe border following, as OpenCV's
-//!    `findContours`), polygon approximation (Douglas–Peucker, ε = 3 % of the contour length,
+//! 2. outer borders of each binary image's components (Suzuki–Abe border following, as OpenCV's
+//!    `findContours`, traced only for components large enough: `contours`), polygon approximation (Douglas–Peucker, ε = 3 % of the contour length,
 //!    started as OpenCV starts it on closed curves, each vertex then moved to the true corner) to
 //!    convex quadrilaterals, with perimeter, corner-distance and image-border limits;
 //! 3. near-identical quads (from the different windows) grouped, the largest kept;
@@ -15,13 +15,13 @@
 //!    as OpenCV's `cornerSubPix`; OpenCV's default is no refinement).
 //!
 //! Written here because no maintained crate detects OpenCV's DICT_5X5 family; imageproc provides
-//! the generic contour and polygon steps. The adaptive threshold is our own (a summed-area table)
+//! the open-curve Douglas–Peucker step. The adaptive threshold is our own (a summed-area table)
 //! to match OpenCV's exact semantics (rounded box mean, replicated border, `src ≤ mean − 7`),
 //! which imageproc's `adaptive_threshold` does not. Known divergences: `docs/vision.md`.
 
+use super::contours::outer_borders;
 use glam::DVec2;
 use image::GrayImage;
-use imageproc::contours::{BorderType, find_contours};
 use imageproc::geometry::approximate_polygon_dp;
 use imageproc::point::Point;
 use serde::{Deserialize, Serialize};
@@ -132,52 +132,86 @@ pub fn detect(img: &GrayImage, dict: &Dictionary, params: &DetectorParams) -> Ve
     out
 }
 
-/// OpenCV's adaptive threshold, `ADAPTIVE_THRESH_MEAN_C` + `THRESH_BINARY_INV`: 255 where the
-/// pixel is at least `c` below the (rounded) mean of its `win × win` window, borders replicated.
-pub fn adaptive_threshold(img: &GrayImage, win: u32, c: f64) -> GrayImage {
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let r = i64::from(win / 2);
-    let (pw, ph) = (w + 2 * r, h + 2 * r);
-    // Summed-area table of the replicate-padded image.
-    let mut sat = vec![0u64; ((pw + 1) * (ph + 1)) as usize];
-    let px = |x: i64, y: i64| {
-        u64::from(
-            img.get_pixel(x.clamp(0, w - 1) as u32, y.clamp(0, h - 1) as u32)
-                .0[0],
-        )
-    };
-    for y in 0..ph {
-        let mut row = 0u64;
-        for x in 0..pw {
-            row += px(x - r, y - r);
-            let i = ((y + 1) * (pw + 1) + x + 1) as usize;
-            sat[i] = sat[i - (pw + 1) as usize] + row;
-        }
-    }
-    let area = (win * win) as f64;
-    let idelta = c.floor() as i64;
-    let mut out = GrayImage::new(w as u32, h as u32);
-    let stride = (pw + 1) as usize;
-    for y in 0..h {
-        for x in 0..w {
-            // Window [x, x + win) × [y, y + win) in padded coordinates.
-            let (x0, y0, x1, y1) = (
-                x as usize,
-                y as usize,
-                (x + 2 * r + 1) as usize,
-                (y + 2 * r + 1) as usize,
-            );
-            let sum = sat[y1 * stride + x1] + sat[y0 * stride + x0]
-                - sat[y0 * stride + x1]
-                - sat[y1 * stride + x0];
-            let mean = (sum as f64 / area).round() as i64;
-            let v = i64::from(img.get_pixel(x as u32, y as u32).0[0]);
-            if v - mean <= -idelta {
-                out.put_pixel(x as u32, y as u32, image::Luma([255]));
+/// A summed-area table of the image padded by replicating its border, shared by every window
+/// size of the adaptive threshold.
+pub struct BoxSums {
+    w: usize,
+    h: usize,
+    pad: usize,
+    stride: usize,
+    sat: Vec<u32>,
+}
+
+impl BoxSums {
+    /// For windows up to `2 · pad + 1` pixels.
+    pub fn new(img: &GrayImage, pad: usize) -> Self {
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let raw = img.as_raw();
+        let (pw, ph) = (w + 2 * pad, h + 2 * pad);
+        let stride = pw + 1;
+        let mut sat = vec![0u32; stride * (ph + 1)];
+        let mut padded = vec![0u8; pw];
+        for y in 0..ph {
+            let sy = y.saturating_sub(pad).min(h - 1);
+            let src = &raw[sy * w..(sy + 1) * w];
+            padded[..pad].fill(src[0]);
+            padded[pad..pad + w].copy_from_slice(src);
+            padded[pad + w..].fill(src[w - 1]);
+            let (above, here) = sat.split_at_mut((y + 1) * stride);
+            let above = &above[y * stride + 1..y * stride + 1 + pw];
+            let here = &mut here[1..1 + pw];
+            let mut row = 0u32;
+            for x in 0..pw {
+                row += u32::from(padded[x]);
+                here[x] = above[x] + row;
             }
         }
+        Self {
+            w,
+            h,
+            pad,
+            stride,
+            sat,
+        }
     }
-    out
+
+    /// OpenCV's adaptive threshold, `ADAPTIVE_THRESH_MEAN_C` + `THRESH_BINARY_INV`: 255 where the
+    /// pixel is at least `c` below the mean of its `win × win` window (OpenCV's box filter rounds
+    /// the mean half to even; the border is replicated).
+    pub fn threshold(&self, img: &GrayImage, win: usize, c: f64) -> GrayImage {
+        let r = win / 2;
+        assert!(r <= self.pad, "window {win} exceeds the padding");
+        let area = (win * win) as u32;
+        let idelta = c.floor() as i32;
+        let raw = img.as_raw();
+        let mut out = vec![0u8; self.w * self.h];
+        let off = self.pad - r;
+        for y in 0..self.h {
+            let top = &self.sat[(y + off) * self.stride + off..][..self.w + win];
+            let bottom = &self.sat[(y + off + win) * self.stride + off..][..self.w + win];
+            let src = &raw[y * self.w..][..self.w];
+            let dst = &mut out[y * self.w..][..self.w];
+            for x in 0..self.w {
+                let sum = bottom[x + win] + top[x] - top[x + win] - bottom[x];
+                // Foreground iff round(sum / area) >= v + c, without dividing:
+                // round(s/a) >= k  <=>  2s > (2k - 1)a, or 2s == (2k - 1)a and k is even.
+                // Sums stay below 2^18 and (2k - 1)a below 2^20: u32 is exact; branch-free so
+                // the loop vectorises.
+                let k = i32::from(src[x]) + idelta;
+                let lhs = 2 * sum;
+                let rhs = (2 * k - 1).max(0) as u32 * area;
+                let fg = (k <= 0) | (lhs > rhs) | ((lhs == rhs) & (k & 1 == 0));
+                dst[x] = u8::from(fg) * 255;
+            }
+        }
+        GrayImage::from_raw(self.w as u32, self.h as u32, out)
+            .unwrap_or_else(|| GrayImage::new(1, 1))
+    }
+}
+
+/// One adaptive threshold (see [`BoxSums::threshold`]).
+pub fn adaptive_threshold(img: &GrayImage, win: u32, c: f64) -> GrayImage {
+    BoxSums::new(img, win as usize / 2).threshold(img, win as usize, c)
 }
 
 fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
@@ -186,24 +220,23 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
     let min_perimeter = (p.min_marker_perimeter_rate * max_dim) as usize;
     let max_perimeter = (p.max_marker_perimeter_rate * max_dim) as usize;
     let mut out = Vec::new();
+    if img.width() < 3 || img.height() < 3 {
+        return out;
+    }
+    let sums = BoxSums::new(img, p.adaptive_thresh_win_size_max as usize / 2);
     let mut win = p.adaptive_thresh_win_size_min.max(3) | 1;
     while win <= p.adaptive_thresh_win_size_max {
-        let binary = adaptive_threshold(img, win, p.adaptive_thresh_constant);
-        for contour in find_contours::<i32>(&binary) {
-            // Markers are dark squares on light ground: their outline is an outer border.
-            if contour.border_type != BorderType::Outer {
-                continue;
-            }
-            let n = contour.points.len();
-            if n < min_perimeter || n > max_perimeter {
-                continue;
-            }
-            let approx =
-                approximate_closed(&contour.points, n as f64 * p.polygonal_approx_accuracy_rate);
+        let binary = sums.threshold(img, win as usize, p.adaptive_thresh_constant);
+        // Markers are dark squares on light ground: their outline is an outer border.
+        let (bw, bh) = (img.width() as usize, img.height() as usize);
+        for border in outer_borders(binary.as_raw(), bw, bh, min_perimeter, max_perimeter) {
+            let points: Vec<Point<i32>> = border.iter().map(|&(x, y)| Point::new(x, y)).collect();
+            let n = points.len();
+            let approx = approximate_closed(&points, n as f64 * p.polygonal_approx_accuracy_rate);
             if approx.len() != 4 {
                 continue;
             }
-            let approx = polish(&contour.points, &approx);
+            let approx = polish(&points, &approx);
             if let Some(corners) = quad(&approx, n, w, h, p) {
                 out.push(Candidate {
                     corners,
@@ -368,9 +401,9 @@ fn filter_too_close(cands: Vec<Candidate>, rate: f64) -> Vec<Vec<Candidate>> {
     }
     let mut groups: std::collections::BTreeMap<usize, Vec<Candidate>> =
         std::collections::BTreeMap::new();
-    for i in 0..n {
+    for (i, c) in cands.iter().enumerate() {
         let r = root(&mut group, i);
-        groups.entry(r).or_default().push(cands[i].clone());
+        groups.entry(r).or_default().push(c.clone());
     }
     groups
         .into_values()
@@ -473,7 +506,7 @@ fn contains(poly: &[DVec2; 4], p: DVec2) -> bool {
 /// Drops detections nested inside a larger one (a marker's inner square read as another) and
 /// repeated detections of one marker.
 fn suppress_nested(found: &mut Vec<(Detection, usize)>) {
-    found.sort_by(|a, b| b.1.cmp(&a.1));
+    found.sort_by_key(|f| std::cmp::Reverse(f.1));
     let mut kept: Vec<(Detection, usize)> = Vec::new();
     for (d, per) in found.drain(..) {
         let centre = d.corners.iter().copied().sum::<DVec2>() / 4.0;
@@ -521,5 +554,57 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
         start
     } else {
         q
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The threshold by its definition, one pixel at a time.
+    fn reference(img: &GrayImage, win: i64, c: i64) -> GrayImage {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let r = win / 2;
+        GrayImage::from_fn(w as u32, h as u32, |x, y| {
+            let mut sum = 0i64;
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let xx = (i64::from(x) + dx).clamp(0, w - 1) as u32;
+                    let yy = (i64::from(y) + dy).clamp(0, h - 1) as u32;
+                    sum += i64::from(img.get_pixel(xx, yy).0[0]);
+                }
+            }
+            let mean = (sum as f64 / (win * win) as f64).round_ties_even() as i64;
+            let v = i64::from(img.get_pixel(x, y).0[0]);
+            image::Luma([if v - mean <= -c { 255 } else { 0 }])
+        })
+    }
+
+    #[test]
+    fn adaptive_threshold_matches_its_definition() {
+        let img = GrayImage::from_fn(37, 23, |x, y| {
+            image::Luma([((x * 37 + y * 101 + x * y * 7) % 256) as u8])
+        });
+        for win in [3u32, 13, 23] {
+            assert_eq!(
+                adaptive_threshold(&img, win, 7.0),
+                reference(&img, i64::from(win), 7),
+                "window {win}"
+            );
+        }
+    }
+
+    #[test]
+    fn blank_and_tiny_images_give_nothing() {
+        let d = crate::vision::dictionary::dict_5x5_100();
+        assert!(detect(&GrayImage::new(2, 2), d, &DetectorParams::default()).is_empty());
+        assert!(
+            detect(
+                &GrayImage::from_pixel(64, 48, image::Luma([128])),
+                d,
+                &DetectorParams::default()
+            )
+            .is_empty()
+        );
     }
 }

@@ -5,6 +5,7 @@
 //! Owns pixels → markers → poses. Knows nothing of the ECS (see `plugin` for that) or the level
 //! beyond marker sizes.
 
+pub mod contours;
 pub mod detect;
 pub mod dictionary;
 pub mod geometry;

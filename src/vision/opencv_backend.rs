@@ -15,6 +15,11 @@ use crate::camera::CameraConfig;
 use crate::camera::truth::marker_object_points;
 use crate::math::matrix_from_rodrigues;
 
+/// Makes OpenCV run on the calling thread only (for one-core benchmarks).
+pub fn single_thread() -> Result<(), VisionError> {
+    opencv::core::set_num_threads(1).map_err(cv)
+}
+
 fn cv(e: opencv::Error) -> VisionError {
     VisionError::OpenCv(e.to_string())
 }
@@ -108,7 +113,7 @@ pub fn solve_square(
     for i in 0..n.max(0) as usize {
         let r = rvecs.get(i).map_err(cv)?;
         let t = tvecs.get(i).map_err(cv)?;
-        let v = |m: &Mat, j: i32| m.at::<f64>(j).map(|x| *x).map_err(cv);
+        let v = |m: &Mat, j: i32| m.at::<f64>(j).copied().map_err(cv);
         let rvec = [v(&r, 0)?, v(&r, 1)?, v(&r, 2)?];
         let tvec = [v(&t, 0)?, v(&t, 1)?, v(&t, 2)?];
         let rm: DMat3 = matrix_from_rodrigues(DVec3::from(rvec));

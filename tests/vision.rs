@@ -1,0 +1,392 @@
+//! The detector and marker pose: parity set scores, robustness, the CLI, the ECS plugin.
+
+mod common;
+
+use std::sync::OnceLock;
+
+use glam::{DMat3, DVec2, DVec3};
+use image::GrayImage;
+use rafsim::level::LoadedLevel;
+use rafsim::vision::parity::{self, ParityFrame, Score};
+use rafsim::vision::{Backend, MarkerSizes, Vision};
+
+fn level() -> &'static LoadedLevel {
+    static L: OnceLock<LoadedLevel> = OnceLock::new();
+    L.get_or_init(common::official)
+}
+
+/// The parity set: 6 conditions x 90 = 540 frames.
+fn set() -> &'static [ParityFrame] {
+    static S: OnceLock<Vec<ParityFrame>> = OnceLock::new();
+    S.get_or_init(|| parity::frames(level(), 90))
+}
+
+fn rust_score() -> &'static Score {
+    static S: OnceLock<Score> = OnceLock::new();
+    S.get_or_init(|| parity::score(level(), set(), Backend::Rust).unwrap())
+}
+
+#[test]
+fn parity_set_is_big_and_varied() {
+    let set = set();
+    assert!(set.len() >= 500);
+    let fully: usize = set
+        .iter()
+        .map(|f| f.truth.markers.iter().filter(|m| m.fully_visible).count())
+        .sum();
+    let partly: usize = set
+        .iter()
+        .map(|f| f.truth.markers.iter().filter(|m| !m.fully_visible).count())
+        .sum();
+    assert!(
+        fully > 2000 && partly > 500,
+        "{fully} fully, {partly} partly visible"
+    );
+    let wall = set
+        .iter()
+        .flat_map(|f| &f.truth.markers)
+        .filter(|m| m.kind == "wall")
+        .count();
+    assert!(wall > 500, "{wall} wall-marker views");
+}
+
+#[test]
+fn rust_detector_never_reports_a_wrong_id_and_finds_most_markers() {
+    let s = rust_score();
+    assert!(s.wrong.is_empty(), "wrong ids (frame, id): {:?}", s.wrong);
+    assert!((s.precision() - 1.0).abs() < 1e-12);
+    // Measured 63 % (OpenCV 4.6 defaults: 60 %); far, grazing and tiny markers make up the rest.
+    assert!(s.recall() > 0.60, "recall {}", s.recall());
+    assert!(s.corner_rms() < 0.9, "corner RMS {} px", s.corner_rms());
+    assert!(
+        s.median_tvec_mm() < 8.0,
+        "median tvec error {} mm",
+        s.median_tvec_mm()
+    );
+    assert!(
+        s.median_rot_deg() < 1.0,
+        "median rotation error {} deg",
+        s.median_rot_deg()
+    );
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn rust_detector_matches_or_beats_opencv_on_the_parity_set() {
+    let r = rust_score();
+    let o = parity::score(level(), set(), Backend::Opencv).unwrap();
+    assert!(
+        r.recall() >= o.recall() - 0.01,
+        "recall: Rust {} vs OpenCV {}",
+        r.recall(),
+        o.recall()
+    );
+    assert!(r.wrong.is_empty(), "{:?}", r.wrong);
+    assert!(
+        r.corner_rms() <= o.corner_rms() + 0.1,
+        "corner RMS: Rust {} vs OpenCV {}",
+        r.corner_rms(),
+        o.corner_rms()
+    );
+    let (a, b, n) = parity::common_corner_rms(r, &o);
+    assert!(n > 1000, "{n} common markers");
+    assert!(a <= b + 0.1, "on common markers: Rust {a} vs OpenCV {b}");
+}
+
+#[cfg(feature = "opencv")]
+#[test]
+fn ippe_pose_agrees_with_opencv_solvepnp_ippe_square() {
+    let conds = parity::conditions();
+    let mut checked = 0;
+    for f in set().iter().step_by(7) {
+        let cam = &conds[f.condition].camera;
+        for m in f.truth.markers.iter().filter(|m| m.fully_visible) {
+            // Perturbed, f32-rounded corners (what OpenCV receives).
+            let c: [DVec2; 4] = std::array::from_fn(|i| {
+                let p = m.corners[i].unwrap();
+                let jitter = [0.3, -0.2, 0.1, -0.35][i];
+                DVec2::new((p[0] + jitter) as f32 as f64, (p[1] - jitter) as f32 as f64)
+            });
+            let ours = rafsim::vision::pose::solve_square(cam, &c, m.size).unwrap();
+            let theirs = rafsim::vision::opencv_backend::solve_square(cam, &c, m.size)
+                .unwrap()
+                .unwrap();
+            let rot = |v: [f64; 3]| rafsim::math::matrix_from_rodrigues(DVec3::from(v));
+            let angle = |a: DMat3, b: DMat3| {
+                let m = a.transpose() * b;
+                ((m.x_axis.x + m.y_axis.y + m.z_axis.z - 1.0) / 2.0)
+                    .clamp(-1.0, 1.0)
+                    .acos()
+            };
+            assert!(
+                angle(rot(ours.best.rvec), rot(theirs.best.rvec)) < 1e-4,
+                "marker {}: {:?} vs {:?}",
+                m.id,
+                ours.best,
+                theirs.best
+            );
+            assert!((DVec3::from(ours.best.tvec) - DVec3::from(theirs.best.tvec)).length() < 1e-5);
+            assert!(
+                angle(rot(ours.alternative.rvec), rot(theirs.alternative.rvec)) < 1e-3
+                    || ours.ambiguous
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked > 200, "{checked}");
+}
+
+/// Seeded xorshift for test images.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+/// Blank, noise, blurred noise (blobs), stripes, checkerboards and random rectangles.
+fn distractor(kind: u64, rng: &mut Rng, w: u32, h: u32) -> GrayImage {
+    match kind {
+        0 => GrayImage::from_pixel(w, h, image::Luma([rng.below(256) as u8])),
+        1 => GrayImage::from_fn(w, h, |_, _| image::Luma([rng.below(256) as u8])),
+        2 => {
+            let cell = 2 + rng.below(12) as u32;
+            let vals: Vec<u8> = (0..(w / cell + 2) * (h / cell + 2))
+                .map(|_| rng.below(256) as u8)
+                .collect();
+            GrayImage::from_fn(w, h, |x, y| {
+                image::Luma([vals[((y / cell) * (w / cell + 2) + x / cell) as usize]])
+            })
+        }
+        3 => {
+            let (period, angle) = (4.0 + rng.below(40) as f64, rng.below(360) as f64 * 0.01745);
+            GrayImage::from_fn(w, h, |x, y| {
+                let t = (f64::from(x) * angle.cos() + f64::from(y) * angle.sin()) / period;
+                image::Luma([if t.rem_euclid(1.0) < 0.5 { 20 } else { 230 }])
+            })
+        }
+        4 => {
+            let (cell, angle) = (5.0 + rng.below(40) as f64, rng.below(90) as f64 * 0.01745);
+            GrayImage::from_fn(w, h, |x, y| {
+                let (u, v) = (
+                    f64::from(x) * angle.cos() + f64::from(y) * angle.sin(),
+                    -f64::from(x) * angle.sin() + f64::from(y) * angle.cos(),
+                );
+                let parity = ((u / cell).floor() + (v / cell).floor()) as i64 & 1;
+                image::Luma([if parity == 0 { 15 } else { 240 }])
+            })
+        }
+        _ => {
+            let mut img = GrayImage::from_pixel(w, h, image::Luma([rng.below(256) as u8]));
+            for _ in 0..(5 + rng.below(60)) {
+                let (x0, y0) = (
+                    rng.below(u64::from(w)) as u32,
+                    rng.below(u64::from(h)) as u32,
+                );
+                let (rw, rh) = (2 + rng.below(80) as u32, 2 + rng.below(80) as u32);
+                let v = if rng.below(2) == 0 {
+                    rng.below(40)
+                } else {
+                    200 + rng.below(56)
+                } as u8;
+                for y in y0..(y0 + rh).min(h) {
+                    for x in x0..(x0 + rw).min(w) {
+                        img.put_pixel(x, y, image::Luma([v]));
+                    }
+                }
+            }
+            img
+        }
+    }
+}
+
+#[test]
+fn ten_thousand_noise_texture_and_blank_frames_give_no_detections() {
+    let vision = Vision::new(
+        Backend::Rust,
+        rafsim::vision::dictionary::dict_5x5_100(),
+        MarkerSizes::uniform(0.06),
+    );
+    let mut rng = Rng(0x5eed_cafe);
+    let mut found = Vec::new();
+    for i in 0..10_000u64 {
+        let img = distractor(i % 6, &mut rng, 160, 120);
+        let d = vision.detect_corners(&img).unwrap();
+        if !d.is_empty() {
+            found.push((i, d.iter().map(|c| c.id).collect::<Vec<_>>()));
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "detections in distractor frames: {found:?}"
+    );
+}
+
+#[test]
+fn markers_sliding_off_the_image_edge_are_never_misread() {
+    // One spot, the camera turning through 360° in 2° steps: markers enter and leave the frame.
+    let l = level();
+    let scene = rafsim::camera::scene::Scene::from_level(l);
+    let vision = Vision::new(
+        Backend::Rust,
+        l.dictionary,
+        MarkerSizes::from_level(&l.level),
+    );
+    let mut r = rafsim::camera::render::Renderer::new(&l.camera);
+    let mut partial_views = 0;
+    for k in 0..180 {
+        let pose = rafsim::math::Pose2::new(0.1, 0.3, f64::from(k * 2).to_radians());
+        let img = rafsim::vision::frame_image(&r.render(&scene, &[], &pose, &Default::default()));
+        let t = rafsim::camera::truth::truth(&scene, &[], &l.camera, &pose);
+        partial_views += t.markers.iter().filter(|m| !m.fully_visible).count();
+        for d in vision.detect_corners(&img).unwrap() {
+            assert!(
+                t.markers.iter().any(|m| m.id == d.id),
+                "heading {}: id {} is not in view",
+                k * 2,
+                d.id
+            );
+        }
+    }
+    assert!(partial_views > 100, "{partial_views}");
+}
+
+#[test]
+fn vision_plugin_publishes_observations_for_each_frame() {
+    use rafsim::vision::plugin::{Observations, VisionPlugin};
+    let cfg = rafsim::SimConfig::default();
+    let mut app = bevy::app::App::new();
+    app.add_plugins(bevy::MinimalPlugins)
+        .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+            std::time::Duration::from_millis(10),
+        ))
+        .add_plugins(rafsim::SimPlugin::new(
+            common::official_arc(),
+            cfg,
+            None,
+            None,
+        ))
+        .add_plugins(VisionPlugin {
+            backend: Backend::Rust,
+        });
+    app.finish();
+    app.cleanup();
+    app.update();
+    for _ in 0..10 {
+        app.update();
+    }
+    let obs = app.world().resource::<Observations>();
+    let latest = obs.latest.as_ref().expect("a frame was processed");
+    let frame_tick = app
+        .world()
+        .resource::<rafsim::sim::CameraSensor>()
+        .latest
+        .as_ref()
+        .unwrap()
+        .tick;
+    assert_eq!(latest.tick, frame_tick);
+    // From the start pose (on marker 21, facing the incoming warehouse) markers are in view.
+    let ids: Vec<u32> = latest.observations.iter().map(|o| o.id).collect();
+    assert!(ids.len() >= 3, "{ids:?}");
+    assert!(
+        latest
+            .observations
+            .iter()
+            .all(|o| o.tvec[2] > 0.0 && o.reprojection_error < 2.0)
+    );
+}
+
+#[test]
+fn cli_detect_prints_json_and_refuses_bad_images() {
+    let dir = common::tmp();
+    let png = dir.path().join("f.png");
+    let out = common::run(&[
+        "render",
+        "--level",
+        "levels/robotatfactory4.ron",
+        "--pose=-0.5,0.25,90",
+        "--out",
+        common::p(&png),
+    ]);
+    assert!(out.status.success());
+    let out = common::run(&[
+        "detect",
+        common::p(&png),
+        "--level",
+        "levels/robotatfactory4.ron",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let ids: Vec<u64> = v["markers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ids, vec![50, 51, 52, 53]);
+    for key in ["corners", "rvec", "tvec", "reprojection_error", "ambiguous"] {
+        assert!(!v["markers"][0][key].is_null(), "{key}");
+    }
+
+    // Colour and 16-bit images are converted: same markers.
+    let grey = image::open(&png).unwrap().to_luma8();
+    let rgb = dir.path().join("rgb.png");
+    image::DynamicImage::ImageLuma8(grey.clone())
+        .to_rgb8()
+        .save(&rgb)
+        .unwrap();
+    let deep = dir.path().join("deep.png");
+    image::DynamicImage::ImageLuma8(grey)
+        .to_luma16()
+        .save(&deep)
+        .unwrap();
+    for p in [&rgb, &deep] {
+        let out = common::run(&[
+            "detect",
+            common::p(p),
+            "--level",
+            "levels/robotatfactory4.ron",
+            "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["markers"].as_array().unwrap().len(), 4);
+    }
+
+    // A corrupt file, a missing file and a size that does not match the camera: exit 2.
+    let corrupt = dir.path().join("corrupt.png");
+    let bytes = std::fs::read(&png).unwrap();
+    std::fs::write(&corrupt, &bytes[..bytes.len() / 3]).unwrap();
+    let small = dir.path().join("small.png");
+    image::GrayImage::new(320, 240).save(&small).unwrap();
+    for (file, says) in [
+        (&corrupt, "corrupt.png"),
+        (&dir.path().join("none.png"), "none.png"),
+        (&small, "320x240"),
+    ] {
+        let out = common::run(&[
+            "detect",
+            common::p(file),
+            "--level",
+            "levels/robotatfactory4.ron",
+        ]);
+        assert_eq!(out.status.code(), Some(2), "{}", file.display());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "{err}");
+    }
+}

@@ -4,7 +4,6 @@ mod common;
 
 use std::sync::OnceLock;
 
-use glam::{DMat3, DVec2, DVec3};
 use image::GrayImage;
 use rafsim::level::LoadedLevel;
 use rafsim::vision::parity::{self, ParityFrame, Score};
@@ -96,6 +95,7 @@ fn rust_detector_matches_or_beats_opencv_on_the_parity_set() {
 #[cfg(feature = "opencv")]
 #[test]
 fn ippe_pose_agrees_with_opencv_solvepnp_ippe_square() {
+    use glam::{DMat3, DVec2, DVec3};
     let conds = parity::conditions();
     let mut checked = 0;
     for f in set().iter().step_by(7) {

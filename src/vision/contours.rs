@@ -11,6 +11,117 @@
 /// A traced outer border: its pixels in tracing order.
 pub type Border = Vec<(i32, i32)>;
 
+/// A binary image, one bit per pixel (bit x % 64 of word x / 64 of its row), so that runs of
+/// foreground are found in time proportional to their number, not to the pixels.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct BitImage {
+    pub w: usize,
+    pub h: usize,
+    words: usize,
+    bits: Vec<u64>,
+}
+
+impl BitImage {
+    pub fn new(w: usize, h: usize) -> Self {
+        let words = w.div_ceil(64);
+        Self {
+            w,
+            h,
+            words,
+            bits: vec![0; words * h],
+        }
+    }
+
+    /// From bytes, nonzero = foreground.
+    pub fn from_bytes(img: &[u8], w: usize, h: usize) -> Self {
+        let mut b = Self::new(w, h);
+        for y in 0..h {
+            b.set_row(y, &img[y * w..(y + 1) * w]);
+        }
+        b
+    }
+
+    /// Sets row `y` from bytes (nonzero = foreground).
+    pub fn set_row(&mut self, y: usize, row: &[u8]) {
+        let out = &mut self.bits[y * self.words..(y + 1) * self.words];
+        for (k, chunk) in row.chunks(64).enumerate() {
+            let mut word = 0u64;
+            for (j, &v) in chunk.iter().enumerate() {
+                word |= u64::from(v != 0) << j;
+            }
+            out[k] = word;
+        }
+    }
+
+    /// Sets row `y` from bytes that are exactly 0 or 1, eight at a time: the multiplication
+    /// gathers the low bit of each byte of a little-endian word into its top byte, in order.
+    pub fn set_row_01(&mut self, y: usize, row: &[u8]) {
+        let out = &mut self.bits[y * self.words..(y + 1) * self.words];
+        for (k, chunk) in row.chunks(64).enumerate() {
+            let mut word = 0u64;
+            let mut eights = chunk.chunks_exact(8);
+            for (j, e) in eights.by_ref().enumerate() {
+                let v = u64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
+                word |= (v.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * j);
+            }
+            let done = chunk.len() - eights.remainder().len();
+            for (j, &v) in eights.remainder().iter().enumerate() {
+                word |= u64::from(v) << (done + j);
+            }
+            out[k] = word;
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, x: i32, y: i32) -> bool {
+        if x < 0 || y < 0 || x as usize >= self.w || y as usize >= self.h {
+            return false;
+        }
+        let (x, y) = (x as usize, y as usize);
+        (self.bits[y * self.words + x / 64] >> (x % 64)) & 1 == 1
+    }
+
+    /// Appends row `y`'s runs of foreground to `runs`.
+    fn runs(&self, y: usize, runs: &mut Vec<Run>) {
+        let row = &self.bits[y * self.words..(y + 1) * self.words];
+        let mut open: Option<usize> = None; // start of a run still going at a word boundary
+        for (k, &word) in row.iter().enumerate() {
+            let base = k * 64;
+            let mut pos = 0u32;
+            while pos < 64 {
+                let rest = word >> pos;
+                if let Some(start) = open {
+                    // Inside a run: it ends at the next zero bit.
+                    let ones = rest.trailing_ones().min(64 - pos);
+                    if pos + ones >= 64 {
+                        break;
+                    }
+                    runs.push(Run {
+                        y: y as i32,
+                        x0: start as i32,
+                        x1: (base + (pos + ones) as usize) as i32 - 1,
+                    });
+                    open = None;
+                    pos += ones;
+                } else {
+                    if rest == 0 {
+                        break;
+                    }
+                    pos += rest.trailing_zeros();
+                    open = Some(base + pos as usize);
+                }
+            }
+        }
+        if let Some(start) = open {
+            runs.push(Run {
+                y: y as i32,
+                x0: start as i32,
+                x1: self.w as i32 - 1,
+            });
+        }
+    }
+}
+
 #[derive(Clone, Copy)]
 struct Run {
     y: i32,
@@ -26,41 +137,14 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
     i
 }
 
-/// Outer borders with at least `min_len` and at most `max_len` points. `img` is row-major,
-/// nonzero = foreground.
-pub fn outer_borders(
-    img: &[u8],
-    w: usize,
-    h: usize,
-    min_len: usize,
-    max_len: usize,
-) -> Vec<Border> {
+/// Outer borders with at least `min_len` and at most `max_len` points.
+pub fn outer_borders(img: &BitImage, min_len: usize, max_len: usize) -> Vec<Border> {
+    let h = img.h;
     let mut runs: Vec<Run> = Vec::new();
     let mut row_start = vec![0usize; h + 1];
     for y in 0..h {
         row_start[y] = runs.len();
-        let row = &img[y * w..(y + 1) * w];
-        let mut x = 0;
-        while x < w {
-            // Skip background eight pixels at a time.
-            if x + 8 <= w && u64::from_ne_bytes(row[x..x + 8].try_into().unwrap_or([1; 8])) == 0 {
-                x += 8;
-                continue;
-            }
-            if row[x] != 0 {
-                let x0 = x;
-                while x < w && row[x] != 0 {
-                    x += 1;
-                }
-                runs.push(Run {
-                    y: y as i32,
-                    x0: x0 as i32,
-                    x1: x as i32 - 1,
-                });
-            } else {
-                x += 1;
-            }
-        }
+        img.runs(y, &mut runs);
     }
     row_start[h] = runs.len();
     let mut parent: Vec<u32> = (0..runs.len() as u32).collect();
@@ -107,7 +191,7 @@ pub fn outer_borders(
             continue;
         }
         let start = (runs[i].x0, runs[i].y);
-        if let Some(border) = trace(img, w, h, start, max_len)
+        if let Some(border) = trace(img, start, max_len)
             && border.len() >= min_len
         {
             out.push(border);
@@ -130,14 +214,8 @@ const DIRS: [(i32, i32); 8] = [
 
 /// Suzuki–Abe outer border following from the raster-first pixel `start` of a component (its
 /// west neighbour is background). Gives up past `max_len` points.
-fn trace(img: &[u8], w: usize, h: usize, start: (i32, i32), max_len: usize) -> Option<Border> {
-    let fg = |p: (i32, i32)| {
-        p.0 >= 0
-            && p.1 >= 0
-            && (p.0 as usize) < w
-            && (p.1 as usize) < h
-            && img[p.1 as usize * w + p.0 as usize] != 0
-    };
+fn trace(img: &BitImage, start: (i32, i32), max_len: usize) -> Option<Border> {
+    let fg = |p: (i32, i32)| img.get(p.0, p.1);
     let step = |p: (i32, i32), d: usize| (p.0 + DIRS[d].0, p.1 + DIRS[d].1);
     // 3.1: from the west neighbour, clockwise around the start for the first foreground pixel.
     let west = 4usize;
@@ -189,6 +267,25 @@ fn trace(img: &[u8], w: usize, h: usize, start: (i32, i32), max_len: usize) -> O
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn packing_zero_one_bytes_matches_the_plain_loop() {
+        let mut seed = 99u64;
+        for w in [1usize, 7, 8, 63, 64, 65, 130, 640] {
+            let row: Vec<u8> = (0..w)
+                .map(|_| {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (seed >> 63) as u8
+                })
+                .collect();
+            let (mut a, mut b) = (BitImage::new(w, 1), BitImage::new(w, 1));
+            a.set_row(0, &row);
+            b.set_row_01(0, &row);
+            assert_eq!(a, b, "width {w}");
+        }
+    }
     use image::GrayImage;
     use imageproc::contours::{BorderType, find_contours};
 
@@ -201,8 +298,9 @@ mod tests {
             seed ^= seed << 17;
             seed
         };
-        for case in 0..40 {
-            let (w, h) = (40 + (rnd() % 40) as u32, 30 + (rnd() % 40) as u32);
+        for case in 0..60 {
+            // Widths around and past 64 exercise runs that cross words.
+            let (w, h) = (40 + (rnd() % 100) as u32, 30 + (rnd() % 40) as u32);
             // Random rectangles and specks.
             let mut img = GrayImage::new(w, h);
             for _ in 0..(3 + rnd() % 12) {
@@ -220,7 +318,8 @@ mod tests {
                 .filter(|c| c.border_type == BorderType::Outer)
                 .map(|c| c.points.iter().map(|p| (p.x, p.y)).collect())
                 .collect();
-            let mut ours = outer_borders(img.as_raw(), w as usize, h as usize, 1, usize::MAX);
+            let bits = BitImage::from_bytes(img.as_raw(), w as usize, h as usize);
+            let mut ours = outer_borders(&bits, 1, usize::MAX);
             // Same borders: compare as sorted point lists (start and direction may differ).
             // imageproc skips components touching the image edge; the detector rejects those.
             let (wi, hi) = (w as i32, h as i32);

@@ -19,7 +19,7 @@
 //! to match OpenCV's exact semantics (rounded box mean, replicated border, `src ≤ mean − 7`),
 //! which imageproc's `adaptive_threshold` does not. Known divergences: `docs/vision.md`.
 
-use super::contours::outer_borders;
+use super::contours::{BitImage, outer_borders};
 use glam::DVec2;
 use image::GrayImage;
 use imageproc::geometry::approximate_polygon_dp;
@@ -179,18 +179,26 @@ impl BoxSums {
     /// pixel is at least `c` below the mean of its `win × win` window (OpenCV's box filter rounds
     /// the mean half to even; the border is replicated).
     pub fn threshold(&self, img: &GrayImage, win: usize, c: f64) -> GrayImage {
+        let bits = self.threshold_bits(img, win, c);
+        GrayImage::from_fn(self.w as u32, self.h as u32, |x, y| {
+            image::Luma([u8::from(bits.get(x as i32, y as i32)) * 255])
+        })
+    }
+
+    /// [`Self::threshold`] as one bit per pixel.
+    pub fn threshold_bits(&self, img: &GrayImage, win: usize, c: f64) -> BitImage {
         let r = win / 2;
         assert!(r <= self.pad, "window {win} exceeds the padding");
         let area = (win * win) as u32;
         let idelta = c.floor() as i32;
         let raw = img.as_raw();
-        let mut out = vec![0u8; self.w * self.h];
+        let mut out = BitImage::new(self.w, self.h);
+        let mut dst = vec![0u8; self.w];
         let off = self.pad - r;
         for y in 0..self.h {
             let top = &self.sat[(y + off) * self.stride + off..][..self.w + win];
             let bottom = &self.sat[(y + off + win) * self.stride + off..][..self.w + win];
             let src = &raw[y * self.w..][..self.w];
-            let dst = &mut out[y * self.w..][..self.w];
             for x in 0..self.w {
                 let sum = bottom[x + win] + top[x] - top[x + win] - bottom[x];
                 // Foreground iff round(sum / area) >= v + c, without dividing:
@@ -201,11 +209,11 @@ impl BoxSums {
                 let lhs = 2 * sum;
                 let rhs = (2 * k - 1).max(0) as u32 * area;
                 let fg = (k <= 0) | (lhs > rhs) | ((lhs == rhs) & (k & 1 == 0));
-                dst[x] = u8::from(fg) * 255;
+                dst[x] = u8::from(fg);
             }
+            out.set_row_01(y, &dst);
         }
-        GrayImage::from_raw(self.w as u32, self.h as u32, out)
-            .unwrap_or_else(|| GrayImage::new(1, 1))
+        out
     }
 }
 
@@ -226,10 +234,9 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
     let sums = BoxSums::new(img, p.adaptive_thresh_win_size_max as usize / 2);
     let mut win = p.adaptive_thresh_win_size_min.max(3) | 1;
     while win <= p.adaptive_thresh_win_size_max {
-        let binary = sums.threshold(img, win as usize, p.adaptive_thresh_constant);
+        let binary = sums.threshold_bits(img, win as usize, p.adaptive_thresh_constant);
         // Markers are dark squares on light ground: their outline is an outer border.
-        let (bw, bh) = (img.width() as usize, img.height() as usize);
-        for border in outer_borders(binary.as_raw(), bw, bh, min_perimeter, max_perimeter) {
+        for border in outer_borders(&binary, min_perimeter, max_perimeter) {
             let points: Vec<Point<i32>> = border.iter().map(|&(x, y)| Point::new(x, y)).collect();
             let n = points.len();
             let approx = approximate_closed(&points, n as f64 * p.polygonal_approx_accuracy_rate);
@@ -419,7 +426,8 @@ fn sample(img: &GrayImage, p: DVec2) -> f64 {
     let (w, h) = (img.width() as i64, img.height() as i64);
     let x = p.x.clamp(0.0, (w - 1) as f64);
     let y = p.y.clamp(0.0, (h - 1) as f64);
-    let (x0, y0) = (x.floor() as i64, y.floor() as i64);
+    // Non-negative after the clamp: truncation is floor (and no libm call).
+    let (x0, y0) = (x as i64, y as i64);
     let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
     let (fx, fy) = (x - x0 as f64, y - y0 as f64);
     let g = |xx: i64, yy: i64| f64::from(img.get_pixel(xx as u32, yy as u32).0[0]);

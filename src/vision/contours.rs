@@ -142,8 +142,8 @@ pub fn outer_borders(img: &BitImage, min_len: usize, max_len: usize) -> Vec<Bord
     let h = img.h;
     let mut runs: Vec<Run> = Vec::new();
     let mut row_start = vec![0usize; h + 1];
-    for y in 0..h {
-        row_start[y] = runs.len();
+    for (y, start) in row_start.iter_mut().take(h).enumerate() {
+        *start = runs.len();
         img.runs(y, &mut runs);
     }
     row_start[h] = runs.len();

@@ -30,6 +30,10 @@ pub struct Args {
     /// Stop after this much simulated time even if the route is not done (s).
     #[arg(long, default_value_t = 300.0)]
     pub max_secs: f64,
+    /// Run every localizer side by side (truth, odometry, analytic EKF, ML approach 2, ML
+    /// approach 2 in the EKF) on the camera's detections, and write their estimates here (CSV).
+    #[arg(long)]
+    pub localize: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> CliResult {
@@ -48,7 +52,61 @@ pub fn run(a: Args) -> CliResult {
         ..SimConfig::default()
     };
     let max_ticks = (a.max_secs * f64::from(config.tick_hz)).ceil() as u64;
-    let mut app = headless_app(SimPlugin::new(level, config, Some(route), None));
+    let start_pose: crate::math::Pose2 = route
+        .start
+        .map(Into::into)
+        .unwrap_or_else(|| level.level.start_pose.into());
+    let mut app = if a.localize.is_some() {
+        use crate::localization::{
+            Ekf, GroundTruth, Localizer, MarkerMap, MlMarkers, MlPerMarker, OdometryOnly,
+        };
+        if a.camera_hz == 0 {
+            return Err(CliError::input(
+                "--localize needs the camera: --camera-hz above 0",
+            ));
+        }
+        let log = |s: &str| eprintln!("{s}");
+        let ml = crate::localization::default_model::ml2_model(&level, &log)
+            .map_err(CliError::failed)?;
+        let ml_fused = crate::localization::default_model::ml2_model(&level, &log)
+            .map_err(CliError::failed)?;
+        let locs: Vec<Box<dyn Localizer>> = vec![
+            Box::new(GroundTruth::new()),
+            Box::new(OdometryOnly::new(start_pose)),
+            Box::new(Ekf::new(
+                "analytic-ekf",
+                MarkerMap::new(&level),
+                Some(start_pose),
+            )),
+            Box::new(MlPerMarker::new(ml)),
+            Box::new(Ekf::new(
+                "ml2-ekf",
+                // The default model (10 cm grid) errs by several cm: say so, and let the gate work.
+                MlMarkers {
+                    model: ml_fused,
+                    sigma: [0.10, 0.10, 15f64.to_radians()],
+                },
+                Some(start_pose),
+            )),
+        ];
+        let mut app = bevy::app::App::new();
+        app.add_plugins(bevy::MinimalPlugins)
+            .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+                std::time::Duration::from_secs_f64(config.dt()),
+            ))
+            .add_plugins(SimPlugin::new(level.clone(), config, Some(route), None))
+            .add_plugins(crate::vision::plugin::VisionPlugin {
+                backend: crate::vision::Backend::Rust,
+            })
+            .add_plugins(crate::localization::plugin::LocalizationPlugin::new(locs));
+        app.finish();
+        app.cleanup();
+        app.update();
+        app
+    } else {
+        headless_app(SimPlugin::new(level, config, Some(route), None))
+    };
+    let mut estimates = String::new();
     let mut frames = 0usize;
     loop {
         app.update();
@@ -59,6 +117,33 @@ pub fn run(a: Args) -> CliResult {
         {
             write_file(&dir.join(format!("frame_{tick:06}.png")), &f.frame.to_png())?;
             frames += 1;
+        }
+        if a.localize.is_some() {
+            let e = &world.resource::<crate::localization::plugin::Estimates>().0;
+            if estimates.is_empty() {
+                estimates.push_str("tick,t");
+                for (name, _) in e {
+                    estimates.push_str(&format!(",{name}_x,{name}_y,{name}_theta_deg,{name}_fix"));
+                }
+                estimates.push('\n');
+            }
+            estimates.push_str(&format!(
+                "{tick},{:.3}",
+                tick as f64 / f64::from(world.resource::<Clock>().tick_hz)
+            ));
+            for (_, est) in e {
+                match est {
+                    Some(p) => estimates.push_str(&format!(
+                        ",{:.6},{:.6},{:.4},{}",
+                        p.pose.x,
+                        p.pose.y,
+                        p.pose.theta.to_degrees(),
+                        u8::from(p.fix)
+                    )),
+                    None => estimates.push_str(",,,,"),
+                }
+            }
+            estimates.push('\n');
         }
         let sim_done = {
             let ctrl = world.resource::<crate::sim::Controller>();
@@ -73,6 +158,26 @@ pub fn run(a: Args) -> CliResult {
     }
     let tel = app.world().resource::<Telemetry>();
     write_file(&a.out, tel.to_csv().as_bytes())?;
+    if let Some(path) = &a.localize {
+        write_file(path, estimates.as_bytes())?;
+        let e = &app
+            .world()
+            .resource::<crate::localization::plugin::Estimates>()
+            .0;
+        if let Some(Some(truth)) = e.first().map(|x| x.1) {
+            for (name, est) in e.iter().skip(1) {
+                if let Some(p) = est {
+                    println!(
+                        "  {name:<13} ends {:.1} mm, {:.2} deg from the truth",
+                        1000.0 * crate::localization::position_error(&p.pose, &truth.pose),
+                        crate::math::wrap_angle(p.pose.theta - truth.pose.theta)
+                            .to_degrees()
+                            .abs()
+                    );
+                }
+            }
+        }
+    }
     if let Some(last) = tel.records.last() {
         println!(
             "{}: {} ticks ({:.2} s); true ({:.4}, {:.4}, {:.2} deg), odometry ({:.4}, {:.4}, {:.2} deg){}",

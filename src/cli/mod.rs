@@ -6,6 +6,7 @@ mod bench;
 mod detect;
 mod drive;
 mod level;
+mod ml;
 mod render;
 
 use clap::{Parser, Subcommand};
@@ -77,6 +78,14 @@ pub enum Command {
     /// Level files: check.
     #[command(subcommand)]
     Level(level::LevelCommand),
+    /// Generate a dataset by rendering and detecting (the real pipeline); `dataset merge` joins shards.
+    Dataset(ml::DatasetArgs),
+    /// Train a pose regressor on a dataset.
+    Train(ml::TrainArgs),
+    /// Evaluate a trained model on a dataset: MAE, RMSE, NRMSE, R², relative error, times.
+    Eval(ml::EvalArgs),
+    /// Regenerate the paper's Tables 2, 3 and 4 (and the honest protocol beside them).
+    Paper(ml::PaperArgs),
     /// Benchmarks (ratios against a baseline, measured side by side).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -90,6 +99,10 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Drive(a) => drive::run(a),
         Command::Level(c) => level::run(c),
         Command::Bench(c) => bench::run(c),
+        Command::Dataset(a) => ml::dataset(a),
+        Command::Train(a) => ml::train(a),
+        Command::Eval(a) => ml::eval(a),
+        Command::Paper(a) => ml::paper(a),
     }
 }
 

@@ -37,6 +37,8 @@ impl Encoders {
 #[derive(Debug, Clone)]
 pub struct Odometry {
     pub pose: Pose2,
+    /// The last update's increment: distance (m) and turn (rad).
+    pub last_increment: (f64, f64),
     last_left: i64,
     last_right: i64,
     rng: ChaCha8Rng,
@@ -47,6 +49,7 @@ impl Odometry {
     pub fn new(pose: Pose2, seed: u64) -> Self {
         Self {
             pose,
+            last_increment: (0.0, 0.0),
             last_left: 0,
             last_right: 0,
             rng: ChaCha8Rng::seed_from_u64(seed),
@@ -78,6 +81,7 @@ impl Odometry {
         self.pose.x += ds * mid.cos();
         self.pose.y += ds * mid.sin();
         self.pose.theta = wrap_angle(self.pose.theta + dtheta);
+        self.last_increment = (ds, dtheta);
         (ds, dtheta)
     }
 }

@@ -28,6 +28,8 @@ pub enum SimSet {
     Sensors,
     /// Camera frames → observations (`VisionPlugin`); empty without it.
     Perception,
+    /// Odometry + observations → pose estimates (`LocalizationPlugin`); empty without it.
+    Localization,
     Telemetry,
 }
 
@@ -92,6 +94,7 @@ impl Plugin for SimPlugin {
                     SimSet::Physics,
                     SimSet::Sensors,
                     SimSet::Perception,
+                    SimSet::Localization,
                     SimSet::Telemetry,
                 )
                     .chain(),

@@ -1,0 +1,277 @@
+//! `rafsim dataset`, `dataset merge`, `train`, `eval`, `paper`: the paper's pipeline.
+
+use std::path::PathBuf;
+
+use super::{CliError, CliResult, load_level};
+use crate::ml::dataset::{Dataset, Kind, Spec, generate};
+use crate::ml::metrics::metrics;
+use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+use crate::ml::paper::{self, Scale, per_image, per_marker};
+
+#[derive(clap::Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct DatasetArgs {
+    #[command(subcommand)]
+    pub merge: Option<DatasetCommand>,
+    #[arg(long)]
+    pub level: Option<PathBuf>,
+    #[arg(long, value_enum)]
+    pub kind: Option<Kind>,
+    /// Grid step (m) for A and C.
+    #[arg(long, default_value_t = 0.01)]
+    pub grid: f64,
+    /// Headings per position.
+    #[arg(long, default_value_t = 63)]
+    pub headings: u32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// This machine's share: K/N.
+    #[arg(long, default_value = "1/1")]
+    pub shard: String,
+    /// Images on D's route.
+    #[arg(long, default_value_t = 500)]
+    pub route_images: usize,
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(clap::Subcommand, Debug)]
+pub enum DatasetCommand {
+    /// Join shards into one dataset (the same files as an unsharded run).
+    Merge {
+        #[arg(long)]
+        out: PathBuf,
+        shards: Vec<PathBuf>,
+    },
+}
+
+fn parse_shard(s: &str) -> Result<(u32, u32), CliError> {
+    let bad = || CliError::input(format!("--shard `{s}`: expected K/N with 1 <= K <= N"));
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let (k, n): (u32, u32) = (
+        k.trim().parse().map_err(|_| bad())?,
+        n.trim().parse().map_err(|_| bad())?,
+    );
+    if k == 0 || n == 0 || k > n {
+        return Err(bad());
+    }
+    Ok((k, n))
+}
+
+pub fn dataset(a: DatasetArgs) -> CliResult {
+    if let Some(DatasetCommand::Merge { out, shards }) = a.merge {
+        let parts: Result<Vec<Dataset>, String> = shards.iter().map(|p| Dataset::load(p)).collect();
+        let merged = Dataset::merge(parts.map_err(CliError::input)?).map_err(CliError::input)?;
+        merged
+            .save(&out)
+            .map_err(|e| CliError::failed(format!("{}: {e}", out.display())))?;
+        println!(
+            "{}: merged {} shards: {} images",
+            out.display(),
+            shards.len(),
+            merged.meta.images
+        );
+        return Ok(());
+    }
+    let (Some(level), Some(kind), Some(out)) = (a.level, a.kind, a.out) else {
+        return Err(CliError::input(
+            "dataset needs --level, --kind and --out (or `dataset merge`)",
+        ));
+    };
+    let level = load_level(&level)?;
+    if !(a.grid > 0.0 && a.grid <= 1.0) || a.headings == 0 {
+        return Err(CliError::input(
+            "--grid must be in (0, 1] m and --headings at least 1",
+        ));
+    }
+    let spec = Spec {
+        kind,
+        grid: a.grid,
+        headings: a.headings,
+        seed: a.seed,
+        shard: parse_shard(&a.shard)?,
+        route_images: a.route_images,
+        b_step_factor: 1.0,
+    };
+    let total = crate::ml::dataset::poses(&level, &spec).len() as u64;
+    let (k, n) = spec.shard;
+    let mine = (total + u64::from(n) - u64::from(k)) / u64::from(n);
+    let bar = indicatif::ProgressBar::new(mine);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} images, {eta} left")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(format!("dataset {kind:?}"));
+    let start = std::time::Instant::now();
+    let ds = generate(&level, &spec, &|d| bar.set_position(d));
+    bar.finish_and_clear();
+    ds.save(&out)
+        .map_err(|e| CliError::failed(format!("{}: {e}", out.display())))?;
+    println!(
+        "{}: {:?}, {} poses, {} images kept ({} with no marker dropped), {} marker observations, {:.1} s",
+        out.display(),
+        kind,
+        ds.meta.poses,
+        ds.meta.images,
+        ds.meta.rejected_images,
+        ds.meta.observations,
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    /// 1: per image (49 x 7 matrix); 2: per marker (id, rvec, tvec).
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub approach: u8,
+    #[arg(long, value_enum)]
+    pub model: ModelKind,
+    #[arg(long, value_enum, default_value_t = Theta::Deg)]
+    pub theta: Theta,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn rows(ds: &Dataset, approach: u8) -> (Vec<f64>, usize, Vec<f64>, Vec<f64>, Vec<f64>) {
+    if approach == 1 {
+        let (f, x, y, t) = per_image(&ds.images, &ds.meta.layout);
+        (f, ds.meta.layout.approach1_len(), x, y, t)
+    } else {
+        let (f, x, y, t) = per_marker(&ds.images, &|_| true);
+        (f, 7, x, y, t)
+    }
+}
+
+fn hash_of(ds: &Dataset) -> Result<u64, CliError> {
+    u64::from_str_radix(&ds.meta.marker_set_hash, 16)
+        .map_err(|_| CliError::input("meta.json: bad marker_set_hash"))
+}
+
+pub fn train(a: TrainArgs) -> CliResult {
+    let ds = Dataset::load(&a.data).map_err(CliError::input)?;
+    let (f, d, x, y, t) = rows(&ds, a.approach);
+    let approach = if a.approach == 1 {
+        Approach::PerImage
+    } else {
+        Approach::PerMarker
+    };
+    let m = Model::train(
+        a.model,
+        approach,
+        a.theta,
+        &f,
+        d,
+        &Targets {
+            x: &x,
+            y: &y,
+            theta_deg: &t,
+        },
+        hash_of(&ds)?,
+        a.seed,
+    )
+    .map_err(CliError::failed)?;
+    m.save(&a.out).map_err(CliError::failed)?;
+    println!(
+        "{}: {:?} approach {} θ {:?}, {} rows x {} features, trained in {:.2} s",
+        a.out.display(),
+        a.model,
+        a.approach,
+        a.theta,
+        x.len(),
+        d,
+        m.header.train_seconds
+    );
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    #[arg(long)]
+    pub model: PathBuf,
+    #[arg(long)]
+    pub data: PathBuf,
+}
+
+pub fn eval(a: EvalArgs) -> CliResult {
+    let ds = Dataset::load(&a.data).map_err(CliError::input)?;
+    let model = Model::load(&a.model, Some(hash_of(&ds)?)).map_err(CliError::input)?;
+    let approach = if model.header.approach == Approach::PerImage {
+        1
+    } else {
+        2
+    };
+    let (f, _, x, y, t) = rows(&ds, approach);
+    let start = std::time::Instant::now();
+    let pred = model.predict(&f).map_err(CliError::input)?;
+    let per = start.elapsed().as_secs_f64() * 1e3 / pred.len().max(1) as f64;
+    let col = |k: usize| {
+        pred.iter()
+            .map(|p| [p.0, p.1, p.2][k])
+            .collect::<Vec<f64>>()
+    };
+    println!(
+        "{} on {} ({} rows)",
+        a.model.display(),
+        a.data.display(),
+        pred.len()
+    );
+    println!("  target       MAE       RMSE      NRMSE     R2        rel.err%");
+    for (name, truth, k, wrap) in [
+        ("x [m]", &x, 0, false),
+        ("y [m]", &y, 1, false),
+        ("theta [deg]", &t, 2, model.header.theta == Theta::Sincos),
+    ] {
+        let m = metrics(truth, &col(k), wrap);
+        println!(
+            "  {name:<12} {:<9.4} {:<9.4} {:<9.4} {:<9.4} {:.2}",
+            m.mae, m.rmse, m.nrmse, m.r2, m.rel_error_pct
+        );
+    }
+    println!(
+        "  training time {:.2} s; response time {:.4} ms per row",
+        model.header.train_seconds, per
+    );
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct PaperArgs {
+    #[arg(long, default_value = "levels/robotatfactory4.ron")]
+    pub level: PathBuf,
+    #[arg(long, value_enum, default_value_t = Scale::Small)]
+    pub scale: Scale,
+    #[arg(long, default_value = "docs/results")]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+pub fn paper(a: PaperArgs) -> CliResult {
+    let level = load_level(&a.level)?;
+    let start = std::time::Instant::now();
+    let report = paper::run(
+        &level,
+        &paper::Config {
+            scale: a.scale,
+            seed: a.seed,
+        },
+        &|s| eprintln!("[{:7.1} s] {s}", start.elapsed().as_secs_f64()),
+    )
+    .map_err(CliError::failed)?;
+    let out = a.out.join(match a.scale {
+        Scale::Small => "small",
+        Scale::Full => "full",
+    });
+    paper::write(&report, &out).map_err(CliError::failed)?;
+    println!(
+        "{}: tables written in {:.1} s",
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! The default ML model: trained at first use and cached, so the ML localizers work on the first
+//! run without shipping a model in git (a random forest for the full field is tens of MB, and
+//! smartcore's forests differ between 64- and 32-bit targets, so a shipped file would not serve the
+//! browser build either).
+//!
+//! ML approach 2 (per marker), random forest, θ by (sin, cos), on dataset A at 10 cm × 16
+//! headings of the given level (about 15 s on 2 cores), cached under `$RAFSIM_CACHE`, else
+//! `$XDG_CACHE_HOME/rafsim`, else `~/.cache/rafsim`, keyed by the level's marker-set hash and the
+//! camera.
+
+use std::path::PathBuf;
+
+use crate::level::LoadedLevel;
+use crate::ml::dataset::{Kind, Spec, generate};
+use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+use crate::ml::paper::per_marker;
+
+pub fn cache_dir() -> PathBuf {
+    if let Some(d) = std::env::var_os("RAFSIM_CACHE") {
+        return PathBuf::from(d);
+    }
+    if let Some(d) = std::env::var_os("XDG_CACHE_HOME") {
+        return PathBuf::from(d).join("rafsim");
+    }
+    std::env::var_os("HOME").map_or_else(
+        || PathBuf::from(".rafsim-cache"),
+        |h| PathBuf::from(h).join(".cache/rafsim"),
+    )
+}
+
+/// The cached model for `level`, training it first if needed; `log` tells the user.
+pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, String> {
+    let cam = &level.camera;
+    let key = format!(
+        "ml2-rf-sincos-{:016x}-{}-{}x{}-{:.1}.model",
+        level.marker_set_hash(),
+        cam.name,
+        cam.width,
+        cam.height,
+        cam.fx
+    );
+    let path = cache_dir().join(key);
+    if let Ok(m) = Model::load(&path, Some(level.marker_set_hash())) {
+        return Ok(m);
+    }
+    log(&format!(
+        "training the default ML model (first use; cached as {})",
+        path.display()
+    ));
+    let mut spec = Spec::new(Kind::A);
+    spec.grid = 0.10;
+    spec.headings = 16;
+    let ds = generate(level, &spec, &|_| {});
+    let (f, x, y, t) = per_marker(&ds.images, &|_| true);
+    let m = Model::train(
+        ModelKind::Rf,
+        Approach::PerMarker,
+        Theta::Sincos,
+        &f,
+        7,
+        &Targets {
+            x: &x,
+            y: &y,
+            theta_deg: &t,
+        },
+        level.marker_set_hash(),
+        0,
+    )?;
+    std::fs::create_dir_all(cache_dir()).map_err(|e| format!("{}: {e}", cache_dir().display()))?;
+    m.save(&path)?;
+    log(&format!(
+        "default ML model: {} rows, trained in {:.1} s",
+        x.len(),
+        m.header.train_seconds
+    ));
+    Model::load(&path, Some(level.marker_set_hash()))
+}

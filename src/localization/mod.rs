@@ -1,0 +1,477 @@
+//! Localizers: each takes the odometry increment of every tick and the markers seen in each new
+//! camera frame, and yields a pose estimate. Independent of the ECS; [`plugin`] runs a set of them
+//! side by side in the simulation.
+//!
+//! - [`GroundTruth`]: the reference (reads the true pose);
+//! - [`OdometryOnly`]: dead reckoning from the start pose;
+//! - [`Ekf`] with [`MarkerMap`] measurements: the analytic approach of the paper's reference [4]
+//!   (known marker map + camera extrinsics → a robot pose per marker, Mahalanobis gating, an EKF
+//!   predicting with odometry, measurement noise growing with distance and viewing angle);
+//! - [`MlPerImage`]: ML approach 1 (one estimate per frame from the 49 × 7 matrix);
+//! - [`MlPerMarker`]: ML approach 2 (one estimate per marker, averaged);
+//! - [`Ekf`] with [`MlMarkers`] measurements: ML approach 2 fused into the EKF (the paper's stated
+//!   next step).
+
+// Numeric loops over parallel arrays read better indexed.
+#![allow(clippy::needless_range_loop)]
+
+pub mod default_model;
+pub mod plugin;
+
+use glam::{DMat3, DVec2, DVec3};
+
+use crate::camera::CameraConfig;
+use crate::level::LoadedLevel;
+use crate::math::{Pose2, matrix_from_rodrigues, rotation_fixed_zyx, wrap_angle, yaw_of};
+use crate::ml::dataset::theta_deg;
+use crate::ml::features::{Layout, MarkerObs, approach2};
+use crate::ml::model::Model;
+
+/// A pose estimate with its uncertainty (x, y in m, θ in rad; covariance in the same units).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseEstimate {
+    pub pose: Pose2,
+    pub covariance: [[f64; 3]; 3],
+    /// Whether markers corrected the estimate in this tick.
+    pub fix: bool,
+}
+
+/// What a localizer gets each tick.
+pub struct TickInput<'a> {
+    /// Odometry increment: distance (m) and turn (rad).
+    pub odometry: (f64, f64),
+    /// Markers seen in a frame taken this tick, if any.
+    pub markers: Option<&'a [MarkerObs]>,
+    /// The true pose: only the reference may read it.
+    pub truth: Pose2,
+}
+
+pub trait Localizer: Send + Sync {
+    fn name(&self) -> &str;
+    fn update(&mut self, input: &TickInput);
+    fn estimate(&self) -> Option<PoseEstimate>;
+}
+
+fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
+    [[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]]
+}
+
+fn dead_reckon(p: &mut Pose2, (ds, dth): (f64, f64)) {
+    let mid = p.theta + dth / 2.0;
+    p.x += ds * mid.cos();
+    p.y += ds * mid.sin();
+    p.theta = wrap_angle(p.theta + dth);
+}
+
+pub struct GroundTruth(Option<Pose2>);
+
+impl GroundTruth {
+    pub fn new() -> Self {
+        Self(None)
+    }
+}
+
+impl Default for GroundTruth {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Localizer for GroundTruth {
+    fn name(&self) -> &str {
+        "truth"
+    }
+    fn update(&mut self, i: &TickInput) {
+        self.0 = Some(i.truth);
+    }
+    fn estimate(&self) -> Option<PoseEstimate> {
+        self.0.map(|pose| PoseEstimate {
+            pose,
+            covariance: diag(0.0, 0.0, 0.0),
+            fix: true,
+        })
+    }
+}
+
+pub struct OdometryOnly(Pose2);
+
+impl OdometryOnly {
+    pub fn new(start: Pose2) -> Self {
+        Self(start)
+    }
+}
+
+impl Localizer for OdometryOnly {
+    fn name(&self) -> &str {
+        "odometry"
+    }
+    fn update(&mut self, i: &TickInput) {
+        dead_reckon(&mut self.0, i.odometry);
+    }
+    fn estimate(&self) -> Option<PoseEstimate> {
+        Some(PoseEstimate {
+            pose: self.0,
+            covariance: diag(0.0, 0.0, 0.0),
+            fix: false,
+        })
+    }
+}
+
+/// A per-marker robot pose measurement with its noise (σ² of x, y, θ).
+#[derive(Debug, Clone, Copy)]
+pub struct Measurement {
+    pub pose: Pose2,
+    pub variance: [f64; 3],
+}
+
+/// Turns one frame's markers into robot pose measurements.
+pub trait Measurer: Send + Sync {
+    fn measure(&self, markers: &[MarkerObs]) -> Vec<Measurement>;
+}
+
+/// The analytic measurement: the marker's known pose in the world, composed with the observed
+/// marker-in-camera pose and the camera's mounting, gives the robot's pose.
+pub struct MarkerMap {
+    markers: std::collections::HashMap<u32, (DVec3, DMat3)>,
+    camera: CameraConfig,
+    /// Only floor markers (the paper's Table 4 protocol).
+    pub floor_only: bool,
+    floor_ids: std::collections::HashSet<u32>,
+}
+
+impl MarkerMap {
+    pub fn new(level: &LoadedLevel) -> Self {
+        let mut markers = std::collections::HashMap::new();
+        for m in &level.level.floor_markers {
+            markers.insert(
+                m.id,
+                (
+                    DVec3::new(m.centre.0, m.centre.1, 0.0),
+                    DMat3::from_rotation_z(m.rot_deg.to_radians()),
+                ),
+            );
+        }
+        for m in &level.level.wall_markers {
+            let (rx, ry, rz) = m.rot_deg;
+            let r = rotation_fixed_zyx(rx.to_radians(), ry.to_radians(), rz.to_radians());
+            markers.insert(m.id, (DVec3::new(m.centre.0, m.centre.1, m.centre.2), r));
+        }
+        Self {
+            markers,
+            camera: level.camera.clone(),
+            floor_only: false,
+            floor_ids: level.level.floor_markers.iter().map(|m| m.id).collect(),
+        }
+    }
+
+    /// The robot pose implied by one marker, or `None` for an unknown id.
+    pub fn robot_pose(&self, o: &MarkerObs) -> Option<(Pose2, f64, f64)> {
+        let (c_m, r_wm) = self.markers.get(&o.id)?;
+        let r_cm = matrix_from_rodrigues(DVec3::from(o.rvec));
+        let t_cm = DVec3::from(o.tvec);
+        let r_wc = *r_wm * r_cm.transpose();
+        let cam_centre = *c_m - r_wc * t_cm;
+        let r_wr = r_wc * self.camera.rotation_in_robot().transpose();
+        let m = &self.camera.mount;
+        let origin = cam_centre - r_wr * DVec3::new(m.forward, m.left, m.height);
+        let distance = t_cm.length();
+        // Viewing angle: between the marker's normal and the ray to the camera.
+        let cos_view = (r_cm.z_axis.dot(-t_cm.normalize())).abs().max(0.2);
+        Some((
+            Pose2::new(origin.x, origin.y, yaw_of(&r_wr)),
+            distance,
+            cos_view,
+        ))
+    }
+}
+
+impl Measurer for MarkerMap {
+    fn measure(&self, markers: &[MarkerObs]) -> Vec<Measurement> {
+        markers
+            .iter()
+            .filter(|o| !self.floor_only || self.floor_ids.contains(&o.id))
+            .filter_map(|o| self.robot_pose(o))
+            .map(|(pose, d, cos_view)| {
+                let s_pos = (0.004 + 0.02 * d * d) / cos_view;
+                let s_th = (1.0f64.to_radians() + 3.0f64.to_radians() * d) / cos_view;
+                Measurement {
+                    pose,
+                    variance: [s_pos * s_pos, s_pos * s_pos, s_th * s_th],
+                }
+            })
+            .collect()
+    }
+}
+
+/// ML approach 2 as a measurement: each marker's predicted robot pose, with a fixed noise.
+pub struct MlMarkers {
+    pub model: Model,
+    pub sigma: [f64; 3],
+}
+
+impl Measurer for MlMarkers {
+    fn measure(&self, markers: &[MarkerObs]) -> Vec<Measurement> {
+        let feats: Vec<f64> = markers.iter().flat_map(approach2).collect();
+        let Ok(pred) = self.model.predict(&feats) else {
+            return Vec::new();
+        };
+        pred.into_iter()
+            .map(|(x, y, th)| Measurement {
+                pose: Pose2::new(x, y, wrap_angle(th.to_radians())),
+                variance: self.sigma.map(|s| s * s),
+            })
+            .collect()
+    }
+}
+
+/// An extended Kalman filter on (x, y, θ): predicts with odometry, updates with each measurement
+/// that passes a Mahalanobis gate (χ², 3 degrees of freedom, 99 %).
+pub struct Ekf<M: Measurer> {
+    name: String,
+    measurer: M,
+    state: Option<(Pose2, [[f64; 3]; 3])>,
+    fix: bool,
+    /// Odometry noise as random walks: position σ² grows by `pos_var_per_m` per metre travelled,
+    /// heading σ² by `heading_var_per_m` per metre and `heading_var_per_rad` per radian turned.
+    /// Odometry errors are mostly systematic (radius, track), so these are generous.
+    pub pos_var_per_m: f64,
+    pub heading_var_per_m: f64,
+    pub heading_var_per_rad: f64,
+    pub gate: f64,
+}
+
+impl<M: Measurer> Ekf<M> {
+    /// Starts at `start` when given, else at the first frame's measurements.
+    pub fn new(name: &str, measurer: M, start: Option<Pose2>) -> Self {
+        Self {
+            name: name.into(),
+            measurer,
+            state: start.map(|p| {
+                (
+                    p,
+                    diag(0.01f64.powi(2), 0.01f64.powi(2), 2f64.to_radians().powi(2)),
+                )
+            }),
+            fix: false,
+            pos_var_per_m: 0.05f64.powi(2),
+            heading_var_per_m: 0.3f64.powi(2),
+            heading_var_per_rad: 0.1f64.powi(2),
+            gate: 11.34,
+        }
+    }
+}
+
+fn inv3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let a = DMat3::from_cols_array_2d(m).transpose();
+    (a.determinant().abs() > 1e-300).then(|| a.inverse().transpose().to_cols_array_2d())
+}
+
+fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum()))
+}
+
+impl<M: Measurer> Localizer for Ekf<M> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn update(&mut self, i: &TickInput) {
+        self.fix = false;
+        if let Some((pose, p)) = &mut self.state {
+            let (ds, dth) = i.odometry;
+            let mid = pose.theta + dth / 2.0;
+            dead_reckon(pose, i.odometry);
+            let f = [
+                [1.0, 0.0, -ds * mid.sin()],
+                [0.0, 1.0, ds * mid.cos()],
+                [0.0, 0.0, 1.0],
+            ];
+            let ft = std::array::from_fn(|r| std::array::from_fn(|c| f[c][r]));
+            let mut np = mul3(&mul3(&f, p), &ft);
+            let q = self.pos_var_per_m * ds.abs();
+            np[0][0] += q + 1e-10;
+            np[1][1] += q + 1e-10;
+            np[2][2] +=
+                self.heading_var_per_m * ds.abs() + self.heading_var_per_rad * dth.abs() + 1e-10;
+            *p = np;
+        }
+        let Some(markers) = i.markers else {
+            return;
+        };
+        let ms = self.measurer.measure(markers);
+        if self.state.is_none() {
+            // First fix: the mean of the measurements.
+            if let Some(first) = average(&ms.iter().map(|m| m.pose).collect::<Vec<_>>()) {
+                let v = ms.iter().map(|m| m.variance).fold([0.0f64; 3], |a, b| {
+                    [a[0].max(b[0]), a[1].max(b[1]), a[2].max(b[2])]
+                });
+                self.state = Some((first, diag(v[0], v[1], v[2])));
+                self.fix = true;
+            }
+            return;
+        }
+        let Some((pose, p)) = &mut self.state else {
+            return;
+        };
+        for m in ms {
+            let nu = [
+                m.pose.x - pose.x,
+                m.pose.y - pose.y,
+                wrap_angle(m.pose.theta - pose.theta),
+            ];
+            let mut s = *p;
+            for k in 0..3 {
+                s[k][k] += m.variance[k];
+            }
+            let Some(si) = inv3(&s) else {
+                continue;
+            };
+            let d2: f64 = (0..3)
+                .map(|r| (0..3).map(|c| nu[r] * si[r][c] * nu[c]).sum::<f64>())
+                .sum();
+            if d2 > self.gate {
+                continue;
+            }
+            let k = mul3(p, &si);
+            pose.x += (0..3).map(|c| k[0][c] * nu[c]).sum::<f64>();
+            pose.y += (0..3).map(|c| k[1][c] * nu[c]).sum::<f64>();
+            pose.theta = wrap_angle(pose.theta + (0..3).map(|c| k[2][c] * nu[c]).sum::<f64>());
+            let ik: [[f64; 3]; 3] = std::array::from_fn(|r| {
+                std::array::from_fn(|c| f64::from(u8::from(r == c)) - k[r][c])
+            });
+            *p = mul3(&ik, p);
+            self.fix = true;
+        }
+    }
+
+    fn estimate(&self) -> Option<PoseEstimate> {
+        self.state.map(|(pose, covariance)| PoseEstimate {
+            pose,
+            covariance,
+            fix: self.fix,
+        })
+    }
+}
+
+/// Mean of poses (θ by the circular mean).
+pub fn average(poses: &[Pose2]) -> Option<Pose2> {
+    if poses.is_empty() {
+        return None;
+    }
+    let n = poses.len() as f64;
+    let (sx, sy) = poses.iter().fold((0.0, 0.0), |a, p| (a.0 + p.x, a.1 + p.y));
+    let (ss, sc) = poses.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + p.theta.sin(), a.1 + p.theta.cos())
+    });
+    Some(Pose2::new(sx / n, sy / n, ss.atan2(sc)))
+}
+
+/// ML approach 1: a per-image estimate from the 49 × 7 matrix; dead reckoning in between frames.
+pub struct MlPerImage {
+    pub model: Model,
+    pub layout: Layout,
+    pose: Option<Pose2>,
+    fix: bool,
+}
+
+impl MlPerImage {
+    pub fn new(model: Model, layout: Layout) -> Self {
+        Self {
+            model,
+            layout,
+            pose: None,
+            fix: false,
+        }
+    }
+}
+
+impl Localizer for MlPerImage {
+    fn name(&self) -> &str {
+        "ml1"
+    }
+    fn update(&mut self, i: &TickInput) {
+        self.fix = false;
+        if let Some(p) = &mut self.pose {
+            dead_reckon(p, i.odometry);
+        }
+        if let Some(markers) = i.markers.filter(|m| !m.is_empty())
+            && let Ok(pred) = self.model.predict(&self.layout.approach1(markers))
+            && let Some(&(x, y, th)) = pred.first()
+        {
+            self.pose = Some(Pose2::new(x, y, wrap_angle(th.to_radians())));
+            self.fix = true;
+        }
+    }
+    fn estimate(&self) -> Option<PoseEstimate> {
+        self.pose.map(|pose| PoseEstimate {
+            pose,
+            covariance: diag(0.0, 0.0, 0.0),
+            fix: self.fix,
+        })
+    }
+}
+
+/// ML approach 2: one estimate per marker, averaged; dead reckoning in between frames.
+pub struct MlPerMarker {
+    pub model: Model,
+    pose: Option<Pose2>,
+    fix: bool,
+}
+
+impl MlPerMarker {
+    pub fn new(model: Model) -> Self {
+        Self {
+            model,
+            pose: None,
+            fix: false,
+        }
+    }
+
+    /// The per-marker estimates of one frame.
+    pub fn per_marker(model: &Model, markers: &[MarkerObs]) -> Vec<Pose2> {
+        let feats: Vec<f64> = markers.iter().flat_map(approach2).collect();
+        model
+            .predict(&feats)
+            .map(|p| {
+                p.into_iter()
+                    .map(|(x, y, th)| Pose2::new(x, y, wrap_angle(th.to_radians())))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+}
+
+impl Localizer for MlPerMarker {
+    fn name(&self) -> &str {
+        "ml2"
+    }
+    fn update(&mut self, i: &TickInput) {
+        self.fix = false;
+        if let Some(p) = &mut self.pose {
+            dead_reckon(p, i.odometry);
+        }
+        if let Some(markers) = i.markers
+            && let Some(avg) = average(&Self::per_marker(&self.model, markers))
+        {
+            self.pose = Some(avg);
+            self.fix = true;
+        }
+    }
+    fn estimate(&self) -> Option<PoseEstimate> {
+        self.pose.map(|pose| PoseEstimate {
+            pose,
+            covariance: diag(0.0, 0.0, 0.0),
+            fix: self.fix,
+        })
+    }
+}
+
+/// θ in degrees in [0, 360) of a pose (the paper's target convention).
+pub fn heading_deg(p: &Pose2) -> f64 {
+    theta_deg(p)
+}
+
+/// Distance between positions (m).
+pub fn position_error(a: &Pose2, b: &Pose2) -> f64 {
+    (DVec2::new(a.x, a.y) - DVec2::new(b.x, b.y)).length()
+}

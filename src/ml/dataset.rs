@@ -1,0 +1,445 @@
+//! Datasets as in the paper (§3.4.1), made by the real pipeline: render the robot's camera frame
+//! at each pose, detect the markers in its pixels, estimate each marker's pose. Never projected
+//! truth.
+//!
+//! - **A**: the whole field on a grid (default 1 cm) × 63 headings per position, wherever the robot
+//!   stands clear of the solids; images with at least one detected marker are kept.
+//! - **B1–B4**: the 10 × 10 cm square at the field centre at 10, 5, 2.5 and 1 mm.
+//! - **C**: A's images, one row per detected marker (the same files as A: `observations.csv` is
+//!   always per marker).
+//! - **D**: a seeded random smooth route through the field (~500 images).
+//!
+//! On disk (a folder): `observations.csv` (one row per detected marker: image, pose, id, rvec,
+//! tvec), `images.csv` for A and B (approach 1's 49 × 7 matrix flattened, pandas-ready), and
+//! `meta.json` (level hash, camera, seed, grid, counts, rejected images). Sharding (`K/N`) takes
+//! the images whose index is K-1 modulo N; merging shards sorts by image index, which gives the
+//! same files as an unsharded run.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::features::{Layout, MarkerObs};
+use crate::camera::render::{RenderOptions, Renderer};
+use crate::camera::scene::Scene;
+use crate::level::LoadedLevel;
+use crate::math::{Pose2, wrap_angle};
+use crate::physics::Physics;
+use crate::vision::{Backend, MarkerSizes, Vision, frame_image};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Kind {
+    A,
+    B1,
+    B2,
+    B3,
+    B4,
+    C,
+    D,
+}
+
+/// What to generate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Spec {
+    pub kind: Kind,
+    /// Grid step (m) for A; B's step is fixed by its kind.
+    pub grid: f64,
+    pub headings: u32,
+    pub seed: u64,
+    /// (K, N): this is shard K of N (1-based).
+    pub shard: (u32, u32),
+    /// Images on the route for D.
+    pub route_images: usize,
+    /// Multiplies B's steps (1 = the paper's 10, 5, 2.5, 1 mm).
+    #[serde(default = "one")]
+    pub b_step_factor: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl Spec {
+    pub fn new(kind: Kind) -> Self {
+        Self {
+            kind,
+            grid: 0.01,
+            headings: 63,
+            seed: 0,
+            shard: (1, 1),
+            route_images: 500,
+            b_step_factor: 1.0,
+        }
+    }
+
+    fn step(&self) -> f64 {
+        let f = self.b_step_factor;
+        match self.kind {
+            Kind::B1 => 0.010 * f,
+            Kind::B2 => 0.005 * f,
+            Kind::B3 => 0.0025 * f,
+            Kind::B4 => 0.001 * f,
+            _ => self.grid,
+        }
+    }
+}
+
+/// One image of a dataset: its index in the unsharded dataset, the true pose, what was detected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    pub index: u64,
+    pub pose: Pose2,
+    pub markers: Vec<MarkerObs>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Meta {
+    pub format: u32,
+    pub kind: Kind,
+    pub level: String,
+    pub marker_set_hash: String,
+    pub camera: crate::camera::CameraConfig,
+    pub seed: u64,
+    pub grid_m: f64,
+    pub headings: u32,
+    pub shards: Vec<(u32, u32)>,
+    /// Poses rendered.
+    pub poses: u64,
+    /// Images kept (at least one marker detected).
+    pub images: u64,
+    /// Images dropped for having no detected marker.
+    pub rejected_images: u64,
+    pub observations: u64,
+    pub layout: Layout,
+}
+
+#[derive(Debug, Clone)]
+pub struct Dataset {
+    pub meta: Meta,
+    pub images: Vec<Image>,
+}
+
+/// The poses of a dataset, in index order.
+pub fn poses(level: &LoadedLevel, spec: &Spec) -> Vec<Pose2> {
+    let heading =
+        |k: u32| wrap_angle(f64::from(k) * std::f64::consts::TAU / f64::from(spec.headings.max(1)));
+    let grid = |x0: f64, x1: f64, y0: f64, y1: f64, step: f64| {
+        let mut out = Vec::new();
+        let nx = ((x1 - x0) / step + 1e-9).floor() as i64;
+        let ny = ((y1 - y0) / step + 1e-9).floor() as i64;
+        for iy in 0..=ny {
+            for ix in 0..=nx {
+                let (x, y) = (x0 + ix as f64 * step, y0 + iy as f64 * step);
+                for k in 0..spec.headings.max(1) {
+                    let p = Pose2::new(x, y, heading(k));
+                    if level.robot_fits(&p) {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out
+    };
+    let (hw, hh) = (
+        level.level.floor.size.0 / 2.0,
+        level.level.floor.size.1 / 2.0,
+    );
+    match spec.kind {
+        Kind::A | Kind::C => grid(-hw, hw, -hh, hh, spec.step()),
+        Kind::B1 | Kind::B2 | Kind::B3 | Kind::B4 => grid(-0.05, 0.05, -0.05, 0.05, spec.step()),
+        Kind::D => route(level, spec.seed, spec.route_images),
+    }
+}
+
+/// A smooth random route: constant speed, heading drifting by a seeded random walk; where the way
+/// ahead is blocked the robot turns on the spot. Route poses keep room to spin (clear of solids at
+/// four headings, 0.1 m from the floor's edge), so a turn is always possible. One image every 2 cm.
+fn route(level: &LoadedLevel, seed: u64, n: usize) -> Vec<Pose2> {
+    let (hw, hh) = (
+        level.level.floor.size.0 / 2.0 - 0.1,
+        level.level.floor.size.1 / 2.0 - 0.1,
+    );
+    let roomy = |p: &Pose2| {
+        p.x.abs() <= hw
+            && p.y.abs() <= hh
+            && (0..4).all(|k| {
+                level.robot_fits(&Pose2::new(
+                    p.x,
+                    p.y,
+                    p.theta + f64::from(k) * std::f64::consts::FRAC_PI_4,
+                ))
+            })
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xD0D0);
+    let mut p: Pose2 = level.level.start_pose.into();
+    if !roomy(&p) {
+        p = Pose2::new(0.0, -0.25, 0.0);
+    }
+    let mut turn = 0.0f64;
+    let mut out = Vec::with_capacity(n);
+    let step = 0.02;
+    while out.len() < n {
+        turn = (0.8 * turn + rng.random_range(-0.25..0.25)).clamp(-0.6, 0.6);
+        let ahead = Pose2::new(
+            p.x + step * p.theta.cos(),
+            p.y + step * p.theta.sin(),
+            wrap_angle(p.theta + turn),
+        );
+        p = if roomy(&ahead) {
+            ahead
+        } else {
+            // Blocked: turn on the spot (always possible here), by a random amount.
+            Pose2::new(p.x, p.y, wrap_angle(p.theta + rng.random_range(0.6..2.5)))
+        };
+        out.push(p);
+    }
+    out
+}
+
+/// Renders, detects and keeps images with markers, in parallel (results in index order).
+/// `progress` is called with the number of poses done.
+pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync)) -> Dataset {
+    let all = poses(level, spec);
+    let (k, n) = spec.shard;
+    let mine: Vec<(u64, Pose2)> = all
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| (*i as u64) % u64::from(n) == u64::from(k - 1))
+        .map(|(i, p)| (i as u64, *p))
+        .collect();
+    let scene = Scene::from_level(level);
+    let parts = Physics::new(level, level.level.start_pose.into(), 0.01).part_boxes();
+    let vision = Vision::new(
+        Backend::Rust,
+        level.dictionary,
+        MarkerSizes::from_level(&level.level),
+    );
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let results: Vec<Option<Image>> = mine
+        .par_iter()
+        .map_init(
+            || Renderer::new(&level.camera),
+            |r, &(index, pose)| {
+                let frame = r.render(&scene, &parts, &pose, &RenderOptions::default());
+                // The Rust backend cannot fail; an error would drop the image.
+                let obs = vision
+                    .observe(&frame_image(&frame), &level.camera)
+                    .unwrap_or_default();
+                let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if d.is_multiple_of(64) {
+                    progress(d);
+                }
+                (!obs.is_empty()).then(|| Image {
+                    index,
+                    pose,
+                    markers: obs.iter().map(MarkerObs::from).collect(),
+                })
+            },
+        )
+        .collect();
+    progress(mine.len() as u64);
+    let images: Vec<Image> = results.into_iter().flatten().collect();
+    let meta = Meta {
+        format: 1,
+        kind: spec.kind,
+        level: level.level.name.clone(),
+        marker_set_hash: format!("{:016x}", level.marker_set_hash()),
+        camera: level.camera.clone(),
+        seed: spec.seed,
+        grid_m: spec.step(),
+        headings: spec.headings,
+        shards: vec![spec.shard],
+        poses: mine.len() as u64,
+        images: images.len() as u64,
+        rejected_images: (mine.len() - images.len()) as u64,
+        observations: images.iter().map(|i| i.markers.len() as u64).sum(),
+        layout: Layout::from_level(&level.level),
+    };
+    Dataset { meta, images }
+}
+
+pub const OBS_HEADER: &str = "image,x,y,theta_deg,id,rvec_x,rvec_y,rvec_z,tvec_x,tvec_y,tvec_z";
+
+/// Heading in degrees in [0, 360), as the paper's targets.
+pub fn theta_deg(p: &Pose2) -> f64 {
+    let d = p.theta.to_degrees().rem_euclid(360.0);
+    if d >= 360.0 - 1e-9 { 0.0 } else { d }
+}
+
+impl Dataset {
+    fn observations_csv(&self) -> String {
+        let mut s = String::from(OBS_HEADER);
+        s.push('\n');
+        for im in &self.images {
+            for m in &im.markers {
+                let _ = writeln!(
+                    s,
+                    "{},{:.6},{:.6},{:.6},{},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
+                    im.index,
+                    im.pose.x,
+                    im.pose.y,
+                    theta_deg(&im.pose),
+                    m.id,
+                    m.rvec[0],
+                    m.rvec[1],
+                    m.rvec[2],
+                    m.tvec[0],
+                    m.tvec[1],
+                    m.tvec[2]
+                );
+            }
+        }
+        s
+    }
+
+    fn images_csv(&self) -> String {
+        let layout = &self.meta.layout;
+        let mut s = String::from("image,x,y,theta_deg");
+        for id in &layout.ids {
+            for c in ["tx", "ty", "tz", "rx", "ry", "rz", "seen"] {
+                let _ = write!(s, ",m{id}_{c}");
+            }
+        }
+        s.push('\n');
+        for im in &self.images {
+            let _ = write!(
+                s,
+                "{},{:.6},{:.6},{:.6}",
+                im.index,
+                im.pose.x,
+                im.pose.y,
+                theta_deg(&im.pose)
+            );
+            for v in layout.approach1(&im.markers) {
+                if v == 0.0 {
+                    s.push_str(",0");
+                } else {
+                    let _ = write!(s, ",{v:.9}");
+                }
+            }
+            s.push('\n');
+        }
+        s
+    }
+
+    /// Writes the dataset folder (each file atomically).
+    pub fn save(&self, dir: &Path) -> std::io::Result<()> {
+        std::fs::create_dir_all(dir)?;
+        crate::io::write_atomic(
+            &dir.join("observations.csv"),
+            self.observations_csv().as_bytes(),
+        )?;
+        if matches!(
+            self.meta.kind,
+            Kind::A | Kind::B1 | Kind::B2 | Kind::B3 | Kind::B4
+        ) {
+            crate::io::write_atomic(&dir.join("images.csv"), self.images_csv().as_bytes())?;
+        }
+        let meta = serde_json::to_string_pretty(&self.meta).map_err(std::io::Error::other)?;
+        crate::io::write_atomic(&dir.join("meta.json"), meta.as_bytes())
+    }
+
+    /// Reads a dataset folder, with located errors.
+    pub fn load(dir: &Path) -> Result<Dataset, String> {
+        let meta_path = dir.join("meta.json");
+        let meta_text = std::fs::read_to_string(&meta_path)
+            .map_err(|e| format!("{}: {e}", meta_path.display()))?;
+        let meta: Meta = serde_json::from_str(&meta_text)
+            .map_err(|e| format!("{}: {e}", meta_path.display()))?;
+        let obs_path = dir.join("observations.csv");
+        let text = std::fs::read_to_string(&obs_path)
+            .map_err(|e| format!("{}: {e}", obs_path.display()))?;
+        let mut lines = text.lines();
+        if lines.next() != Some(OBS_HEADER) {
+            return Err(format!(
+                "{}:1: expected the header `{OBS_HEADER}`",
+                obs_path.display()
+            ));
+        }
+        let mut by_image: BTreeMap<u64, Image> = BTreeMap::new();
+        for (n, line) in lines.enumerate() {
+            let bad = |what: &str| format!("{}:{}: {what}", obs_path.display(), n + 2);
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() != 11 {
+                return Err(bad(&format!("expected 11 fields, found {}", f.len())));
+            }
+            let num = |i: usize| {
+                f[i].parse::<f64>()
+                    .map_err(|_| bad(&format!("field {} `{}` is not a number", i + 1, f[i])))
+            };
+            let index: u64 = f[0]
+                .parse()
+                .map_err(|_| bad("image index is not an integer"))?;
+            let id: u32 = f[4]
+                .parse()
+                .map_err(|_| bad("marker id is not an integer"))?;
+            let pose = Pose2::new(num(1)?, num(2)?, wrap_angle(num(3)?.to_radians()));
+            let m = MarkerObs {
+                id,
+                rvec: [num(5)?, num(6)?, num(7)?],
+                tvec: [num(8)?, num(9)?, num(10)?],
+            };
+            by_image
+                .entry(index)
+                .or_insert_with(|| Image {
+                    index,
+                    pose,
+                    markers: Vec::new(),
+                })
+                .markers
+                .push(m);
+        }
+        Ok(Dataset {
+            meta,
+            images: by_image.into_values().collect(),
+        })
+    }
+
+    /// Joins shards of one dataset: the same files as an unsharded run.
+    pub fn merge(parts: Vec<Dataset>) -> Result<Dataset, String> {
+        let first = parts.first().ok_or("nothing to merge")?.meta.clone();
+        let mut images = Vec::new();
+        let mut meta = first.clone();
+        meta.shards.clear();
+        meta.poses = 0;
+        meta.rejected_images = 0;
+        for p in parts {
+            if p.meta.kind != first.kind
+                || p.meta.marker_set_hash != first.marker_set_hash
+                || p.meta.seed != first.seed
+                || p.meta.grid_m != first.grid_m
+                || p.meta.headings != first.headings
+            {
+                return Err("shards come from different datasets (kind, level, seed, grid or headings differ)".into());
+            }
+            meta.shards.extend(p.meta.shards);
+            meta.poses += p.meta.poses;
+            meta.rejected_images += p.meta.rejected_images;
+            images.extend(p.images);
+        }
+        images.sort_by_key(|i| i.index);
+        meta.shards.sort();
+        let n = meta.shards.first().map_or(1, |s| s.1);
+        if meta.shards.len() as u32 != n
+            || meta
+                .shards
+                .iter()
+                .enumerate()
+                .any(|(i, s)| s.0 != i as u32 + 1 || s.1 != n)
+        {
+            return Err(format!(
+                "shards {:?} do not make one whole dataset",
+                meta.shards
+            ));
+        }
+        meta.shards = vec![(1, 1)];
+        meta.images = images.len() as u64;
+        meta.observations = images.iter().map(|i| i.markers.len() as u64).sum();
+        Ok(Dataset { meta, images })
+    }
+}

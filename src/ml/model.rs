@@ -1,0 +1,343 @@
+//! Regressors of the robot pose from marker features, and their files.
+//!
+//! Models (one regressor per target, as the paper: x, y, θ; or x, y, sin θ, cos θ):
+//! - `baseline`: the training mean;
+//! - `rf`: smartcore's RandomForestRegressor with scikit-learn's defaults (100 trees, bootstrap,
+//!   every feature a split candidate for regression);
+//! - `knn`: smartcore's KNNRegressor, k = 5, uniform weights, Euclidean distance;
+//! - `mlp`: [`super::mlp::Mlp`] (smartcore has none);
+//! - `gb`: gradient boosting with squared error, 100 stages, learning rate 0.1, depth-3 trees;
+//!   the trees are smartcore's DecisionTreeRegressor; the boosting loop (12 lines) is ours,
+//!   because smartcore's XGRegressor is XGBoost (second-order, regularised), not scikit-learn's
+//!   GradientBoostingRegressor.
+//!
+//! The targets are trained in parallel (rayon, both cores). A model file is
+//! `RAFSIM-MODEL\n`, a JSON header line (format version, approach, model, θ encoding, the level's
+//! marker-set hash, feature count, payload length and FNV-1a checksum), then the postcard payload.
+//! Another marker set, a truncated or corrupted file, or another version is a clear error.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use smartcore::ensemble::random_forest_regressor::{
+    RandomForestRegressor, RandomForestRegressorParameters,
+};
+use smartcore::linalg::basic::matrix::DenseMatrix;
+use smartcore::metrics::distance::euclidian::Euclidian;
+use smartcore::neighbors::knn_regressor::{KNNRegressor, KNNRegressorParameters};
+use smartcore::tree::decision_tree_regressor::{
+    DecisionTreeRegressor, DecisionTreeRegressorParameters,
+};
+
+use super::mlp::Mlp;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum ModelKind {
+    Baseline,
+    Rf,
+    Knn,
+    Mlp,
+    Gb,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum Theta {
+    /// θ in degrees in [0, 360), one regressor (the paper).
+    Deg,
+    /// sin θ and cos θ, two regressors, θ = atan2.
+    Sincos,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Approach {
+    /// One estimate per image from the 49 × 7 matrix.
+    PerImage = 1,
+    /// One estimate per detected marker from (id, rvec, tvec).
+    PerMarker = 2,
+}
+
+type Matrix = DenseMatrix<f64>;
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Boosted {
+    init: f64,
+    rate: f64,
+    trees: Vec<DecisionTreeRegressor<f64, f64, Matrix, Vec<f64>>>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+enum Regressor {
+    Mean(f64),
+    Rf(RandomForestRegressor<f64, f64, Matrix, Vec<f64>>),
+    Knn(KNNRegressor<f64, f64, Matrix, Vec<f64>, Euclidian<f64>>),
+    Mlp(Mlp),
+    Gb(Boosted),
+}
+
+/// The header line of a model file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    pub format: u32,
+    pub approach: Approach,
+    pub model: ModelKind,
+    pub theta: Theta,
+    pub marker_set_hash: String,
+    pub n_features: usize,
+    pub train_rows: usize,
+    pub train_seconds: f64,
+    pub payload_len: u64,
+    pub checksum: String,
+}
+
+/// A trained pose regressor.
+#[derive(Debug)]
+pub struct Model {
+    pub header: Header,
+    targets: Vec<Regressor>,
+}
+
+const MAGIC: &[u8] = b"RAFSIM-MODEL\n";
+const FORMAT: u32 = 1;
+
+fn fnv(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+fn matrix(x: &[f64], d: usize) -> Result<Matrix, String> {
+    DenseMatrix::new(x.len() / d.max(1), d, x.to_vec(), false).map_err(|e| e.to_string())
+}
+
+impl Regressor {
+    fn fit(kind: ModelKind, x: &[f64], d: usize, y: &[f64], seed: u64) -> Result<Self, String> {
+        let yv = y.to_vec();
+        Ok(match kind {
+            ModelKind::Baseline => Regressor::Mean(y.iter().sum::<f64>() / y.len().max(1) as f64),
+            ModelKind::Rf => {
+                let p = RandomForestRegressorParameters::default()
+                    .with_n_trees(100)
+                    .with_m(d)
+                    .with_seed(seed);
+                Regressor::Rf(
+                    RandomForestRegressor::fit(&matrix(x, d)?, &yv, p)
+                        .map_err(|e| e.to_string())?,
+                )
+            }
+            ModelKind::Knn => {
+                let p = KNNRegressorParameters::default().with_k(5);
+                Regressor::Knn(
+                    KNNRegressor::fit(&matrix(x, d)?, &yv, p).map_err(|e| e.to_string())?,
+                )
+            }
+            ModelKind::Mlp => Regressor::Mlp(Mlp::fit(x, d, y, seed)),
+            ModelKind::Gb => {
+                let m = matrix(x, d)?;
+                let init = y.iter().sum::<f64>() / y.len().max(1) as f64;
+                let mut f = vec![init; y.len()];
+                let mut trees = Vec::with_capacity(100);
+                for _ in 0..100 {
+                    let r: Vec<f64> = y.iter().zip(&f).map(|(a, b)| a - b).collect();
+                    let t = DecisionTreeRegressor::fit(
+                        &m,
+                        &r,
+                        DecisionTreeRegressorParameters::default().with_max_depth(3),
+                    )
+                    .map_err(|e| e.to_string())?;
+                    let step = t.predict(&m).map_err(|e| e.to_string())?;
+                    for (fi, s) in f.iter_mut().zip(step) {
+                        *fi += 0.1 * s;
+                    }
+                    trees.push(t);
+                }
+                Regressor::Gb(Boosted {
+                    init,
+                    rate: 0.1,
+                    trees,
+                })
+            }
+        })
+    }
+
+    fn predict(&self, x: &[f64], d: usize) -> Result<Vec<f64>, String> {
+        let n = x.len() / d.max(1);
+        Ok(match self {
+            Regressor::Mean(m) => vec![*m; n],
+            Regressor::Rf(r) => r.predict(&matrix(x, d)?).map_err(|e| e.to_string())?,
+            Regressor::Knn(k) => k.predict(&matrix(x, d)?).map_err(|e| e.to_string())?,
+            Regressor::Mlp(m) => (0..n)
+                .map(|i| m.predict_one(&x[i * d..(i + 1) * d]))
+                .collect(),
+            Regressor::Gb(b) => {
+                let m = matrix(x, d)?;
+                let mut out = vec![b.init; n];
+                for t in &b.trees {
+                    for (o, s) in out
+                        .iter_mut()
+                        .zip(t.predict(&m).map_err(|e| e.to_string())?)
+                    {
+                        *o += b.rate * s;
+                    }
+                }
+                out
+            }
+        })
+    }
+}
+
+/// Training targets: x, y and θ (degrees) per row.
+pub struct Targets<'a> {
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub theta_deg: &'a [f64],
+}
+
+impl Model {
+    /// Trains one regressor per target, in parallel.
+    #[allow(clippy::too_many_arguments)]
+    pub fn train(
+        kind: ModelKind,
+        approach: Approach,
+        theta: Theta,
+        features: &[f64],
+        n_features: usize,
+        t: &Targets,
+        marker_set_hash: u64,
+        seed: u64,
+    ) -> Result<Model, String> {
+        let start = std::time::Instant::now();
+        let mut cols: Vec<Vec<f64>> = vec![t.x.to_vec(), t.y.to_vec()];
+        match theta {
+            Theta::Deg => cols.push(t.theta_deg.to_vec()),
+            Theta::Sincos => {
+                cols.push(t.theta_deg.iter().map(|d| d.to_radians().sin()).collect());
+                cols.push(t.theta_deg.iter().map(|d| d.to_radians().cos()).collect());
+            }
+        }
+        if t.x.is_empty() {
+            return Err("no training rows".into());
+        }
+        let targets: Result<Vec<Regressor>, String> = cols
+            .par_iter()
+            .enumerate()
+            .map(|(i, c)| {
+                Regressor::fit(kind, features, n_features, c, seed.wrapping_add(i as u64))
+            })
+            .collect();
+        Ok(Model {
+            header: Header {
+                format: FORMAT,
+                approach,
+                model: kind,
+                theta,
+                marker_set_hash: format!("{marker_set_hash:016x}"),
+                n_features,
+                train_rows: t.x.len(),
+                train_seconds: start.elapsed().as_secs_f64(),
+                payload_len: 0,
+                checksum: String::new(),
+            },
+            targets: targets?,
+        })
+    }
+
+    /// Predicts (x m, y m, θ deg in [0, 360)) for each row of `features`.
+    pub fn predict(&self, features: &[f64]) -> Result<Vec<(f64, f64, f64)>, String> {
+        let d = self.header.n_features;
+        if !features.len().is_multiple_of(d) {
+            return Err(format!(
+                "features come in rows of {d}, got {} values",
+                features.len()
+            ));
+        }
+        let cols: Result<Vec<Vec<f64>>, String> = self
+            .targets
+            .iter()
+            .map(|r| r.predict(features, d))
+            .collect();
+        let cols = cols?;
+        let n = features.len() / d;
+        Ok((0..n)
+            .map(|i| {
+                let theta = match self.header.theta {
+                    Theta::Deg => cols[2][i],
+                    Theta::Sincos => cols[2][i].atan2(cols[3][i]).to_degrees().rem_euclid(360.0),
+                };
+                (cols[0][i], cols[1][i], theta)
+            })
+            .collect())
+    }
+
+    /// Writes the model file atomically.
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        let payload = postcard::to_allocvec(&self.targets).map_err(|e| e.to_string())?;
+        let mut header = self.header.clone();
+        header.payload_len = payload.len() as u64;
+        header.checksum = format!("{:016x}", fnv(&payload));
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend(
+            serde_json::to_string(&header)
+                .map_err(|e| e.to_string())?
+                .as_bytes(),
+        );
+        bytes.push(b'\n');
+        bytes.extend(payload);
+        crate::io::write_atomic(path, &bytes)
+            .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    }
+
+    /// Reads a model file; with `expect_hash`, refuses a model of another marker set.
+    pub fn load(path: &Path, expect_hash: Option<u64>) -> Result<Model, String> {
+        let name = path.display();
+        let bytes = std::fs::read(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
+        Self::from_bytes(&bytes, expect_hash).map_err(|e| format!("{name}: {e}"))
+    }
+
+    pub fn from_bytes(bytes: &[u8], expect_hash: Option<u64>) -> Result<Model, String> {
+        let rest = bytes.strip_prefix(MAGIC).ok_or("not a rafsim model file")?;
+        let nl = rest
+            .iter()
+            .position(|&b| b == b'\n')
+            .ok_or("truncated: the header line is incomplete")?;
+        let header: Header =
+            serde_json::from_slice(&rest[..nl]).map_err(|e| format!("bad header: {e}"))?;
+        if header.format != FORMAT {
+            return Err(format!(
+                "model format {} is not supported (this build reads {FORMAT})",
+                header.format
+            ));
+        }
+        let payload = &rest[nl + 1..];
+        if (payload.len() as u64) < header.payload_len {
+            return Err(format!(
+                "truncated: {} of {} bytes of model data",
+                payload.len(),
+                header.payload_len
+            ));
+        }
+        if (payload.len() as u64) != header.payload_len
+            || format!("{:016x}", fnv(payload)) != header.checksum
+        {
+            return Err("corrupted: the model data does not match its checksum".into());
+        }
+        if let Some(h) = expect_hash
+            && format!("{h:016x}") != header.marker_set_hash
+        {
+            return Err(format!(
+                "trained for marker set {}, but this level's is {h:016x}: retrain on this level",
+                header.marker_set_hash
+            ));
+        }
+        let targets: Vec<Regressor> =
+            postcard::from_bytes(payload).map_err(|e| format!("bad model data: {e}"))?;
+        let expected = if header.theta == Theta::Deg { 3 } else { 4 };
+        if targets.len() != expected {
+            return Err(format!(
+                "expected {expected} regressors, found {}",
+                targets.len()
+            ));
+        }
+        Ok(Model { header, targets })
+    }
+}

@@ -1,0 +1,663 @@
+//! `rafsim paper`: regenerates the datasets, trains, evaluates and writes the paper's Tables 2, 3
+//! and 4 (markdown and CSV), each value beside the paper's, plus the honest protocol the paper did
+//! not run: train on A, test on D (positions never seen in training), θ by (sin, cos), and the
+//! EKFs (analytic, and ML approach 2 fused) along D's route.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::dataset::{Dataset, Image, Kind, Spec, generate, theta_deg};
+use super::features::{Layout, approach2};
+use super::metrics::{Metrics, metrics};
+use super::model::{Approach, Model, ModelKind, Targets, Theta};
+use crate::level::LoadedLevel;
+use crate::localization::{Ekf, Localizer, MarkerMap, MlMarkers, TickInput, average};
+use crate::math::{Pose2, wrap_angle};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Scale {
+    /// Minutes on 2 cores: A on a 5 cm grid × 16 headings, B at 4 × the paper's steps × 4
+    /// headings, D with 300 images.
+    Small,
+    /// The paper's: A on a 1 cm grid × 63 headings, B at 10, 5, 2.5, 1 mm × 63 headings, D ~500.
+    Full,
+}
+
+pub struct Config {
+    pub scale: Scale,
+    pub seed: u64,
+}
+
+impl Config {
+    fn spec(&self, kind: Kind) -> Spec {
+        let mut s = Spec::new(kind);
+        s.seed = self.seed;
+        if self.scale == Scale::Small {
+            s.grid = 0.05;
+            s.headings = if matches!(kind, Kind::A | Kind::C) {
+                16
+            } else {
+                4
+            };
+            s.route_images = 300;
+            s.b_step_factor = 4.0;
+        }
+        s
+    }
+}
+
+/// Rows of approach 1 (per image).
+pub fn per_image(ds: &[Image], layout: &Layout) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut f = Vec::new();
+    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
+    for im in ds {
+        f.extend(layout.approach1(&im.markers));
+        x.push(im.pose.x);
+        y.push(im.pose.y);
+        t.push(theta_deg(&im.pose));
+    }
+    (f, x, y, t)
+}
+
+/// Rows of approach 2 (per marker), optionally floor markers only.
+pub fn per_marker(
+    ds: &[Image],
+    keep: &dyn Fn(u32) -> bool,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut f = Vec::new();
+    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
+    for im in ds {
+        for m in im.markers.iter().filter(|m| keep(m.id)) {
+            f.extend(approach2(m));
+            x.push(im.pose.x);
+            y.push(im.pose.y);
+            t.push(theta_deg(&im.pose));
+        }
+    }
+    (f, x, y, t)
+}
+
+/// 85/15 random split of indices, seeded.
+pub fn split(n: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    use rand::seq::SliceRandom;
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let cut = (n as f64 * 0.85).round() as usize;
+    let test = idx.split_off(cut);
+    (idx, test)
+}
+
+fn take(v: &[f64], idx: &[usize]) -> Vec<f64> {
+    idx.iter().map(|&i| v[i]).collect()
+}
+
+fn take_rows(f: &[f64], d: usize, idx: &[usize]) -> Vec<f64> {
+    idx.iter()
+        .flat_map(|&i| f[i * d..(i + 1) * d].iter().copied())
+        .collect()
+}
+
+/// One evaluated model: metrics per target, training and response time.
+#[derive(Debug, Clone)]
+pub struct Evaluated {
+    pub name: String,
+    pub m: [Metrics; 3],
+    pub train_s: f64,
+    pub response_ms: f64,
+}
+
+/// Trains `kind` on rows `train` and evaluates on `test`.
+#[allow(clippy::too_many_arguments)]
+pub fn train_eval(
+    kind: ModelKind,
+    approach: Approach,
+    theta: Theta,
+    f: &[f64],
+    d: usize,
+    t: (&[f64], &[f64], &[f64]),
+    train: &[usize],
+    test: &[usize],
+    hash: u64,
+    seed: u64,
+) -> Result<Evaluated, String> {
+    let (xt, yt, tt) = (take(t.0, train), take(t.1, train), take(t.2, train));
+    let model = Model::train(
+        kind,
+        approach,
+        theta,
+        &take_rows(f, d, train),
+        d,
+        &Targets {
+            x: &xt,
+            y: &yt,
+            theta_deg: &tt,
+        },
+        hash,
+        seed,
+    )?;
+    let ftest = take_rows(f, d, test);
+    let start = std::time::Instant::now();
+    let pred = model.predict(&ftest)?;
+    let response_ms = start.elapsed().as_secs_f64() * 1e3 / test.len().max(1) as f64;
+    let px: Vec<f64> = pred.iter().map(|p| p.0).collect();
+    let py: Vec<f64> = pred.iter().map(|p| p.1).collect();
+    let pt: Vec<f64> = pred.iter().map(|p| p.2).collect();
+    Ok(Evaluated {
+        name: format!("{kind:?}"),
+        m: [
+            metrics(&take(t.0, test), &px, false),
+            metrics(&take(t.1, test), &py, false),
+            // The paper compares θ in [0, 360) without wrapping; sin/cos results wrap.
+            metrics(&take(t.2, test), &pt, theta == Theta::Sincos),
+        ],
+        train_s: model.header.train_seconds,
+        response_ms,
+    })
+}
+
+/// The paper's Table 2 values (Baseline, GB, KNR, MLP, RF), by row.
+const PAPER_T2: &[(&str, [f64; 5])] = &[
+    ("MAE x [m]", [0.336, 0.099, 0.025, 0.015, 0.007]),
+    ("MAE y [m]", [0.200, 0.084, 0.024, 0.014, 0.006]),
+    ("MAE θ [°]", [92.41, 26.92, 6.55, 9.34, 3.05]),
+    ("RMSE x [m]", [0.418, 0.133, 0.041, 0.022, 0.014]),
+    ("RMSE y [m]", [0.226, 0.109, 0.041, 0.021, 0.015]),
+    ("RMSE θ [°]", [105.99, 37.85, 19.40, 21.80, 11.24]),
+    ("NRMSE x", [0.303, 0.096, 0.030, 0.016, 0.010]),
+    ("NRMSE y", [0.310, 0.149, 0.056, 0.030, 0.019]),
+    ("NRMSE θ", [0.294, 0.105, 0.054, 0.061, 0.031]),
+    ("R² x", [0.00, 0.90, 0.99, 0.99, 0.99]),
+    ("R² y", [0.00, 0.77, 0.97, 0.99, 0.99]),
+    ("R² θ", [0.00, 0.87, 0.97, 0.96, 0.99]),
+    (
+        "Training time [s]",
+        [f64::NAN, 3302.0, 28.0, 1812.0, 15433.0],
+    ),
+    ("Response time [ms]", [f64::NAN, 0.08, 4.16, 0.12, 0.46]),
+];
+
+fn row_value(e: &Evaluated, row: usize) -> f64 {
+    let t = row % 3;
+    match row {
+        0..=2 => e.m[t].mae,
+        3..=5 => e.m[t].rmse,
+        6..=8 => e.m[t].nrmse,
+        9..=11 => e.m[t].r2,
+        12 => e.train_s,
+        _ => e.response_ms,
+    }
+}
+
+fn fmt(v: f64) -> String {
+    if v.is_nan() {
+        "-".into()
+    } else if v.abs() >= 100.0 {
+        format!("{v:.1}")
+    } else if v.abs() >= 1.0 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.4}")
+    }
+}
+
+/// A table as markdown and CSV: rows, then columns (ours, paper) per approach.
+fn table(
+    title: &str,
+    rows: &[&str],
+    cols: &[String],
+    ours: &[Vec<f64>],
+    paper: Option<&[Vec<f64>]>,
+) -> (String, String) {
+    let mut md = format!("### {title}\n\n| metric |");
+    let mut csv = String::from("metric");
+    for c in cols {
+        let _ = write!(md, " {c} |");
+        let _ = write!(csv, ",{c}");
+        if paper.is_some() {
+            let _ = write!(md, " {c} (paper) |");
+            let _ = write!(csv, ",{c} (paper)");
+        }
+    }
+    md.push_str("\n|---|");
+    for _ in 0..cols.len() * if paper.is_some() { 2 } else { 1 } {
+        md.push_str("---|");
+    }
+    md.push('\n');
+    csv.push('\n');
+    for (r, name) in rows.iter().enumerate() {
+        let _ = write!(md, "| {name} |");
+        let _ = write!(csv, "{name}");
+        for c in 0..cols.len() {
+            let _ = write!(md, " {} |", fmt(ours[c][r]));
+            let _ = write!(csv, ",{}", ours[c][r]);
+            if let Some(p) = paper {
+                let _ = write!(md, " {} |", fmt(p[c][r]));
+                let _ = write!(csv, ",{}", p[c][r]);
+            }
+        }
+        md.push('\n');
+        csv.push('\n');
+    }
+    (md, csv)
+}
+
+/// Table 2: every model, approach 1, on A's 15 % split.
+pub fn table2(
+    a: &Dataset,
+    hash: u64,
+    seed: u64,
+    models: &[ModelKind],
+) -> Result<Vec<Evaluated>, String> {
+    let layout = &a.meta.layout;
+    let (f, x, y, t) = per_image(&a.images, layout);
+    let d = layout.approach1_len();
+    let (train, test) = split(x.len(), seed);
+    models
+        .iter()
+        .map(|&k| {
+            train_eval(
+                k,
+                Approach::PerImage,
+                Theta::Deg,
+                &f,
+                d,
+                (&x, &y, &t),
+                &train,
+                &test,
+                hash,
+                seed,
+            )
+        })
+        .collect()
+}
+
+/// Simulated odometry increments along a pose sequence (the route's true motion plus slip).
+fn odometry_along(route: &[Pose2], seed: u64) -> Vec<(f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0D0);
+    let slip = Normal::new(0.0, 0.02).unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("valid"));
+    route
+        .windows(2)
+        .map(|w| {
+            let (dx, dy) = (w[1].x - w[0].x, w[1].y - w[0].y);
+            let ds = dx.hypot(dy) * (1.0 + slip.sample(&mut rng));
+            let dth = wrap_angle(w[1].theta - w[0].theta) * (1.0 + slip.sample(&mut rng));
+            (ds, dth)
+        })
+        .collect()
+}
+
+/// Runs a localizer along D and returns its metrics (x, y, θ wrapped).
+fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] {
+    let route: Vec<Pose2> = d.images.iter().map(|i| i.pose).collect();
+    let odo = odometry_along(&route, seed);
+    let (mut px, mut py, mut pt, mut tx, mut ty, mut tt) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    for (k, im) in d.images.iter().enumerate() {
+        let input = TickInput {
+            odometry: if k == 0 { (0.0, 0.0) } else { odo[k - 1] },
+            markers: Some(&im.markers),
+            truth: im.pose,
+        };
+        loc.update(&input);
+        if let Some(e) = loc.estimate() {
+            px.push(e.pose.x);
+            py.push(e.pose.y);
+            pt.push(theta_deg(&e.pose));
+            tx.push(im.pose.x);
+            ty.push(im.pose.y);
+            tt.push(theta_deg(&im.pose));
+        }
+    }
+    [
+        metrics(&tx, &px, false),
+        metrics(&ty, &py, false),
+        metrics(&tt, &pt, true),
+    ]
+}
+
+/// Everything `rafsim paper` writes, as text.
+pub struct Report {
+    pub files: Vec<(String, String)>,
+    pub table2: Vec<Evaluated>,
+}
+
+/// Generates, trains, evaluates; `log` reports progress.
+pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Report, String> {
+    let hash = level.marker_set_hash();
+    let floor: std::collections::HashSet<u32> =
+        level.level.floor_markers.iter().map(|m| m.id).collect();
+    let make = |kind: Kind| {
+        let spec = cfg.spec(kind);
+        log(&format!("dataset {kind:?}: generating"));
+        let t = std::time::Instant::now();
+        let d = generate(level, &spec, &|_| {});
+        log(&format!(
+            "dataset {kind:?}: {} images ({} rejected), {} markers, {:.1} s",
+            d.meta.images,
+            d.meta.rejected_images,
+            d.meta.observations,
+            t.elapsed().as_secs_f64()
+        ));
+        (d, t.elapsed().as_secs_f64())
+    };
+    let mut files = Vec::new();
+    let mut summary = String::new();
+    let (a, a_secs) = make(Kind::A);
+    let _ = writeln!(
+        summary,
+        "Dataset A: {} images, generated in {a_secs:.1} s.",
+        a.meta.images
+    );
+
+    // Table 2.
+    log("table 2: training baseline, GB, KNN, MLP, RF on A (85/15)");
+    let models = [
+        ModelKind::Baseline,
+        ModelKind::Gb,
+        ModelKind::Knn,
+        ModelKind::Mlp,
+        ModelKind::Rf,
+    ];
+    let t2 = table2(&a, hash, cfg.seed, &models)?;
+    let rows: Vec<&str> = PAPER_T2.iter().map(|r| r.0).collect();
+    let cols: Vec<String> = ["Baseline", "GB", "KNR", "MLP", "RF"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let ours: Vec<Vec<f64>> = t2
+        .iter()
+        .map(|e| (0..rows.len()).map(|r| row_value(e, r)).collect())
+        .collect();
+    let paper: Vec<Vec<f64>> = (0..5)
+        .map(|c| PAPER_T2.iter().map(|r| r.1[c]).collect())
+        .collect();
+    let (md, csv) = table(
+        "Table 2: approach 1 on dataset A (15 % test split)",
+        &rows,
+        &cols,
+        &ours,
+        Some(&paper),
+    );
+    files.push(("table2.csv".into(), csv));
+    summary += &md;
+
+    // Table 3.
+    log("table 3: RF on B1..B4");
+    let mut t3_ours = Vec::new();
+    let mut t3_cols = Vec::new();
+    let mut counts = Vec::new();
+    for kind in [Kind::B1, Kind::B2, Kind::B3, Kind::B4] {
+        let (b, _) = make(kind);
+        let e = table2(&b, hash, cfg.seed, &[ModelKind::Rf])?.remove(0);
+        t3_cols.push(format!("{kind:?} ({} mm)", b.meta.grid_m * 1000.0));
+        counts.push(b.meta.images as f64);
+        t3_ours.push(
+            (0..12)
+                .map(|r| row_value(&e, r))
+                .chain([b.meta.images as f64])
+                .collect::<Vec<f64>>(),
+        );
+    }
+    let mut rows3: Vec<&str> = rows[..12].to_vec();
+    rows3.push("images");
+    let (md, csv) = table(
+        "Table 3: RF, approach 1, on B1–B4 (15 % test split)",
+        &rows3,
+        &t3_cols,
+        &t3_ours,
+        None,
+    );
+    files.push(("table3.csv".into(), csv));
+    summary += "\n";
+    summary += &md;
+    summary += "\nThe paper's Table 3 (10, 5, 2.5, 1 mm): MAE x 0.0087/0.0057/0.0037/0.0024 m (from its Figure 12 and text; compare the trend, smaller steps give smaller errors).\n";
+
+    // Table 4: RF on all of C (= A per marker), floor markers only; analytic vs ML on D.
+    log("table 4: RF approach 2 on all of C (floor markers), analytic vs ML on D");
+    let (d, _) = make(Kind::D);
+    let is_floor = |id: u32| floor.contains(&id);
+    let (fc, xc, yc, tc) = per_marker(&a.images, &is_floor);
+    let rf2 = Model::train(
+        ModelKind::Rf,
+        Approach::PerMarker,
+        Theta::Deg,
+        &fc,
+        7,
+        &Targets {
+            x: &xc,
+            y: &yc,
+            theta_deg: &tc,
+        },
+        hash,
+        cfg.seed,
+    )?;
+    let mut map = MarkerMap::new(level);
+    map.floor_only = true;
+    let (mut ax, mut ay, mut at, mut mx, mut my, mut mt, mut gx, mut gy, mut gt) = (
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+    );
+    for im in &d.images {
+        for m in im.markers.iter().filter(|m| is_floor(m.id)) {
+            if let Some((p, _, _)) = map.robot_pose(m) {
+                let pred = rf2.predict(&approach2(m))?;
+                let (x, y, th) = pred[0];
+                ax.push(p.x);
+                ay.push(p.y);
+                at.push(theta_deg(&p));
+                mx.push(x);
+                my.push(y);
+                mt.push(th);
+                gx.push(im.pose.x);
+                gy.push(im.pose.y);
+                gt.push(theta_deg(&im.pose));
+            }
+        }
+    }
+    let analytic = [
+        metrics(&gx, &ax, false),
+        metrics(&gy, &ay, false),
+        metrics(&gt, &at, false),
+    ];
+    let ml = [
+        metrics(&gx, &mx, false),
+        metrics(&gy, &my, false),
+        metrics(&gt, &mt, false),
+    ];
+    let rows4 = [
+        "MAE x [m]",
+        "MAE y [m]",
+        "MAE θ [°]",
+        "RMSE x [m]",
+        "RMSE y [m]",
+        "RMSE θ [°]",
+        "NRMSE x",
+        "NRMSE y",
+        "NRMSE θ",
+        "rel. error x [%]",
+        "rel. error y [%]",
+        "rel. error θ [%]",
+    ];
+    let col4 = |m: &[Metrics; 3]| -> Vec<f64> {
+        (0..12)
+            .map(|r| {
+                let t = r % 3;
+                match r / 3 {
+                    0 => m[t].mae,
+                    1 => m[t].rmse,
+                    2 => m[t].nrmse,
+                    _ => m[t].rel_error_pct,
+                }
+            })
+            .collect()
+    };
+    let paper4 = vec![
+        vec![
+            0.028, 0.031, 6.00, 0.034, 0.037, 8.89, 0.023, 0.044, 0.025, 29.6, 35.9, 17.2,
+        ],
+        vec![
+            0.022, 0.023, 7.27, 0.037, 0.043, 14.91, 0.025, 0.051, 0.041, 27.6, 22.2, 17.3,
+        ],
+    ];
+    let (md, csv) = table(
+        &format!(
+            "Table 4: per marker on dataset D ({} images, {} floor-marker views)",
+            d.meta.images,
+            gx.len()
+        ),
+        &rows4,
+        &["Analytical".to_string(), "ML (RF)".to_string()],
+        &[col4(&analytic), col4(&ml)],
+        Some(&paper4),
+    );
+    files.push(("table4.csv".into(), csv));
+    summary += "\n";
+    summary += &md;
+
+    // The honest protocol.
+    log("honest protocol: approach 1 trained on A, tested on D; EKFs along D");
+    let layout = &a.meta.layout;
+    let (fa, xa, ya, ta) = per_image(&a.images, layout);
+    let (fd, xd, yd, td) = per_image(&d.images, layout);
+    let dlen = layout.approach1_len();
+    let mut honest = String::from(
+        "\n### Beyond the paper: trained on A, tested on D (positions never seen in training)\n\n| method | MAE x [m] | MAE y [m] | MAE θ [°] (wrapped) | RMSE x [m] | RMSE y [m] | RMSE θ [°] |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut honest_csv =
+        String::from("method,mae_x,mae_y,mae_theta_deg,rmse_x,rmse_y,rmse_theta_deg\n");
+    let mut push = |name: &str, m: &[Metrics; 3]| {
+        let _ = writeln!(
+            honest,
+            "| {name} | {:.4} | {:.4} | {:.2} | {:.4} | {:.4} | {:.2} |",
+            m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
+        );
+        let _ = writeln!(
+            honest_csv,
+            "{name},{},{},{},{},{},{}",
+            m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
+        );
+    };
+    for theta in [Theta::Deg, Theta::Sincos] {
+        let m = Model::train(
+            ModelKind::Rf,
+            Approach::PerImage,
+            theta,
+            &fa,
+            dlen,
+            &Targets {
+                x: &xa,
+                y: &ya,
+                theta_deg: &ta,
+            },
+            hash,
+            cfg.seed,
+        )?;
+        let pred = m.predict(&fd)?;
+        let col = |k: usize| {
+            pred.iter()
+                .map(|p| [p.0, p.1, p.2][k])
+                .collect::<Vec<f64>>()
+        };
+        push(
+            &format!("RF approach 1, θ {theta:?}"),
+            &[
+                metrics(&xd, &col(0), false),
+                metrics(&yd, &col(1), false),
+                metrics(&td, &col(2), true),
+            ],
+        );
+    }
+    let per_image_avg = |preds: &dyn Fn(&Image) -> Vec<Pose2>| {
+        let (mut px, mut py, mut pt, mut tx, mut ty, mut tt) =
+            (vec![], vec![], vec![], vec![], vec![], vec![]);
+        for im in &d.images {
+            if let Some(p) = average(&preds(im)) {
+                px.push(p.x);
+                py.push(p.y);
+                pt.push(theta_deg(&p));
+                tx.push(im.pose.x);
+                ty.push(im.pose.y);
+                tt.push(theta_deg(&im.pose));
+            }
+        }
+        [
+            metrics(&tx, &px, false),
+            metrics(&ty, &py, false),
+            metrics(&tt, &pt, true),
+        ]
+    };
+    let full_map = MarkerMap::new(level);
+    push(
+        "analytic, per image (mean of markers)",
+        &per_image_avg(&|im| {
+            im.markers
+                .iter()
+                .filter_map(|m| full_map.robot_pose(m))
+                .map(|r| r.0)
+                .collect()
+        }),
+    );
+    let (fc_all, xc_all, yc_all, tc_all) = per_marker(&a.images, &|_| true);
+    let rf2_all = Model::train(
+        ModelKind::Rf,
+        Approach::PerMarker,
+        Theta::Deg,
+        &fc_all,
+        7,
+        &Targets {
+            x: &xc_all,
+            y: &yc_all,
+            theta_deg: &tc_all,
+        },
+        hash,
+        cfg.seed,
+    )?;
+    push(
+        "RF approach 2, per image (mean of markers)",
+        &per_image_avg(&|im| crate::localization::MlPerMarker::per_marker(&rf2_all, &im.markers)),
+    );
+    let start = d.images.first().map(|i| i.pose);
+    let mut ekf_a = Ekf::new("analytic-ekf", MarkerMap::new(level), start);
+    push(
+        "analytic EKF along D (odometry + markers)",
+        &along_route(&mut ekf_a, &d, cfg.seed),
+    );
+    let mut ekf_ml = Ekf::new(
+        "ml2-ekf",
+        MlMarkers {
+            model: rf2_all,
+            sigma: [0.03, 0.03, 8f64.to_radians()],
+        },
+        start,
+    );
+    push(
+        "RF approach 2 fused in the EKF along D",
+        &along_route(&mut ekf_ml, &d, cfg.seed),
+    );
+    files.push(("honest.csv".into(), honest_csv));
+    summary += &honest;
+    let _ = counts;
+    files.push(("README.md".into(), summary));
+    Ok(Report { files, table2: t2 })
+}
+
+/// Writes the report's files into `out`.
+pub fn write(report: &Report, out: &Path) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    for (name, text) in &report.files {
+        crate::io::write_atomic(&out.join(name), text.as_bytes())
+            .map_err(|e| format!("{}: {e}", out.join(name).display()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,256 @@
+//! The paper's pipeline: features, datasets (determinism, sharding), models (files, errors),
+//! localizers, and the ordering of Table 2 at small scale.
+
+mod common;
+
+use rafsim::math::Pose2;
+use rafsim::ml::dataset::{Dataset, Kind, Spec, generate};
+use rafsim::ml::features::{Layout, MarkerObs, approach2};
+use rafsim::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+
+#[test]
+fn approach_1_matrix_is_49_by_7_in_id_order() {
+    let l = common::official();
+    let layout = Layout::from_level(&l.level);
+    assert_eq!(layout.ids.len(), 49);
+    assert_eq!(layout.approach1_len(), 343);
+    let obs = [MarkerObs {
+        id: 13,
+        rvec: [0.1, 0.2, 0.3],
+        tvec: [1.0, 2.0, 3.0],
+    }];
+    let v = layout.approach1(&obs);
+    let row = layout.ids.iter().position(|&i| i == 13).unwrap();
+    assert_eq!(
+        &v[row * 7..row * 7 + 7],
+        &[1.0, 2.0, 3.0, 0.1, 0.2, 0.3, 1.0]
+    );
+    assert_eq!(
+        v.iter().filter(|x| **x != 0.0).count(),
+        7,
+        "absent markers are zeros"
+    );
+    assert_eq!(approach2(&obs[0]), [13.0, 0.1, 0.2, 0.3, 1.0, 2.0, 3.0]);
+}
+
+fn tiny(kind: Kind) -> Spec {
+    let mut s = Spec::new(kind);
+    s.grid = 0.2;
+    s.headings = 6;
+    s.route_images = 40;
+    s
+}
+
+#[test]
+fn datasets_are_deterministic_and_shards_merge_to_the_same_files() {
+    let l = common::official();
+    let dir = common::tmp();
+    let whole = generate(&l, &tiny(Kind::A), &|_| {});
+    assert!(whole.meta.images > 50, "{} images", whole.meta.images);
+    assert_eq!(whole.meta.layout.ids.len(), 49);
+    assert!(
+        whole.images.iter().all(|i| !i.markers.is_empty()),
+        "images without markers are dropped"
+    );
+    whole.save(&dir.path().join("whole")).unwrap();
+    let again = generate(&l, &tiny(Kind::A), &|_| {});
+    assert_eq!(again.images, whole.images);
+    let mut shards = Vec::new();
+    for k in 1..=3 {
+        let mut s = tiny(Kind::A);
+        s.shard = (k, 3);
+        let d = generate(&l, &s, &|_| {});
+        let p = dir.path().join(format!("s{k}"));
+        d.save(&p).unwrap();
+        shards.push(Dataset::load(&p).unwrap());
+    }
+    Dataset::merge(shards)
+        .unwrap()
+        .save(&dir.path().join("merged"))
+        .unwrap();
+    for f in ["observations.csv", "images.csv", "meta.json"] {
+        let a = std::fs::read(dir.path().join("whole").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("merged").join(f)).unwrap();
+        assert!(a == b, "{f} differs after merging shards");
+    }
+    // A missing shard is refused.
+    let s1 = Dataset::load(&dir.path().join("s1")).unwrap();
+    assert!(
+        Dataset::merge(vec![s1])
+            .unwrap_err()
+            .contains("whole dataset")
+    );
+    // D is a route: consecutive poses 2 cm apart or turns on the spot.
+    let d = generate(&l, &tiny(Kind::D), &|_| {});
+    assert!(d.meta.poses == 40);
+}
+
+fn small_model(l: &rafsim::level::LoadedLevel) -> (Model, Vec<f64>) {
+    let ds = generate(l, &tiny(Kind::A), &|_| {});
+    let (f, x, y, t) = rafsim::ml::paper::per_image(&ds.images, &ds.meta.layout);
+    let m = Model::train(
+        ModelKind::Knn,
+        Approach::PerImage,
+        Theta::Sincos,
+        &f,
+        343,
+        &Targets {
+            x: &x,
+            y: &y,
+            theta_deg: &t,
+        },
+        l.marker_set_hash(),
+        1,
+    )
+    .unwrap();
+    (m, f)
+}
+
+#[test]
+fn model_files_round_trip_and_bad_files_are_refused_clearly() {
+    let l = common::official();
+    let (m, f) = small_model(&l);
+    let dir = common::tmp();
+    let path = dir.path().join("m.model");
+    m.save(&path).unwrap();
+    let back = Model::load(&path, Some(l.marker_set_hash())).unwrap();
+    assert_eq!(
+        back.predict(&f[..343 * 5]).unwrap(),
+        m.predict(&f[..343 * 5]).unwrap()
+    );
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.path().join("cut.model");
+    std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
+    assert!(Model::load(&cut, None).unwrap_err().contains("truncated"));
+    let mut flipped = bytes.clone();
+    let n = flipped.len();
+    flipped[n - 10] ^= 0xff;
+    let bad = dir.path().join("bad.model");
+    std::fs::write(&bad, &flipped).unwrap();
+    assert!(Model::load(&bad, None).unwrap_err().contains("corrupted"));
+    let err = Model::load(&path, Some(0x1234)).unwrap_err();
+    assert!(
+        err.contains("marker set") && err.contains("m.model"),
+        "{err}"
+    );
+    std::fs::write(dir.path().join("x.model"), b"hello").unwrap();
+    assert!(
+        Model::load(&dir.path().join("x.model"), None)
+            .unwrap_err()
+            .contains("not a rafsim model")
+    );
+
+    // Through the CLI: exit 2, the file named.
+    let data = dir.path().join("data");
+    generate(&l, &tiny(Kind::A), &|_| {}).save(&data).unwrap();
+    let out = common::run(&[
+        "eval",
+        "--model",
+        common::p(&cut),
+        "--data",
+        common::p(&data),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("cut.model") && e.contains("truncated"), "{e}");
+    let out = common::run(&[
+        "eval",
+        "--model",
+        common::p(&path),
+        "--data",
+        common::p(&data),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("theta [deg]"));
+}
+
+#[test]
+fn the_marker_map_recovers_the_robot_pose_from_true_marker_poses() {
+    let l = common::official();
+    let scene = rafsim::camera::scene::Scene::from_level(&l);
+    let map = rafsim::localization::MarkerMap::new(&l);
+    let mut checked = 0;
+    for pose in rafsim::bench::field_poses(&l, 40) {
+        let t = rafsim::camera::truth::truth(&scene, &[], &l.camera, &pose);
+        for m in &t.markers {
+            let (p, _, _) = map
+                .robot_pose(&MarkerObs {
+                    id: m.id,
+                    rvec: m.rvec,
+                    tvec: m.tvec,
+                })
+                .unwrap();
+            assert!(
+                (p.x - pose.x).abs() < 1e-9 && (p.y - pose.y).abs() < 1e-9,
+                "{p:?} vs {pose:?}"
+            );
+            assert!(rafsim::math::wrap_angle(p.theta - pose.theta).abs() < 1e-9);
+            checked += 1;
+        }
+    }
+    assert!(checked > 100);
+}
+
+#[test]
+fn localizers_run_side_by_side_and_the_analytic_ekf_beats_odometry() {
+    use rafsim::localization::plugin::{Estimates, LocalizationPlugin};
+    use rafsim::localization::{Ekf, GroundTruth, Localizer, MarkerMap, OdometryOnly};
+    let level = common::official_arc();
+    // Odometry with a 3 % radius error on one wheel: it drifts.
+    let mut lv = (*level).clone();
+    lv.robot.odometry.right_scale = 1.03;
+    let level = std::sync::Arc::new(lv);
+    let start: Pose2 = level.level.start_pose.into();
+    let locs: Vec<Box<dyn Localizer>> = vec![
+        Box::new(GroundTruth::new()),
+        Box::new(OdometryOnly::new(start)),
+        Box::new(Ekf::new(
+            "analytic-ekf",
+            MarkerMap::new(&level),
+            Some(start),
+        )),
+    ];
+    let route =
+        rafsim::robot::route::Route::load(&common::root().join("levels/routes/tour.ron")).unwrap();
+    let mut app = bevy::app::App::new();
+    app.add_plugins(bevy::MinimalPlugins)
+        .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+            std::time::Duration::from_millis(10),
+        ))
+        .add_plugins(rafsim::SimPlugin::new(
+            level.clone(),
+            rafsim::SimConfig {
+                camera_hz: 10,
+                ..Default::default()
+            },
+            Some(route),
+            None,
+        ))
+        .add_plugins(rafsim::vision::plugin::VisionPlugin {
+            backend: rafsim::vision::Backend::Rust,
+        })
+        .add_plugins(LocalizationPlugin::new(locs));
+    app.finish();
+    app.cleanup();
+    app.update();
+    let (mut odo_err, mut ekf_err, mut n) = (0.0, 0.0, 0);
+    for _ in 0..2500 {
+        app.update();
+        let e = &app.world().resource::<Estimates>().0;
+        assert_eq!(
+            e.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(),
+            ["truth", "odometry", "analytic-ekf"]
+        );
+        let truth = e[0].1.unwrap().pose;
+        odo_err += rafsim::localization::position_error(&e[1].1.unwrap().pose, &truth);
+        ekf_err += rafsim::localization::position_error(&e[2].1.unwrap().pose, &truth);
+        n += 1;
+    }
+    let (odo, ekf) = (odo_err / f64::from(n), ekf_err / f64::from(n));
+    assert!(ekf < 0.03, "analytic EKF mean position error {ekf} m");
+    assert!(ekf < odo / 2.0, "EKF {ekf} m vs odometry {odo} m");
+}

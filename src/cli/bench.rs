@@ -6,6 +6,16 @@ use super::{CliResult, load_level};
 
 #[derive(clap::Subcommand, Debug)]
 pub enum BenchCommand {
+    /// RF (approach 1) training and response time on a dataset, beside scikit-learn's
+    /// RandomForestRegressor (n_jobs = 2) on the same split of the same CSV, when python3 with
+    /// scikit-learn is installed (`benches/rf_sklearn.py`).
+    Rf {
+        /// A dataset folder with images.csv (kind A or B).
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Detector parity and speed on the parity set: every backend built in, side by side.
     Vision {
         #[arg(long, default_value = "levels/robotatfactory4.ron")]
@@ -30,6 +40,7 @@ pub enum BenchCommand {
 
 pub fn run(c: BenchCommand) -> CliResult {
     match c {
+        BenchCommand::Rf { data, seed } => rf(&data, seed),
         BenchCommand::Vision {
             level,
             per_condition,
@@ -52,4 +63,114 @@ pub fn run(c: BenchCommand) -> CliResult {
             Ok(())
         }
     }
+}
+
+fn rf(data: &std::path::Path, seed: u64) -> CliResult {
+    use crate::ml::dataset::Dataset;
+    use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+    use crate::ml::paper::{per_image, split};
+    let ds = Dataset::load(data).map_err(super::CliError::input)?;
+    let layout = &ds.meta.layout;
+    let (f, x, y, t) = per_image(&ds.images, layout);
+    let d = layout.approach1_len();
+    let (train, test) = split(x.len(), seed);
+    let pick = |v: &[f64], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+    let rows = |idx: &[usize]| {
+        idx.iter()
+            .flat_map(|&i| f[i * d..(i + 1) * d].iter().copied())
+            .collect::<Vec<f64>>()
+    };
+    let (xt, yt, tt) = (pick(&x, &train), pick(&y, &train), pick(&t, &train));
+    let hash = u64::from_str_radix(&ds.meta.marker_set_hash, 16).unwrap_or(0);
+    let m = Model::train(
+        ModelKind::Rf,
+        Approach::PerImage,
+        Theta::Deg,
+        &rows(&train),
+        d,
+        &Targets {
+            x: &xt,
+            y: &yt,
+            theta_deg: &tt,
+        },
+        hash,
+        seed,
+    )
+    .map_err(super::CliError::failed)?;
+    let ftest = rows(&test);
+    let start = std::time::Instant::now();
+    let pred = m.predict(&ftest).map_err(super::CliError::failed)?;
+    let response = start.elapsed().as_secs_f64() * 1e3 / test.len().max(1) as f64;
+    let mae = |k: usize, truth: &[f64]| {
+        pred.iter()
+            .zip(truth)
+            .map(|(p, t)| ([p.0, p.1, p.2][k] - t).abs())
+            .sum::<f64>()
+            / truth.len().max(1) as f64
+    };
+    let (ex, ey, et) = (
+        mae(0, &pick(&x, &test)),
+        mae(1, &pick(&y, &test)),
+        mae(2, &pick(&t, &test)),
+    );
+    println!(
+        "RF approach 1 on {} ({} train / {} test images, {d} features), 2 cores",
+        data.display(),
+        train.len(),
+        test.len()
+    );
+    println!(
+        "  {:<28} {:>10} {:>14} {:>9} {:>9} {:>9}",
+        "", "train s", "response ms", "MAE x m", "MAE y m", "MAE θ °"
+    );
+    println!(
+        "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
+        "rafsim (smartcore)", m.header.train_seconds, response, ex, ey, et
+    );
+    // scikit-learn on the same split, if available.
+    let index: Vec<u64> = ds.images.iter().map(|i| i.index).collect();
+    let split_json = format!(
+        "{{\"train\": {:?}, \"test\": {:?}}}",
+        train.iter().map(|&i| index[i]).collect::<Vec<_>>(),
+        test.iter().map(|&i| index[i]).collect::<Vec<_>>()
+    );
+    let split_file = std::env::temp_dir().join(format!("rafsim-split-{}.json", std::process::id()));
+    std::fs::write(&split_file, split_json).map_err(super::CliError::failed)?;
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/rf_sklearn.py");
+    let out = std::process::Command::new("python3")
+        .arg(&script)
+        .arg(data)
+        .arg(&split_file)
+        .output();
+    let _ = std::fs::remove_file(&split_file);
+    match out {
+        Ok(o) if o.status.success() => {
+            let v: serde_json::Value =
+                serde_json::from_slice(&o.stdout).map_err(super::CliError::failed)?;
+            let g = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+            let gm = |k: &str| v["mae"][k].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
+                "scikit-learn (n_jobs=2)",
+                g("train_seconds"),
+                g("response_ms_per_image"),
+                gm("x"),
+                gm("y"),
+                gm("theta_deg")
+            );
+            println!(
+                "  ratio train time rafsim / scikit-learn: {:.2}x",
+                m.header.train_seconds / g("train_seconds")
+            );
+        }
+        Ok(o) => println!(
+            "  scikit-learn: not run ({})",
+            String::from_utf8_lossy(&o.stderr)
+                .lines()
+                .last()
+                .unwrap_or("failed")
+        ),
+        Err(e) => println!("  scikit-learn: not run (python3: {e})"),
+    }
+    Ok(())
 }

@@ -67,52 +67,27 @@ pub fn run(c: BenchCommand) -> CliResult {
 
 fn rf(data: &std::path::Path, seed: u64) -> CliResult {
     use crate::ml::dataset::Dataset;
-    use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+    use crate::ml::model::{Approach, ModelKind, Theta};
     use crate::ml::paper::{per_image, split};
     let ds = Dataset::load(data).map_err(super::CliError::input)?;
     let layout = &ds.meta.layout;
     let (f, x, y, t) = per_image(&ds.images, layout);
     let d = layout.approach1_len();
     let (train, test) = split(x.len(), seed);
-    let pick = |v: &[f64], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
-    let rows = |idx: &[usize]| {
-        idx.iter()
-            .flat_map(|&i| f[i * d..(i + 1) * d].iter().copied())
-            .collect::<Vec<f64>>()
-    };
-    let (xt, yt, tt) = (pick(&x, &train), pick(&y, &train), pick(&t, &train));
     let hash = u64::from_str_radix(&ds.meta.marker_set_hash, 16).unwrap_or(0);
-    let m = Model::train(
+    let e = crate::ml::paper::train_eval(
         ModelKind::Rf,
         Approach::PerImage,
         Theta::Deg,
-        &rows(&train),
+        &f,
         d,
-        &Targets {
-            x: &xt,
-            y: &yt,
-            theta_deg: &tt,
-        },
+        (&x, &y, &t),
+        &train,
+        &test,
         hash,
         seed,
     )
     .map_err(super::CliError::failed)?;
-    let ftest = rows(&test);
-    let start = std::time::Instant::now();
-    let pred = m.predict(&ftest).map_err(super::CliError::failed)?;
-    let response = start.elapsed().as_secs_f64() * 1e3 / test.len().max(1) as f64;
-    let mae = |k: usize, truth: &[f64]| {
-        pred.iter()
-            .zip(truth)
-            .map(|(p, t)| ([p.0, p.1, p.2][k] - t).abs())
-            .sum::<f64>()
-            / truth.len().max(1) as f64
-    };
-    let (ex, ey, et) = (
-        mae(0, &pick(&x, &test)),
-        mae(1, &pick(&y, &test)),
-        mae(2, &pick(&t, &test)),
-    );
     println!(
         "RF approach 1 on {} ({} train / {} test images, {d} features), 2 cores",
         data.display(),
@@ -125,7 +100,7 @@ fn rf(data: &std::path::Path, seed: u64) -> CliResult {
     );
     println!(
         "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
-        "rafsim (smartcore)", m.header.train_seconds, response, ex, ey, et
+        "rafsim (smartcore)", e.train_s, e.response_ms, e.m[0].mae, e.m[1].mae, e.m[2].mae
     );
     // scikit-learn on the same split, if available.
     let index: Vec<u64> = ds.images.iter().map(|i| i.index).collect();
@@ -160,7 +135,7 @@ fn rf(data: &std::path::Path, seed: u64) -> CliResult {
             );
             println!(
                 "  ratio train time rafsim / scikit-learn: {:.2}x",
-                m.header.train_seconds / g("train_seconds")
+                e.train_s / g("train_seconds")
             );
         }
         Ok(o) => println!(

@@ -366,42 +366,27 @@ pub fn average(poses: &[Pose2]) -> Option<Pose2> {
     Some(Pose2::new(sx / n, sy / n, ss.atan2(sc)))
 }
 
-/// ML approach 1: a per-image estimate from the 49 × 7 matrix; dead reckoning in between frames.
-pub struct MlPerImage {
-    pub model: Model,
-    pub layout: Layout,
+/// The last fix of a per-frame estimator, carried forward by dead reckoning between frames.
+#[derive(Debug, Clone, Copy, Default)]
+struct Held {
     pose: Option<Pose2>,
     fix: bool,
 }
 
-impl MlPerImage {
-    pub fn new(model: Model, layout: Layout) -> Self {
-        Self {
-            model,
-            layout,
-            pose: None,
-            fix: false,
-        }
-    }
-}
-
-impl Localizer for MlPerImage {
-    fn name(&self) -> &str {
-        "ml1"
-    }
-    fn update(&mut self, i: &TickInput) {
+impl Held {
+    /// Starts a tick: move the held pose by the odometry.
+    fn advance(&mut self, odometry: (f64, f64)) {
         self.fix = false;
         if let Some(p) = &mut self.pose {
-            dead_reckon(p, i.odometry);
-        }
-        if let Some(markers) = i.markers.filter(|m| !m.is_empty())
-            && let Ok(pred) = self.model.predict(&self.layout.approach1(markers))
-            && let Some(&(x, y, th)) = pred.first()
-        {
-            self.pose = Some(Pose2::new(x, y, wrap_angle(th.to_radians())));
-            self.fix = true;
+            dead_reckon(p, odometry);
         }
     }
+
+    fn set(&mut self, pose: Pose2) {
+        self.pose = Some(pose);
+        self.fix = true;
+    }
+
     fn estimate(&self) -> Option<PoseEstimate> {
         self.pose.map(|pose| PoseEstimate {
             pose,
@@ -411,19 +396,52 @@ impl Localizer for MlPerImage {
     }
 }
 
+/// ML approach 1: a per-image estimate from the 49 × 7 matrix; dead reckoning in between frames.
+pub struct MlPerImage {
+    pub model: Model,
+    pub layout: Layout,
+    held: Held,
+}
+
+impl MlPerImage {
+    pub fn new(model: Model, layout: Layout) -> Self {
+        Self {
+            model,
+            layout,
+            held: Held::default(),
+        }
+    }
+}
+
+impl Localizer for MlPerImage {
+    fn name(&self) -> &str {
+        "ml1"
+    }
+    fn update(&mut self, i: &TickInput) {
+        self.held.advance(i.odometry);
+        if let Some(markers) = i.markers.filter(|m| !m.is_empty())
+            && let Ok(pred) = self.model.predict(&self.layout.approach1(markers))
+            && let Some(&(x, y, th)) = pred.first()
+        {
+            self.held.set(Pose2::new(x, y, wrap_angle(th.to_radians())));
+        }
+    }
+    fn estimate(&self) -> Option<PoseEstimate> {
+        self.held.estimate()
+    }
+}
+
 /// ML approach 2: one estimate per marker, averaged; dead reckoning in between frames.
 pub struct MlPerMarker {
     pub model: Model,
-    pose: Option<Pose2>,
-    fix: bool,
+    held: Held,
 }
 
 impl MlPerMarker {
     pub fn new(model: Model) -> Self {
         Self {
             model,
-            pose: None,
-            fix: false,
+            held: Held::default(),
         }
     }
 
@@ -446,23 +464,15 @@ impl Localizer for MlPerMarker {
         "ml2"
     }
     fn update(&mut self, i: &TickInput) {
-        self.fix = false;
-        if let Some(p) = &mut self.pose {
-            dead_reckon(p, i.odometry);
-        }
+        self.held.advance(i.odometry);
         if let Some(markers) = i.markers
             && let Some(avg) = average(&Self::per_marker(&self.model, markers))
         {
-            self.pose = Some(avg);
-            self.fix = true;
+            self.held.set(avg);
         }
     }
     fn estimate(&self) -> Option<PoseEstimate> {
-        self.pose.map(|pose| PoseEstimate {
-            pose,
-            covariance: diag(0.0, 0.0, 0.0),
-            fix: self.fix,
-        })
+        self.held.estimate()
     }
 }
 

@@ -109,11 +109,33 @@ fn small_model(l: &rafsim::level::LoadedLevel) -> (Model, Vec<f64>) {
 #[test]
 fn model_files_round_trip_and_bad_files_are_refused_clearly() {
     let l = common::official();
-    let (m, f) = small_model(&l);
+    let (mut m, f) = small_model(&l);
+    // Held-out residuals (here on a few training rows: a small RMS) travel with the model.
+    let truth: Vec<(f64, f64, f64)> = m.predict(&f[..343 * 4]).unwrap();
+    let (tx, ty, tt): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+        truth.iter().map(|p| p.0 + 0.01).collect(),
+        truth.iter().map(|p| p.1).collect(),
+        truth.iter().map(|p| p.2).collect(),
+    );
+    let sigma = m
+        .measure_residuals(
+            &f[..343 * 4],
+            &Targets {
+                x: &tx,
+                y: &ty,
+                theta_deg: &tt,
+            },
+        )
+        .unwrap();
+    assert!(
+        (sigma[0] - 0.01).abs() < 1e-9 && sigma[1] < 1e-12 && sigma[2] < 1e-9,
+        "{sigma:?}"
+    );
     let dir = common::tmp();
     let path = dir.path().join("m.model");
     m.save(&path).unwrap();
     let back = Model::load(&path, Some(l.marker_set_hash())).unwrap();
+    assert_eq!(back.header.residual_sigma, Some(sigma));
     assert_eq!(
         back.predict(&f[..343 * 5]).unwrap(),
         m.predict(&f[..343 * 5]).unwrap()

@@ -81,10 +81,10 @@ pub fn run(a: Args) -> CliResult {
             Box::new(MlPerMarker::new(ml)),
             Box::new(Ekf::new(
                 "ml2-ekf",
-                // The default model (10 cm grid) errs by several cm: say so, and let the gate work.
+                // The model's own held-out error is its measurement noise.
                 MlMarkers {
+                    sigma: ml_fused.header.residual_sigma.unwrap_or([0.1, 0.1, 0.26]),
                     model: ml_fused,
-                    sigma: [0.10, 0.10, 15f64.to_radians()],
                 },
                 Some(start_pose),
             )),

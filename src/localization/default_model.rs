@@ -3,8 +3,8 @@
 //! smartcore's forests differ between 64- and 32-bit targets, so a shipped file would not serve the
 //! browser build either).
 //!
-//! ML approach 2 (per marker), random forest, θ by (sin, cos), on dataset A at 10 cm × 16
-//! headings of the given level (about 15 s on 2 cores), cached under `$RAFSIM_CACHE`, else
+//! ML approach 2 (per marker), random forest, θ by (sin, cos), on 85 % of dataset A at 10 cm × 16
+//! headings of the given level (about 15 s on 2 cores), its residuals measured on the other 15 %, cached under `$RAFSIM_CACHE`, else
 //! `$XDG_CACHE_HOME/rafsim`, else `~/.cache/rafsim`, keyed by the level's marker-set hash and the
 //! camera.
 
@@ -32,7 +32,7 @@ pub fn cache_dir() -> PathBuf {
 pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, String> {
     let cam = &level.camera;
     let key = format!(
-        "ml2-rf-sincos-{:016x}-{}-{}x{}-{:.1}.model",
+        "ml2-rf-sincos-v3-{:016x}-{}-{}x{}-{:.1}.model",
         level.marker_set_hash(),
         cam.name,
         cam.width,
@@ -52,24 +52,49 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, Strin
     spec.headings = 16;
     let ds = generate(level, &spec, &|_| {});
     let (f, x, y, t) = per_marker(&ds.images, &|_| true);
-    let m = Model::train(
+    // Train on 85 % of the rows and measure the residuals on the rest (the fused EKF's noise).
+    let (train, test) = crate::ml::paper::split(x.len(), 0);
+    let pick = |v: &[f64], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+    let rows = |idx: &[usize]| {
+        idx.iter()
+            .flat_map(|&i| f[i * 7..(i + 1) * 7].iter().copied())
+            .collect::<Vec<f64>>()
+    };
+    let (xt, yt, tt) = (pick(&x, &train), pick(&y, &train), pick(&t, &train));
+    let mut m = Model::train(
         ModelKind::Rf,
         Approach::PerMarker,
         Theta::Sincos,
-        &f,
+        &rows(&train),
         7,
         &Targets {
-            x: &x,
-            y: &y,
-            theta_deg: &t,
+            x: &xt,
+            y: &yt,
+            theta_deg: &tt,
         },
         level.marker_set_hash(),
         0,
     )?;
+    let (xv, yv, tv) = (pick(&x, &test), pick(&y, &test), pick(&t, &test));
+    let sigma = m.measure_residuals(
+        &rows(&test),
+        &Targets {
+            x: &xv,
+            y: &yv,
+            theta_deg: &tv,
+        },
+    )?;
+    log(&format!(
+        "default ML model: held-out RMS error {:.1} mm, {:.1} mm, {:.1} deg",
+        sigma[0] * 1e3,
+        sigma[1] * 1e3,
+        sigma[2].to_degrees()
+    ));
     std::fs::create_dir_all(cache_dir()).map_err(|e| format!("{}: {e}", cache_dir().display()))?;
     m.save(&path)?;
     log(&format!(
-        "default ML model: {} rows, trained in {:.1} s",
+        "default ML model: trained on {} of {} rows in {:.1} s",
+        train.len(),
         x.len(),
         m.header.train_seconds
     ));

@@ -88,6 +88,10 @@ pub struct Header {
     pub train_seconds: f64,
     pub payload_len: u64,
     pub checksum: String,
+    /// RMS residuals (x m, y m, θ rad) on rows held out from training, when measured
+    /// ([`Model::measure_residuals`]): what a filter should take as this model's noise.
+    #[serde(default)]
+    pub residual_sigma: Option<[f64; 3]>,
 }
 
 /// A trained pose regressor.
@@ -237,6 +241,7 @@ impl Model {
                 train_seconds: start.elapsed().as_secs_f64(),
                 payload_len: 0,
                 checksum: String::new(),
+                residual_sigma: None,
             },
             targets: targets?,
         })
@@ -267,6 +272,22 @@ impl Model {
                 (cols[0][i], cols[1][i], theta)
             })
             .collect())
+    }
+
+    /// Measures the RMS residuals on held-out rows and records them in the header.
+    pub fn measure_residuals(&mut self, features: &[f64], t: &Targets) -> Result<[f64; 3], String> {
+        let pred = self.predict(features)?;
+        let n = pred.len().max(1) as f64;
+        let mut sq = [0.0; 3];
+        for (i, p) in pred.iter().enumerate() {
+            sq[0] += (p.0 - t.x[i]).powi(2);
+            sq[1] += (p.1 - t.y[i]).powi(2);
+            let dth = ((p.2 - t.theta_deg[i] + 180.0).rem_euclid(360.0) - 180.0).to_radians();
+            sq[2] += dth * dth;
+        }
+        let sigma = sq.map(|s| (s / n).sqrt());
+        self.header.residual_sigma = Some(sigma);
+        Ok(sigma)
     }
 
     /// Writes the model file atomically.

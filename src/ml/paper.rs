@@ -608,23 +608,36 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
                 .collect()
         }),
     );
+    // Approach 2 on 85 % of C; the other 15 % measures its noise for the fused EKF.
     let (fc_all, xc_all, yc_all, tc_all) = per_marker(&a.images, &|_| true);
-    let rf2_all = Model::train(
+    let (tr, va) = split(xc_all.len(), cfg.seed);
+    let tgt = |idx: &[usize]| (take(&xc_all, idx), take(&yc_all, idx), take(&tc_all, idx));
+    let (x_tr, y_tr, t_tr) = tgt(&tr);
+    let (x_va, y_va, t_va) = tgt(&va);
+    let mut rf2_all = Model::train(
         ModelKind::Rf,
         Approach::PerMarker,
         Theta::Deg,
-        &fc_all,
+        &take_rows(&fc_all, 7, &tr),
         7,
         &Targets {
-            x: &xc_all,
-            y: &yc_all,
-            theta_deg: &tc_all,
+            x: &x_tr,
+            y: &y_tr,
+            theta_deg: &t_tr,
         },
         hash,
         cfg.seed,
     )?;
+    let sigma = rf2_all.measure_residuals(
+        &take_rows(&fc_all, 7, &va),
+        &Targets {
+            x: &x_va,
+            y: &y_va,
+            theta_deg: &t_va,
+        },
+    )?;
     push(
-        "RF approach 2, per image (mean of markers)",
+        "RF approach 2 (85 % of C), per image (mean of markers)",
         &per_image_avg(&|im| crate::localization::MlPerMarker::per_marker(&rf2_all, &im.markers)),
     );
     let start = d.images.first().map(|i| i.pose);
@@ -637,12 +650,17 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         "ml2-ekf",
         MlMarkers {
             model: rf2_all,
-            sigma: [0.03, 0.03, 8f64.to_radians()],
+            sigma,
         },
         start,
     );
     push(
-        "RF approach 2 fused in the EKF along D",
+        &format!(
+            "RF approach 2 fused in the EKF along D (noise from held-out residuals: {:.0} mm, {:.0} mm, {:.1}°)",
+            sigma[0] * 1e3,
+            sigma[1] * 1e3,
+            sigma[2].to_degrees()
+        ),
         &along_route(&mut ekf_ml, &d, cfg.seed),
     );
     files.push(("honest.csv".into(), honest_csv));

@@ -290,12 +290,30 @@ fn odometry_along(route: &[Pose2], seed: u64) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// Metrics of (estimate, truth) pose pairs: x, y, and θ in degrees, wrapped.
+fn pose_metrics(pairs: &[(Pose2, Pose2)]) -> [Metrics; 3] {
+    let (mut est, mut truth) = ([vec![], vec![], vec![]], [vec![], vec![], vec![]]);
+    for (e, t) in pairs {
+        for (k, (a, b)) in [(e.x, t.x), (e.y, t.y), (theta_deg(e), theta_deg(t))]
+            .into_iter()
+            .enumerate()
+        {
+            est[k].push(a);
+            truth[k].push(b);
+        }
+    }
+    [
+        metrics(&truth[0], &est[0], false),
+        metrics(&truth[1], &est[1], false),
+        metrics(&truth[2], &est[2], true),
+    ]
+}
+
 /// Runs a localizer along D and returns its metrics (x, y, θ wrapped).
 fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] {
     let route: Vec<Pose2> = d.images.iter().map(|i| i.pose).collect();
     let odo = odometry_along(&route, seed);
-    let (mut px, mut py, mut pt, mut tx, mut ty, mut tt) =
-        (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let mut pairs = Vec::with_capacity(d.images.len());
     for (k, im) in d.images.iter().enumerate() {
         let input = TickInput {
             odometry: if k == 0 { (0.0, 0.0) } else { odo[k - 1] },
@@ -304,19 +322,10 @@ fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] 
         };
         loc.update(&input);
         if let Some(e) = loc.estimate() {
-            px.push(e.pose.x);
-            py.push(e.pose.y);
-            pt.push(theta_deg(&e.pose));
-            tx.push(im.pose.x);
-            ty.push(im.pose.y);
-            tt.push(theta_deg(&im.pose));
+            pairs.push((e.pose, im.pose));
         }
     }
-    [
-        metrics(&tx, &px, false),
-        metrics(&ty, &py, false),
-        metrics(&tt, &pt, true),
-    ]
+    pose_metrics(&pairs)
 }
 
 /// Everything `rafsim paper` writes, as text.
@@ -579,23 +588,12 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         );
     }
     let per_image_avg = |preds: &dyn Fn(&Image) -> Vec<Pose2>| {
-        let (mut px, mut py, mut pt, mut tx, mut ty, mut tt) =
-            (vec![], vec![], vec![], vec![], vec![], vec![]);
-        for im in &d.images {
-            if let Some(p) = average(&preds(im)) {
-                px.push(p.x);
-                py.push(p.y);
-                pt.push(theta_deg(&p));
-                tx.push(im.pose.x);
-                ty.push(im.pose.y);
-                tt.push(theta_deg(&im.pose));
-            }
-        }
-        [
-            metrics(&tx, &px, false),
-            metrics(&ty, &py, false),
-            metrics(&tt, &pt, true),
-        ]
+        let pairs: Vec<(Pose2, Pose2)> = d
+            .images
+            .iter()
+            .filter_map(|im| average(&preds(im)).map(|p| (p, im.pose)))
+            .collect();
+        pose_metrics(&pairs)
     };
     let full_map = MarkerMap::new(level);
     push(

@@ -184,9 +184,6 @@ pub fn vision_report(
         );
     }
     out += "\nPer condition (recall):\n\n| condition | frames | markers |";
-    for s in &scores {
-        let _ = s;
-    }
     let names: Vec<String> = if scores.len() == 2 {
         vec!["Rust".into(), "OpenCV".into()]
     } else {

@@ -19,5 +19,5 @@ pub mod sim;
 pub mod telemetry;
 pub mod vision;
 
-pub use sim::plugin::{SimPlugin, SimSet, headless_app};
+pub use sim::plugin::{SimPlugin, SimSet, headless_app, headless_app_with};
 pub use sim::{Sim, SimConfig};

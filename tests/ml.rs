@@ -238,27 +238,19 @@ fn localizers_run_side_by_side_and_the_analytic_ekf_beats_odometry() {
     ];
     let route =
         rafsim::robot::route::Route::load(&common::root().join("levels/routes/tour.ron")).unwrap();
-    let mut app = bevy::app::App::new();
-    app.add_plugins(bevy::MinimalPlugins)
-        .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
-            std::time::Duration::from_millis(10),
-        ))
-        .add_plugins(rafsim::SimPlugin::new(
-            level.clone(),
-            rafsim::SimConfig {
-                camera_hz: 10,
-                ..Default::default()
-            },
-            Some(route),
-            None,
-        ))
-        .add_plugins(rafsim::vision::plugin::VisionPlugin {
-            backend: rafsim::vision::Backend::Rust,
-        })
-        .add_plugins(LocalizationPlugin::new(locs));
-    app.finish();
-    app.cleanup();
-    app.update();
+    let config = rafsim::SimConfig {
+        camera_hz: 10,
+        ..Default::default()
+    };
+    let mut app = rafsim::headless_app_with(
+        rafsim::SimPlugin::new(level.clone(), config, Some(route), None),
+        |app| {
+            app.add_plugins(rafsim::vision::plugin::VisionPlugin {
+                backend: rafsim::vision::Backend::Rust,
+            })
+            .add_plugins(LocalizationPlugin::new(locs));
+        },
+    );
     let (mut odo_err, mut ekf_err, mut n) = (0.0, 0.0, 0);
     for _ in 0..2500 {
         app.update();

@@ -261,23 +261,14 @@ fn markers_sliding_off_the_image_edge_are_never_misread() {
 fn vision_plugin_publishes_observations_for_each_frame() {
     use rafsim::vision::plugin::{Observations, VisionPlugin};
     let cfg = rafsim::SimConfig::default();
-    let mut app = bevy::app::App::new();
-    app.add_plugins(bevy::MinimalPlugins)
-        .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
-            std::time::Duration::from_millis(10),
-        ))
-        .add_plugins(rafsim::SimPlugin::new(
-            common::official_arc(),
-            cfg,
-            None,
-            None,
-        ))
-        .add_plugins(VisionPlugin {
-            backend: Backend::Rust,
-        });
-    app.finish();
-    app.cleanup();
-    app.update();
+    let mut app = rafsim::headless_app_with(
+        rafsim::SimPlugin::new(common::official_arc(), cfg, None, None),
+        |app| {
+            app.add_plugins(VisionPlugin {
+                backend: Backend::Rust,
+            });
+        },
+    );
     for _ in 0..10 {
         app.update();
     }

@@ -7,7 +7,7 @@ use super::{CliError, CliResult, load_level, write_file};
 use crate::robot::route::Route;
 use crate::sim::{CameraSensor, Clock, SimConfig};
 use crate::telemetry::Telemetry;
-use crate::{SimPlugin, headless_app};
+use crate::{SimPlugin, headless_app, headless_app_with};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -89,20 +89,15 @@ pub fn run(a: Args) -> CliResult {
                 Some(start_pose),
             )),
         ];
-        let mut app = bevy::app::App::new();
-        app.add_plugins(bevy::MinimalPlugins)
-            .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
-                std::time::Duration::from_secs_f64(config.dt()),
-            ))
-            .add_plugins(SimPlugin::new(level.clone(), config, Some(route), None))
-            .add_plugins(crate::vision::plugin::VisionPlugin {
-                backend: crate::vision::Backend::Rust,
-            })
-            .add_plugins(crate::localization::plugin::LocalizationPlugin::new(locs));
-        app.finish();
-        app.cleanup();
-        app.update();
-        app
+        headless_app_with(
+            SimPlugin::new(level.clone(), config, Some(route), None),
+            |app| {
+                app.add_plugins(crate::vision::plugin::VisionPlugin {
+                    backend: crate::vision::Backend::Rust,
+                })
+                .add_plugins(crate::localization::plugin::LocalizationPlugin::new(locs));
+            },
+        )
     } else {
         headless_app(SimPlugin::new(level, config, Some(route), None))
     };

@@ -398,12 +398,10 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     log("table 3: RF on B1..B4");
     let mut t3_ours = Vec::new();
     let mut t3_cols = Vec::new();
-    let mut counts = Vec::new();
     for kind in [Kind::B1, Kind::B2, Kind::B3, Kind::B4] {
         let (b, _) = make(kind);
         let e = table2(&b, hash, cfg.seed, &[ModelKind::Rf])?.remove(0);
         t3_cols.push(format!("{kind:?} ({} mm)", b.meta.grid_m * 1000.0));
-        counts.push(b.meta.images as f64);
         t3_ours.push(
             (0..12)
                 .map(|r| row_value(&e, r))
@@ -663,7 +661,6 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     );
     files.push(("honest.csv".into(), honest_csv));
     summary += &honest;
-    let _ = counts;
     files.push(("README.md".into(), summary));
     Ok(Report { files, table2: t2 })
 }

@@ -165,11 +165,18 @@ fn telemetry_system(
 /// A headless app (`MinimalPlugins` + `SimPlugin`) in which every `update()` after this returns
 /// runs exactly one fixed step. The first update (startup) is run here; it advances no time.
 pub fn headless_app(plugin: SimPlugin) -> App {
+    headless_app_with(plugin, |_| {})
+}
+
+/// [`headless_app`] with more plugins (vision, localization, ...), added by `extra` after
+/// `SimPlugin`, whose resources they read.
+pub fn headless_app_with(plugin: SimPlugin, extra: impl FnOnce(&mut App)) -> App {
     let mut app = App::new();
     let tick = Duration::from_secs_f64(plugin.config.dt());
     app.add_plugins(MinimalPlugins)
         .insert_resource(TimeUpdateStrategy::ManualDuration(tick))
         .add_plugins(plugin);
+    extra(&mut app);
     app.finish();
     app.cleanup();
     app.update();

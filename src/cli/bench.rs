@@ -100,7 +100,7 @@ fn rf(data: &std::path::Path, seed: u64) -> CliResult {
     );
     println!(
         "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
-        "rafsim (smartcore)", e.train_s, e.response_ms, e.m[0].mae, e.m[1].mae, e.m[2].mae
+        "rafsim (forest.rs)", e.train_s, e.response_ms, e.m[0].mae, e.m[1].mae, e.m[2].mae
     );
     // scikit-learn on the same split, if available.
     let index: Vec<u64> = ds.images.iter().map(|i| i.index).collect();

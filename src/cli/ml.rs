@@ -249,19 +249,32 @@ pub struct PaperArgs {
     pub out: PathBuf,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Keep datasets here: read one with the same spec, save one generated (shards merged with
+    /// `dataset merge` into DIR/A etc. are read too).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Only these parts (default: all).
+    #[arg(long = "table", value_enum)]
+    pub tables: Vec<paper::Section>,
+    /// Table 2's models (default: all five).
+    #[arg(long = "model", value_enum)]
+    pub models: Vec<ModelKind>,
 }
 
 pub fn paper(a: PaperArgs) -> CliResult {
     let level = load_level(&a.level)?;
     let start = std::time::Instant::now();
-    let report = paper::run(
-        &level,
-        &paper::Config {
-            scale: a.scale,
-            seed: a.seed,
-        },
-        &|s| eprintln!("[{:7.1} s] {s}", start.elapsed().as_secs_f64()),
-    )
+    let mut cfg = paper::Config::new(a.scale, a.seed);
+    cfg.data = a.data;
+    if !a.tables.is_empty() {
+        cfg.sections = a.tables;
+    }
+    if !a.models.is_empty() {
+        cfg.models = a.models;
+    }
+    let report = paper::run(&level, &cfg, &|s| {
+        eprintln!("[{:7.1} s] {s}", start.elapsed().as_secs_f64())
+    })
     .map_err(CliError::failed)?;
     let out = a.out.join(match a.scale {
         Scale::Small => "small",

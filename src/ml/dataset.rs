@@ -77,7 +77,7 @@ impl Spec {
         }
     }
 
-    fn step(&self) -> f64 {
+    pub fn step(&self) -> f64 {
         let f = self.b_step_factor;
         match self.kind {
             Kind::B1 => 0.010 * f,

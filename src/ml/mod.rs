@@ -5,6 +5,7 @@
 
 pub mod dataset;
 pub mod features;
+pub mod forest;
 pub mod metrics;
 pub mod mlp;
 pub mod model;

@@ -2,34 +2,33 @@
 //!
 //! Models (one regressor per target, as the paper: x, y, θ; or x, y, sin θ, cos θ):
 //! - `baseline`: the training mean;
-//! - `rf`: smartcore's RandomForestRegressor with scikit-learn's defaults (100 trees, bootstrap,
-//!   every feature a split candidate for regression);
+//! - `rf`: a random forest with scikit-learn's defaults (100 trees, bootstrap, every feature a
+//!   split candidate for regression, grown until pure): [`super::forest`], ours, because
+//!   smartcore's forest trains one tree at a time and is slower than scikit-learn's (why and by
+//!   how much in that module);
 //! - `knn`: smartcore's KNNRegressor, k = 5, uniform weights, Euclidean distance;
 //! - `mlp`: [`super::mlp::Mlp`] (smartcore has none);
-//! - `gb`: gradient boosting with squared error, 100 stages, learning rate 0.1, depth-3 trees;
-//!   the trees are smartcore's DecisionTreeRegressor; the boosting loop (12 lines) is ours,
-//!   because smartcore's XGRegressor is XGBoost (second-order, regularised), not scikit-learn's
-//!   GradientBoostingRegressor.
+//! - `gb`: gradient boosting with squared error, 100 stages, learning rate 0.1, depth-3 trees
+//!   ([`super::forest::Tree`]); the boosting loop is ours, because smartcore's XGRegressor is
+//!   XGBoost (second-order, regularised), not scikit-learn's GradientBoostingRegressor.
 //!
-//! The targets are trained in parallel (rayon, both cores). A model file is
+//! The targets are trained in parallel (rayon, both cores; for `rf` every tree of every target
+//! is its own task). A model file is
 //! `RAFSIM-MODEL\n`, a JSON header line (format version, approach, model, θ encoding, the level's
 //! marker-set hash, feature count, payload length and FNV-1a checksum), then the postcard payload.
 //! Another marker set, a truncated or corrupted file, or another version is a clear error.
 
 use std::path::Path;
 
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use smartcore::ensemble::random_forest_regressor::{
-    RandomForestRegressor, RandomForestRegressorParameters,
-};
 use smartcore::linalg::basic::matrix::DenseMatrix;
 use smartcore::metrics::distance::euclidian::Euclidian;
 use smartcore::neighbors::knn_regressor::{KNNRegressor, KNNRegressorParameters};
-use smartcore::tree::decision_tree_regressor::{
-    DecisionTreeRegressor, DecisionTreeRegressorParameters,
-};
 
+use super::forest::{self, Forest, TrainData, Tree};
 use super::mlp::Mlp;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -63,13 +62,13 @@ type Matrix = DenseMatrix<f64>;
 struct Boosted {
     init: f64,
     rate: f64,
-    trees: Vec<DecisionTreeRegressor<f64, f64, Matrix, Vec<f64>>>,
+    trees: Vec<Tree>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
 enum Regressor {
     Mean(f64),
-    Rf(RandomForestRegressor<f64, f64, Matrix, Vec<f64>>),
+    Rf(Forest),
     Knn(KNNRegressor<f64, f64, Matrix, Vec<f64>, Euclidian<f64>>),
     Mlp(Mlp),
     Gb(Boosted),
@@ -102,7 +101,8 @@ pub struct Model {
 }
 
 const MAGIC: &[u8] = b"RAFSIM-MODEL\n";
-const FORMAT: u32 = 1;
+/// 2: the forest and boosting trees are [`super::forest`]'s.
+const FORMAT: u32 = 2;
 
 fn fnv(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
@@ -115,20 +115,75 @@ fn matrix(x: &[f64], d: usize) -> Result<Matrix, String> {
 }
 
 impl Regressor {
+    /// Fits one regressor per target column (for `rf` all in one parallel batch of trees).
+    fn fit_all(
+        kind: ModelKind,
+        x: &[f64],
+        d: usize,
+        ys: &[Vec<f64>],
+        seed: u64,
+    ) -> Result<Vec<Self>, String> {
+        match kind {
+            ModelKind::Rf => {
+                let data = TrainData::new(x, d);
+                let cols: Vec<&[f64]> = ys.iter().map(Vec::as_slice).collect();
+                let p = forest::Params {
+                    seed,
+                    ..forest::Params::default()
+                };
+                Ok(Forest::fit_many(&data, &cols, &p)
+                    .into_iter()
+                    .map(Regressor::Rf)
+                    .collect())
+            }
+            ModelKind::Gb => {
+                let data = TrainData::new(x, d);
+                Ok(ys
+                    .par_iter()
+                    .enumerate()
+                    .map(|(i, y)| Self::boost(&data, y, seed.wrapping_add(i as u64)))
+                    .collect())
+            }
+            _ => ys
+                .par_iter()
+                .enumerate()
+                .map(|(i, y)| Self::fit(kind, x, d, y, seed.wrapping_add(i as u64)))
+                .collect(),
+        }
+    }
+
+    /// Gradient boosting with squared error: each stage fits a depth-3 tree to the residuals.
+    fn boost(data: &TrainData, y: &[f64], seed: u64) -> Self {
+        let init = y.iter().sum::<f64>() / y.len().max(1) as f64;
+        let mut f = vec![init; y.len()];
+        let ones = vec![1u32; y.len()];
+        let p = forest::Params {
+            n_trees: 1,
+            bootstrap: false,
+            max_depth: Some(3),
+            ..forest::Params::default()
+        };
+        let mut trees = Vec::with_capacity(100);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for _ in 0..100 {
+            let r: Vec<f64> = y.iter().zip(&f).map(|(a, b)| a - b).collect();
+            let t = Tree::fit(data, &r, &ones, &p, &mut rng);
+            for (fi, s) in f.iter_mut().zip(t.predict_train(data)) {
+                *fi += 0.1 * s;
+            }
+            trees.push(t);
+        }
+        Regressor::Gb(Boosted {
+            init,
+            rate: 0.1,
+            trees,
+        })
+    }
+
     fn fit(kind: ModelKind, x: &[f64], d: usize, y: &[f64], seed: u64) -> Result<Self, String> {
         let yv = y.to_vec();
         Ok(match kind {
             ModelKind::Baseline => Regressor::Mean(y.iter().sum::<f64>() / y.len().max(1) as f64),
-            ModelKind::Rf => {
-                let p = RandomForestRegressorParameters::default()
-                    .with_n_trees(100)
-                    .with_m(d)
-                    .with_seed(seed);
-                Regressor::Rf(
-                    RandomForestRegressor::fit(&matrix(x, d)?, &yv, p)
-                        .map_err(|e| e.to_string())?,
-                )
-            }
             ModelKind::Knn => {
                 let p = KNNRegressorParameters::default().with_k(5);
                 Regressor::Knn(
@@ -136,31 +191,7 @@ impl Regressor {
                 )
             }
             ModelKind::Mlp => Regressor::Mlp(Mlp::fit(x, d, y, seed)),
-            ModelKind::Gb => {
-                let m = matrix(x, d)?;
-                let init = y.iter().sum::<f64>() / y.len().max(1) as f64;
-                let mut f = vec![init; y.len()];
-                let mut trees = Vec::with_capacity(100);
-                for _ in 0..100 {
-                    let r: Vec<f64> = y.iter().zip(&f).map(|(a, b)| a - b).collect();
-                    let t = DecisionTreeRegressor::fit(
-                        &m,
-                        &r,
-                        DecisionTreeRegressorParameters::default().with_max_depth(3),
-                    )
-                    .map_err(|e| e.to_string())?;
-                    let step = t.predict(&m).map_err(|e| e.to_string())?;
-                    for (fi, s) in f.iter_mut().zip(step) {
-                        *fi += 0.1 * s;
-                    }
-                    trees.push(t);
-                }
-                Regressor::Gb(Boosted {
-                    init,
-                    rate: 0.1,
-                    trees,
-                })
-            }
+            ModelKind::Rf | ModelKind::Gb => unreachable!("fitted by fit_all"),
         })
     }
 
@@ -168,24 +199,15 @@ impl Regressor {
         let n = x.len() / d.max(1);
         Ok(match self {
             Regressor::Mean(m) => vec![*m; n],
-            Regressor::Rf(r) => r.predict(&matrix(x, d)?).map_err(|e| e.to_string())?,
+            Regressor::Rf(r) => r.predict(x),
             Regressor::Knn(k) => k.predict(&matrix(x, d)?).map_err(|e| e.to_string())?,
             Regressor::Mlp(m) => (0..n)
                 .map(|i| m.predict_one(&x[i * d..(i + 1) * d]))
                 .collect(),
-            Regressor::Gb(b) => {
-                let m = matrix(x, d)?;
-                let mut out = vec![b.init; n];
-                for t in &b.trees {
-                    for (o, s) in out
-                        .iter_mut()
-                        .zip(t.predict(&m).map_err(|e| e.to_string())?)
-                    {
-                        *o += b.rate * s;
-                    }
-                }
-                out
-            }
+            Regressor::Gb(b) => x
+                .chunks(d.max(1))
+                .map(|r| b.init + b.rate * b.trees.iter().map(|t| t.predict_one(r)).sum::<f64>())
+                .collect(),
         })
     }
 }
@@ -222,13 +244,7 @@ impl Model {
         if t.x.is_empty() {
             return Err("no training rows".into());
         }
-        let targets: Result<Vec<Regressor>, String> = cols
-            .par_iter()
-            .enumerate()
-            .map(|(i, c)| {
-                Regressor::fit(kind, features, n_features, c, seed.wrapping_add(i as u64))
-            })
-            .collect();
+        let targets = Regressor::fit_all(kind, features, n_features, &cols, seed);
         Ok(Model {
             header: Header {
                 format: FORMAT,

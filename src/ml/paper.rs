@@ -27,13 +27,58 @@ pub enum Scale {
     Full,
 }
 
+/// The parts of the report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Section {
+    /// Table 2: every model, approach 1, on A.
+    #[value(name = "2")]
+    Table2,
+    /// Table 3: RF on B1–B4.
+    #[value(name = "3")]
+    Table3,
+    /// Table 4: analytic vs RF approach 2 on D.
+    #[value(name = "4")]
+    Table4,
+    /// Trained on A, tested on D; the EKFs along D.
+    Beyond,
+}
+
 pub struct Config {
     pub scale: Scale,
     pub seed: u64,
+    /// Where datasets are kept: one found there with the same spec is read instead of
+    /// generated; one generated is saved there.
+    pub data: Option<std::path::PathBuf>,
+    pub sections: Vec<Section>,
+    /// Table 2's models.
+    pub models: Vec<ModelKind>,
 }
 
 impl Config {
-    fn spec(&self, kind: Kind) -> Spec {
+    pub fn new(scale: Scale, seed: u64) -> Self {
+        Self {
+            scale,
+            seed,
+            data: None,
+            sections: vec![
+                Section::Table2,
+                Section::Table3,
+                Section::Table4,
+                Section::Beyond,
+            ],
+            models: vec![
+                ModelKind::Baseline,
+                ModelKind::Gb,
+                ModelKind::Knn,
+                ModelKind::Mlp,
+                ModelKind::Rf,
+            ],
+        }
+    }
+}
+
+impl Config {
+    pub fn spec(&self, kind: Kind) -> Spec {
         let mut s = Spec::new(kind);
         s.seed = self.seed;
         if self.scale == Scale::Small {
@@ -339,10 +384,43 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     let hash = level.marker_set_hash();
     let floor: std::collections::HashSet<u32> =
         level.level.floor_markers.iter().map(|m| m.id).collect();
-    let make = |kind: Kind| {
+    let make = |kind: Kind| -> Result<(Dataset, f64), String> {
         let spec = cfg.spec(kind);
-        log(&format!("dataset {kind:?}: generating"));
         let t = std::time::Instant::now();
+        let dir = cfg.data.as_ref().map(|d| d.join(format!("{kind:?}")));
+        if let Some(dir) = dir.as_ref().filter(|d| d.join("meta.json").exists()) {
+            let d = Dataset::load(dir)?;
+            let want = super::dataset::poses(level, &spec).len() as u64;
+            let m = &d.meta;
+            if m.kind != kind
+                || m.grid_m != spec.step()
+                || m.headings != spec.headings
+                || m.seed != spec.seed
+                || m.marker_set_hash != format!("{hash:016x}")
+                || m.poses != want
+            {
+                return Err(format!(
+                    "{}: a dataset {kind:?} of another spec or level ({} poses of step {} m, {} \
+                     headings, seed {}; this run wants {want} of step {} m, {} headings, seed {}): \
+                     move it away or pass another --data",
+                    dir.display(),
+                    m.poses,
+                    m.grid_m,
+                    m.headings,
+                    m.seed,
+                    spec.step(),
+                    spec.headings,
+                    spec.seed
+                ));
+            }
+            log(&format!(
+                "dataset {kind:?}: read {} images from {}",
+                m.images,
+                dir.display()
+            ));
+            return Ok((d, f64::NAN));
+        }
+        log(&format!("dataset {kind:?}: generating"));
         let d = generate(level, &spec, &|_| {});
         log(&format!(
             "dataset {kind:?}: {} images ({} rejected), {} markers, {:.1} s",
@@ -351,316 +429,345 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
             d.meta.observations,
             t.elapsed().as_secs_f64()
         ));
-        (d, t.elapsed().as_secs_f64())
+        if let Some(dir) = &dir {
+            d.save(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        }
+        Ok((d, t.elapsed().as_secs_f64()))
     };
     let mut files = Vec::new();
     let mut summary = String::new();
-    let (a, a_secs) = make(Kind::A);
-    let _ = writeln!(
-        summary,
-        "Dataset A: {} images, generated in {a_secs:.1} s.",
-        a.meta.images
-    );
+    let want = |s: Section| cfg.sections.contains(&s);
+    let need_a = want(Section::Table2) || want(Section::Table4) || want(Section::Beyond);
+    let a = if need_a {
+        let (a, a_secs) = make(Kind::A)?;
+        let how = if a_secs.is_nan() {
+            "read from disk".to_string()
+        } else {
+            format!("generated in {a_secs:.1} s")
+        };
+        let _ = writeln!(summary, "Dataset A: {} images, {how}.\n", a.meta.images);
+        Some(a)
+    } else {
+        None
+    };
+    let rows: Vec<&str> = PAPER_T2.iter().map(|r| r.0).collect();
+    let mut t2 = Vec::new();
 
     // Table 2.
-    log("table 2: training baseline, GB, KNN, MLP, RF on A (85/15)");
-    let models = [
-        ModelKind::Baseline,
-        ModelKind::Gb,
-        ModelKind::Knn,
-        ModelKind::Mlp,
-        ModelKind::Rf,
-    ];
-    let t2 = table2(&a, hash, cfg.seed, &models)?;
-    let rows: Vec<&str> = PAPER_T2.iter().map(|r| r.0).collect();
-    let cols: Vec<String> = ["Baseline", "GB", "KNR", "MLP", "RF"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    let ours: Vec<Vec<f64>> = t2
-        .iter()
-        .map(|e| (0..rows.len()).map(|r| row_value(e, r)).collect())
-        .collect();
-    let paper: Vec<Vec<f64>> = (0..5)
-        .map(|c| PAPER_T2.iter().map(|r| r.1[c]).collect())
-        .collect();
-    let (md, csv) = table(
-        "Table 2: approach 1 on dataset A (15 % test split)",
-        &rows,
-        &cols,
-        &ours,
-        Some(&paper),
-    );
-    files.push(("table2.csv".into(), csv));
-    summary += &md;
+    if let (true, Some(a)) = (want(Section::Table2), &a) {
+        log(&format!("table 2: training {:?} on A (85/15)", cfg.models));
+        t2 = table2(a, hash, cfg.seed, &cfg.models)?;
+        let names = |k: &ModelKind| match k {
+            ModelKind::Baseline => 0,
+            ModelKind::Gb => 1,
+            ModelKind::Knn => 2,
+            ModelKind::Mlp => 3,
+            ModelKind::Rf => 4,
+        };
+        let cols: Vec<String> = cfg
+            .models
+            .iter()
+            .map(|k| ["Baseline", "GB", "KNR", "MLP", "RF"][names(k)].to_string())
+            .collect();
+        let ours: Vec<Vec<f64>> = t2
+            .iter()
+            .map(|e| (0..rows.len()).map(|r| row_value(e, r)).collect())
+            .collect();
+        let paper: Vec<Vec<f64>> = cfg
+            .models
+            .iter()
+            .map(|k| PAPER_T2.iter().map(|r| r.1[names(k)]).collect())
+            .collect();
+        let (md, csv) = table(
+            "Table 2: approach 1 on dataset A (15 % test split)",
+            &rows,
+            &cols,
+            &ours,
+            Some(&paper),
+        );
+        files.push(("table2.csv".into(), csv));
+        summary += &md;
+    }
 
     // Table 3.
-    log("table 3: RF on B1..B4");
-    let mut t3_ours = Vec::new();
-    let mut t3_cols = Vec::new();
-    for kind in [Kind::B1, Kind::B2, Kind::B3, Kind::B4] {
-        let (b, _) = make(kind);
-        let e = table2(&b, hash, cfg.seed, &[ModelKind::Rf])?.remove(0);
-        t3_cols.push(format!("{kind:?} ({} mm)", b.meta.grid_m * 1000.0));
-        t3_ours.push(
-            (0..12)
-                .map(|r| row_value(&e, r))
-                .chain([b.meta.images as f64])
-                .collect::<Vec<f64>>(),
+    if want(Section::Table3) {
+        log("table 3: RF on B1..B4");
+        let mut t3_ours = Vec::new();
+        let mut t3_cols = Vec::new();
+        for kind in [Kind::B1, Kind::B2, Kind::B3, Kind::B4] {
+            let (b, _) = make(kind)?;
+            let e = table2(&b, hash, cfg.seed, &[ModelKind::Rf])?.remove(0);
+            t3_cols.push(format!("{kind:?} ({} mm)", b.meta.grid_m * 1000.0));
+            t3_ours.push(
+                (0..12)
+                    .map(|r| row_value(&e, r))
+                    .chain([b.meta.images as f64])
+                    .collect::<Vec<f64>>(),
+            );
+        }
+        let mut rows3: Vec<&str> = rows[..12].to_vec();
+        rows3.push("images");
+        let (md, csv) = table(
+            "Table 3: RF, approach 1, on B1–B4 (15 % test split)",
+            &rows3,
+            &t3_cols,
+            &t3_ours,
+            None,
         );
+        files.push(("table3.csv".into(), csv));
+        summary += "\n";
+        summary += &md;
+        summary += "\nThe paper's Table 3 (10, 5, 2.5, 1 mm): MAE x 0.0087/0.0057/0.0037/0.0024 m (from its Figure 12 and text; compare the trend, smaller steps give smaller errors).\n";
     }
-    let mut rows3: Vec<&str> = rows[..12].to_vec();
-    rows3.push("images");
-    let (md, csv) = table(
-        "Table 3: RF, approach 1, on B1–B4 (15 % test split)",
-        &rows3,
-        &t3_cols,
-        &t3_ours,
-        None,
-    );
-    files.push(("table3.csv".into(), csv));
-    summary += "\n";
-    summary += &md;
-    summary += "\nThe paper's Table 3 (10, 5, 2.5, 1 mm): MAE x 0.0087/0.0057/0.0037/0.0024 m (from its Figure 12 and text; compare the trend, smaller steps give smaller errors).\n";
 
     // Table 4: RF on all of C (= A per marker), floor markers only; analytic vs ML on D.
-    log("table 4: RF approach 2 on all of C (floor markers), analytic vs ML on D");
-    let (d, _) = make(Kind::D);
-    let is_floor = |id: u32| floor.contains(&id);
-    let (fc, xc, yc, tc) = per_marker(&a.images, &is_floor);
-    let rf2 = Model::train(
-        ModelKind::Rf,
-        Approach::PerMarker,
-        Theta::Deg,
-        &fc,
-        7,
-        &Targets {
-            x: &xc,
-            y: &yc,
-            theta_deg: &tc,
-        },
-        hash,
-        cfg.seed,
-    )?;
-    let mut map = MarkerMap::new(level);
-    map.floor_only = true;
-    let (mut ax, mut ay, mut at, mut mx, mut my, mut mt, mut gx, mut gy, mut gt) = (
-        vec![],
-        vec![],
-        vec![],
-        vec![],
-        vec![],
-        vec![],
-        vec![],
-        vec![],
-        vec![],
-    );
-    for im in &d.images {
-        for m in im.markers.iter().filter(|m| is_floor(m.id)) {
-            if let Some((p, _, _)) = map.robot_pose(m) {
-                let pred = rf2.predict(&approach2(m))?;
-                let (x, y, th) = pred[0];
-                ax.push(p.x);
-                ay.push(p.y);
-                at.push(theta_deg(&p));
-                mx.push(x);
-                my.push(y);
-                mt.push(th);
-                gx.push(im.pose.x);
-                gy.push(im.pose.y);
-                gt.push(theta_deg(&im.pose));
-            }
-        }
-    }
-    let analytic = [
-        metrics(&gx, &ax, false),
-        metrics(&gy, &ay, false),
-        metrics(&gt, &at, false),
-    ];
-    let ml = [
-        metrics(&gx, &mx, false),
-        metrics(&gy, &my, false),
-        metrics(&gt, &mt, false),
-    ];
-    let rows4 = [
-        "MAE x [m]",
-        "MAE y [m]",
-        "MAE θ [°]",
-        "RMSE x [m]",
-        "RMSE y [m]",
-        "RMSE θ [°]",
-        "NRMSE x",
-        "NRMSE y",
-        "NRMSE θ",
-        "rel. error x [%]",
-        "rel. error y [%]",
-        "rel. error θ [%]",
-    ];
-    let col4 = |m: &[Metrics; 3]| -> Vec<f64> {
-        (0..12)
-            .map(|r| {
-                let t = r % 3;
-                match r / 3 {
-                    0 => m[t].mae,
-                    1 => m[t].rmse,
-                    2 => m[t].nrmse,
-                    _ => m[t].rel_error_pct,
-                }
-            })
-            .collect()
+    let d = if want(Section::Table4) || want(Section::Beyond) {
+        Some(make(Kind::D)?.0)
+    } else {
+        None
     };
-    let paper4 = vec![
-        vec![
-            0.028, 0.031, 6.00, 0.034, 0.037, 8.89, 0.023, 0.044, 0.025, 29.6, 35.9, 17.2,
-        ],
-        vec![
-            0.022, 0.023, 7.27, 0.037, 0.043, 14.91, 0.025, 0.051, 0.041, 27.6, 22.2, 17.3,
-        ],
-    ];
-    let (md, csv) = table(
-        &format!(
-            "Table 4: per marker on dataset D ({} images, {} floor-marker views)",
-            d.meta.images,
-            gx.len()
-        ),
-        &rows4,
-        &["Analytical".to_string(), "ML (RF)".to_string()],
-        &[col4(&analytic), col4(&ml)],
-        Some(&paper4),
-    );
-    files.push(("table4.csv".into(), csv));
-    summary += "\n";
-    summary += &md;
-
-    // The honest protocol.
-    log("honest protocol: approach 1 trained on A, tested on D; EKFs along D");
-    let layout = &a.meta.layout;
-    let (fa, xa, ya, ta) = per_image(&a.images, layout);
-    let (fd, xd, yd, td) = per_image(&d.images, layout);
-    let dlen = layout.approach1_len();
-    let mut honest = String::from(
-        "\n### Beyond the paper: trained on A, tested on D (positions never seen in training)\n\n| method | MAE x [m] | MAE y [m] | MAE θ [°] (wrapped) | RMSE x [m] | RMSE y [m] | RMSE θ [°] |\n|---|---|---|---|---|---|---|\n",
-    );
-    let mut honest_csv =
-        String::from("method,mae_x,mae_y,mae_theta_deg,rmse_x,rmse_y,rmse_theta_deg\n");
-    let mut push = |name: &str, m: &[Metrics; 3]| {
-        let _ = writeln!(
-            honest,
-            "| {name} | {:.4} | {:.4} | {:.2} | {:.4} | {:.4} | {:.2} |",
-            m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
-        );
-        let _ = writeln!(
-            honest_csv,
-            "{name},{},{},{},{},{},{}",
-            m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
-        );
-    };
-    for theta in [Theta::Deg, Theta::Sincos] {
-        let m = Model::train(
+    if let (true, Some(a), Some(d)) = (want(Section::Table4), &a, &d) {
+        log("table 4: RF approach 2 on all of C (floor markers), analytic vs ML on D");
+        let is_floor = |id: u32| floor.contains(&id);
+        let (fc, xc, yc, tc) = per_marker(&a.images, &is_floor);
+        let rf2 = Model::train(
             ModelKind::Rf,
-            Approach::PerImage,
-            theta,
-            &fa,
-            dlen,
+            Approach::PerMarker,
+            Theta::Deg,
+            &fc,
+            7,
             &Targets {
-                x: &xa,
-                y: &ya,
-                theta_deg: &ta,
+                x: &xc,
+                y: &yc,
+                theta_deg: &tc,
             },
             hash,
             cfg.seed,
         )?;
-        let pred = m.predict(&fd)?;
-        let col = |k: usize| {
-            pred.iter()
-                .map(|p| [p.0, p.1, p.2][k])
-                .collect::<Vec<f64>>()
-        };
-        push(
-            &format!("RF approach 1, θ {theta:?}"),
-            &[
-                metrics(&xd, &col(0), false),
-                metrics(&yd, &col(1), false),
-                metrics(&td, &col(2), true),
-            ],
+        let mut map = MarkerMap::new(level);
+        map.floor_only = true;
+        let (mut ax, mut ay, mut at, mut mx, mut my, mut mt, mut gx, mut gy, mut gt) = (
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
+            vec![],
         );
-    }
-    let per_image_avg = |preds: &dyn Fn(&Image) -> Vec<Pose2>| {
-        let pairs: Vec<(Pose2, Pose2)> = d
-            .images
-            .iter()
-            .filter_map(|im| average(&preds(im)).map(|p| (p, im.pose)))
-            .collect();
-        pose_metrics(&pairs)
-    };
-    let full_map = MarkerMap::new(level);
-    push(
-        "analytic, per image (mean of markers)",
-        &per_image_avg(&|im| {
-            im.markers
-                .iter()
-                .filter_map(|m| full_map.robot_pose(m))
-                .map(|r| r.0)
+        for im in &d.images {
+            for m in im.markers.iter().filter(|m| is_floor(m.id)) {
+                if let Some((p, _, _)) = map.robot_pose(m) {
+                    let pred = rf2.predict(&approach2(m))?;
+                    let (x, y, th) = pred[0];
+                    ax.push(p.x);
+                    ay.push(p.y);
+                    at.push(theta_deg(&p));
+                    mx.push(x);
+                    my.push(y);
+                    mt.push(th);
+                    gx.push(im.pose.x);
+                    gy.push(im.pose.y);
+                    gt.push(theta_deg(&im.pose));
+                }
+            }
+        }
+        let analytic = [
+            metrics(&gx, &ax, false),
+            metrics(&gy, &ay, false),
+            metrics(&gt, &at, false),
+        ];
+        let ml = [
+            metrics(&gx, &mx, false),
+            metrics(&gy, &my, false),
+            metrics(&gt, &mt, false),
+        ];
+        let rows4 = [
+            "MAE x [m]",
+            "MAE y [m]",
+            "MAE θ [°]",
+            "RMSE x [m]",
+            "RMSE y [m]",
+            "RMSE θ [°]",
+            "NRMSE x",
+            "NRMSE y",
+            "NRMSE θ",
+            "rel. error x [%]",
+            "rel. error y [%]",
+            "rel. error θ [%]",
+        ];
+        let col4 = |m: &[Metrics; 3]| -> Vec<f64> {
+            (0..12)
+                .map(|r| {
+                    let t = r % 3;
+                    match r / 3 {
+                        0 => m[t].mae,
+                        1 => m[t].rmse,
+                        2 => m[t].nrmse,
+                        _ => m[t].rel_error_pct,
+                    }
+                })
                 .collect()
-        }),
-    );
-    // Approach 2 on 85 % of C; the other 15 % measures its noise for the fused EKF.
-    let (fc_all, xc_all, yc_all, tc_all) = per_marker(&a.images, &|_| true);
-    let (tr, va) = split(xc_all.len(), cfg.seed);
-    let tgt = |idx: &[usize]| (take(&xc_all, idx), take(&yc_all, idx), take(&tc_all, idx));
-    let (x_tr, y_tr, t_tr) = tgt(&tr);
-    let (x_va, y_va, t_va) = tgt(&va);
-    let mut rf2_all = Model::train(
-        ModelKind::Rf,
-        Approach::PerMarker,
-        Theta::Deg,
-        &take_rows(&fc_all, 7, &tr),
-        7,
-        &Targets {
-            x: &x_tr,
-            y: &y_tr,
-            theta_deg: &t_tr,
-        },
-        hash,
-        cfg.seed,
-    )?;
-    let sigma = rf2_all.measure_residuals(
-        &take_rows(&fc_all, 7, &va),
-        &Targets {
-            x: &x_va,
-            y: &y_va,
-            theta_deg: &t_va,
-        },
-    )?;
-    push(
-        "RF approach 2 (85 % of C), per image (mean of markers)",
-        &per_image_avg(&|im| crate::localization::MlPerMarker::per_marker(&rf2_all, &im.markers)),
-    );
-    let start = d.images.first().map(|i| i.pose);
-    let mut ekf_a = Ekf::new("analytic-ekf", MarkerMap::new(level), start);
-    push(
-        "analytic EKF along D (odometry + markers)",
-        &along_route(&mut ekf_a, &d, cfg.seed),
-    );
-    let mut ekf_ml = Ekf::new(
-        "ml2-ekf",
-        MlMarkers {
-            model: rf2_all,
-            sigma,
-        },
-        start,
-    );
-    push(
-        &format!(
-            "RF approach 2 fused in the EKF along D (noise from held-out residuals: {:.0} mm, {:.0} mm, {:.1}°)",
-            sigma[0] * 1e3,
-            sigma[1] * 1e3,
-            sigma[2].to_degrees()
-        ),
-        &along_route(&mut ekf_ml, &d, cfg.seed),
-    );
-    files.push(("honest.csv".into(), honest_csv));
-    summary += &honest;
+        };
+        let paper4 = vec![
+            vec![
+                0.028, 0.031, 6.00, 0.034, 0.037, 8.89, 0.023, 0.044, 0.025, 29.6, 35.9, 17.2,
+            ],
+            vec![
+                0.022, 0.023, 7.27, 0.037, 0.043, 14.91, 0.025, 0.051, 0.041, 27.6, 22.2, 17.3,
+            ],
+        ];
+        let (md, csv) = table(
+            &format!(
+                "Table 4: per marker on dataset D ({} images, {} floor-marker views)",
+                d.meta.images,
+                gx.len()
+            ),
+            &rows4,
+            &["Analytical".to_string(), "ML (RF)".to_string()],
+            &[col4(&analytic), col4(&ml)],
+            Some(&paper4),
+        );
+        files.push(("table4.csv".into(), csv));
+        summary += "\n";
+        summary += &md;
+    }
+
+    // The honest protocol.
+    if let (true, Some(a), Some(d)) = (want(Section::Beyond), &a, &d) {
+        log("honest protocol: approach 1 trained on A, tested on D; EKFs along D");
+        let layout = &a.meta.layout;
+        let (fa, xa, ya, ta) = per_image(&a.images, layout);
+        let (fd, xd, yd, td) = per_image(&d.images, layout);
+        let dlen = layout.approach1_len();
+        let mut honest = String::from(
+            "\n### Beyond the paper: trained on A, tested on D (positions never seen in training)\n\n| method | MAE x [m] | MAE y [m] | MAE θ [°] (wrapped) | RMSE x [m] | RMSE y [m] | RMSE θ [°] |\n|---|---|---|---|---|---|---|\n",
+        );
+        let mut honest_csv =
+            String::from("method,mae_x,mae_y,mae_theta_deg,rmse_x,rmse_y,rmse_theta_deg\n");
+        let mut push = |name: &str, m: &[Metrics; 3]| {
+            let _ = writeln!(
+                honest,
+                "| {name} | {:.4} | {:.4} | {:.2} | {:.4} | {:.4} | {:.2} |",
+                m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
+            );
+            let _ = writeln!(
+                honest_csv,
+                "{name},{},{},{},{},{},{}",
+                m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
+            );
+        };
+        for theta in [Theta::Deg, Theta::Sincos] {
+            let m = Model::train(
+                ModelKind::Rf,
+                Approach::PerImage,
+                theta,
+                &fa,
+                dlen,
+                &Targets {
+                    x: &xa,
+                    y: &ya,
+                    theta_deg: &ta,
+                },
+                hash,
+                cfg.seed,
+            )?;
+            let pred = m.predict(&fd)?;
+            let col = |k: usize| {
+                pred.iter()
+                    .map(|p| [p.0, p.1, p.2][k])
+                    .collect::<Vec<f64>>()
+            };
+            push(
+                &format!("RF approach 1, θ {theta:?}"),
+                &[
+                    metrics(&xd, &col(0), false),
+                    metrics(&yd, &col(1), false),
+                    metrics(&td, &col(2), true),
+                ],
+            );
+        }
+        let per_image_avg = |preds: &dyn Fn(&Image) -> Vec<Pose2>| {
+            let pairs: Vec<(Pose2, Pose2)> = d
+                .images
+                .iter()
+                .filter_map(|im| average(&preds(im)).map(|p| (p, im.pose)))
+                .collect();
+            pose_metrics(&pairs)
+        };
+        let full_map = MarkerMap::new(level);
+        push(
+            "analytic, per image (mean of markers)",
+            &per_image_avg(&|im| {
+                im.markers
+                    .iter()
+                    .filter_map(|m| full_map.robot_pose(m))
+                    .map(|r| r.0)
+                    .collect()
+            }),
+        );
+        // Approach 2 on 85 % of C; the other 15 % measures its noise for the fused EKF.
+        let (fc_all, xc_all, yc_all, tc_all) = per_marker(&a.images, &|_| true);
+        let (tr, va) = split(xc_all.len(), cfg.seed);
+        let tgt = |idx: &[usize]| (take(&xc_all, idx), take(&yc_all, idx), take(&tc_all, idx));
+        let (x_tr, y_tr, t_tr) = tgt(&tr);
+        let (x_va, y_va, t_va) = tgt(&va);
+        let mut rf2_all = Model::train(
+            ModelKind::Rf,
+            Approach::PerMarker,
+            Theta::Deg,
+            &take_rows(&fc_all, 7, &tr),
+            7,
+            &Targets {
+                x: &x_tr,
+                y: &y_tr,
+                theta_deg: &t_tr,
+            },
+            hash,
+            cfg.seed,
+        )?;
+        let sigma = rf2_all.measure_residuals(
+            &take_rows(&fc_all, 7, &va),
+            &Targets {
+                x: &x_va,
+                y: &y_va,
+                theta_deg: &t_va,
+            },
+        )?;
+        push(
+            "RF approach 2 (85 % of C), per image (mean of markers)",
+            &per_image_avg(&|im| {
+                crate::localization::MlPerMarker::per_marker(&rf2_all, &im.markers)
+            }),
+        );
+        let start = d.images.first().map(|i| i.pose);
+        let mut ekf_a = Ekf::new("analytic-ekf", MarkerMap::new(level), start);
+        push(
+            "analytic EKF along D (odometry + markers)",
+            &along_route(&mut ekf_a, d, cfg.seed),
+        );
+        let mut ekf_ml = Ekf::new(
+            "ml2-ekf",
+            MlMarkers {
+                model: rf2_all,
+                sigma,
+            },
+            start,
+        );
+        push(
+            &format!(
+                "RF approach 2 fused in the EKF along D (noise from held-out residuals: {:.0} mm, {:.0} mm, {:.1}°)",
+                sigma[0] * 1e3,
+                sigma[1] * 1e3,
+                sigma[2].to_degrees()
+            ),
+            &along_route(&mut ekf_ml, d, cfg.seed),
+        );
+        files.push(("honest.csv".into(), honest_csv));
+        summary += &honest;
+    }
     files.push(("README.md".into(), summary));
     Ok(Report { files, table2: t2 })
 }

@@ -1,0 +1,580 @@
+//! Regression trees and forests in the manner of scikit-learn's `DecisionTreeRegressor` and
+//! `RandomForestRegressor`: squared error, the best split over every feature (visited in a
+//! random order per node, so ties go to a random feature), bootstrap by sample counts, grown
+//! until pure or a single sample, features compared as `f32`, thresholds at midpoints between
+//! values more than 1e-7 apart. Built for the paper's data: many rows of 343 mostly-zero features.
+//!
+//! Why not smartcore's (which the first version used): it trains the trees of a forest one after
+//! another, and every node partitions a presorted index of *every* feature, so each tree level
+//! costs rows × all features even where a feature is zero for every row (an absent marker's seven
+//! zeros); on dataset A at 10 cm it took 1.2–1.3 × scikit-learn's time (docs/benchmarks.md), and
+//! the paper's full A (≈ 570 k training rows) would have taken hours. Here:
+//! - trees are independent rayon tasks (all targets × trees at once, both cores busy);
+//! - the matrix is kept by column, non-zero entries only, each column sorted once by value; a
+//!   tree filters that to its bootstrap sample and every split partitions each column's list
+//!   stably, so the lists stay sorted and no node sorts anything;
+//! - a node's zeros are never visited: their count and sums are the node's less the non-zero
+//!   entries', and they sit in the sorted order where 0 falls;
+//! - features found constant in a node (all zero, say) are dropped for its descendants.
+//!
+//! Every tree's random stream is seeded by (seed, target, tree): the same forest whatever the
+//! thread count or scheduling.
+
+use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// scikit-learn's `FEATURE_THRESHOLD`: values closer than this are not split apart.
+const FEATURE_THRESHOLD: f32 = 1e-7;
+const LEAF: u32 = u32::MAX;
+
+/// A non-zero entry of a column.
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    row: u32,
+    v: f32,
+}
+
+/// The training matrix, prepared once for every target and tree: row-major `f32` values, and by
+/// column the non-zero entries sorted by value.
+pub struct TrainData {
+    n: usize,
+    d: usize,
+    values: Vec<f32>,
+    /// Column `f`'s entries are `col_ptr[f]..col_ptr[f + 1]` of `cols`.
+    col_ptr: Vec<usize>,
+    cols: Vec<Entry>,
+}
+
+impl TrainData {
+    /// `x` holds `n` rows of `d` features.
+    pub fn new(x: &[f64], d: usize) -> Self {
+        let d = d.max(1);
+        let n = x.len() / d;
+        let values: Vec<f32> = x.iter().map(|&v| v as f32).collect();
+        let by_col: Vec<Vec<Entry>> = (0..d)
+            .into_par_iter()
+            .map(|f| {
+                let mut c: Vec<Entry> = (0..n)
+                    .filter_map(|i| {
+                        let v = values[i * d + f];
+                        // -0.0 counts as a zero, as it compares.
+                        (v != 0.0).then_some(Entry { row: i as u32, v })
+                    })
+                    .collect();
+                c.sort_by(|a, b| a.v.total_cmp(&b.v));
+                c
+            })
+            .collect();
+        let mut col_ptr = vec![0];
+        let mut cols = Vec::with_capacity(by_col.iter().map(Vec::len).sum());
+        for c in by_col {
+            cols.extend(c);
+            col_ptr.push(cols.len());
+        }
+        Self {
+            n,
+            d,
+            values,
+            col_ptr,
+            cols,
+        }
+    }
+
+    pub fn rows(&self) -> usize {
+        self.n
+    }
+}
+
+/// Training parameters; [`Default`] is scikit-learn's regressor defaults.
+#[derive(Debug, Clone, Copy)]
+pub struct Params {
+    pub n_trees: usize,
+    pub bootstrap: bool,
+    /// `None`: grown until pure (scikit-learn's `max_depth=None`).
+    pub max_depth: Option<usize>,
+    pub seed: u64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            n_trees: 100,
+            bootstrap: true,
+            max_depth: None,
+            seed: 0,
+        }
+    }
+}
+
+/// One node: an internal node's feature, left child (the right one follows it) and threshold
+/// (`x <= t` goes left); a leaf has `feature == LEAF` and its value in `t`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct Node {
+    feature: u32,
+    left: u32,
+    t: f32,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Tree {
+    nodes: Vec<Node>,
+}
+
+impl Tree {
+    /// Fits one tree to `y` with per-row sample counts `w` (0 = out of the bag).
+    /// `rng` orders the features searched at each node, as scikit-learn does: among equally good
+    /// splits (common here: a marker's presence splits the same rows on any of its seven
+    /// features) the first in that order wins.
+    pub fn fit(data: &TrainData, y: &[f64], w: &[u32], p: &Params, rng: &mut ChaCha8Rng) -> Tree {
+        Builder::grow(data, y, w, p, rng)
+    }
+
+    pub fn predict_one(&self, x: &[f64]) -> f64 {
+        self.walk(|f| x[f] as f32)
+    }
+
+    /// Predictions for every training row (as the tree saw them, in `f32`).
+    pub fn predict_train(&self, data: &TrainData) -> Vec<f64> {
+        data.values
+            .chunks(data.d)
+            .map(|r| self.walk(|f| r[f]))
+            .collect()
+    }
+
+    fn walk(&self, x: impl Fn(usize) -> f32) -> f64 {
+        let mut k = 0usize;
+        loop {
+            let n = self.nodes[k];
+            if n.feature == LEAF {
+                return f64::from(n.t);
+            }
+            k = n.left as usize + usize::from(x(n.feature as usize) > n.t);
+        }
+    }
+
+    pub fn node_count(&self) -> usize {
+        self.nodes.len()
+    }
+}
+
+/// A random forest: the mean of its trees.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Forest {
+    n_features: usize,
+    trees: Vec<Tree>,
+}
+
+impl Forest {
+    /// Fits forests for several targets at once (trees of all targets are parallel tasks).
+    pub fn fit_many(data: &TrainData, ys: &[&[f64]], p: &Params) -> Vec<Forest> {
+        let jobs: Vec<(usize, usize)> = (0..ys.len())
+            .flat_map(|t| (0..p.n_trees).map(move |k| (t, k)))
+            .collect();
+        let trees: Vec<Tree> = jobs
+            .par_iter()
+            .map(|&(t, k)| {
+                let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
+                rng.set_stream(((t as u64) << 32) | k as u64);
+                let w = if p.bootstrap {
+                    bootstrap_counts(data.n, &mut rng)
+                } else {
+                    vec![1; data.n]
+                };
+                Tree::fit(data, ys[t], &w, p, &mut rng)
+            })
+            .collect();
+        let mut it = trees.into_iter();
+        (0..ys.len())
+            .map(|_| Forest {
+                n_features: data.d,
+                trees: it.by_ref().take(p.n_trees).collect(),
+            })
+            .collect()
+    }
+
+    pub fn predict_one(&self, x: &[f64]) -> f64 {
+        self.trees.iter().map(|t| t.predict_one(x)).sum::<f64>() / self.trees.len().max(1) as f64
+    }
+
+    pub fn predict(&self, x: &[f64]) -> Vec<f64> {
+        x.chunks(self.n_features.max(1))
+            .map(|r| self.predict_one(r))
+            .collect()
+    }
+
+    pub fn n_features(&self) -> usize {
+        self.n_features
+    }
+
+    pub fn node_count(&self) -> usize {
+        self.trees.iter().map(Tree::node_count).sum()
+    }
+}
+
+/// Bootstrap sample counts: `n` draws with replacement.
+fn bootstrap_counts(n: usize, rng: &mut ChaCha8Rng) -> Vec<u32> {
+    let mut w = vec![0u32; n];
+    for _ in 0..n {
+        w[rng.random_range(0..n)] += 1;
+    }
+    w
+}
+
+/// An active feature of a node: its column's entries in the node are `lists[start..end]`.
+#[derive(Debug, Clone, Copy)]
+struct Active {
+    feature: u32,
+    start: u32,
+    end: u32,
+}
+
+/// A node waiting to be split.
+struct Pending {
+    node: usize,
+    start: usize,
+    end: usize,
+    depth: usize,
+    w: f64,
+    wy: f64,
+    features: Vec<Active>,
+}
+
+struct Split {
+    feature: u32,
+    threshold: f32,
+    score: f64,
+}
+
+struct Builder<'a> {
+    y: &'a [f64],
+    p: &'a Params,
+    rng: &'a mut ChaCha8Rng,
+    /// Per row: sample count and count × target.
+    cw: Vec<(f64, f64)>,
+    /// The in-bag rows, partitioned node by node.
+    idx: Vec<u32>,
+    tmp_idx: Vec<u32>,
+    /// The in-bag entries of every column, partitioned node by node (sorted within a node).
+    lists: Vec<Entry>,
+    tmp_list: Vec<Entry>,
+    left: Vec<bool>,
+    nodes: Vec<Node>,
+}
+
+/// scikit-learn's threshold: the midpoint, or the lower value where the midpoint rounds up to
+/// the upper one.
+fn threshold(lo: f32, hi: f32) -> f32 {
+    let m = lo / 2.0 + hi / 2.0;
+    if m >= hi || !m.is_finite() { lo } else { m }
+}
+
+impl<'a> Builder<'a> {
+    fn grow(
+        data: &'a TrainData,
+        y: &'a [f64],
+        w: &[u32],
+        p: &'a Params,
+        rng: &'a mut ChaCha8Rng,
+    ) -> Tree {
+        let cw: Vec<(f64, f64)> = w
+            .iter()
+            .zip(y)
+            .map(|(&c, &y)| (f64::from(c), f64::from(c) * y))
+            .collect();
+        let idx: Vec<u32> = (0..data.n as u32).filter(|&i| w[i as usize] > 0).collect();
+        let mut lists = Vec::new();
+        let mut features = Vec::with_capacity(data.d);
+        for f in 0..data.d {
+            let start = lists.len() as u32;
+            lists.extend(
+                data.cols[data.col_ptr[f]..data.col_ptr[f + 1]]
+                    .iter()
+                    .filter(|e| w[e.row as usize] > 0),
+            );
+            features.push(Active {
+                feature: f as u32,
+                start,
+                end: lists.len() as u32,
+            });
+        }
+        let (tw, twy) = idx.iter().fold((0.0, 0.0), |(a, b), &i| {
+            let (c, cy) = cw[i as usize];
+            (a + c, b + cy)
+        });
+        let end = idx.len();
+        let mut b = Builder {
+            y,
+            p,
+            rng,
+            cw,
+            tmp_idx: vec![0; end],
+            idx,
+            tmp_list: vec![Entry { row: 0, v: 0.0 }; lists.len()],
+            lists,
+            left: vec![false; data.n],
+            nodes: Vec::new(),
+        };
+        b.nodes.push(Node {
+            feature: LEAF,
+            left: 0,
+            t: 0.0,
+        });
+        let mut stack = vec![Pending {
+            node: 0,
+            start: 0,
+            end,
+            depth: 0,
+            w: tw,
+            wy: twy,
+            features,
+        }];
+        while let Some(mut n) = stack.pop() {
+            let leaf = Node {
+                feature: LEAF,
+                left: 0,
+                t: (n.wy / n.w.max(1.0)) as f32,
+            };
+            b.nodes[n.node] = leaf;
+            if n.end - n.start < 2
+                || b.p.max_depth.is_some_and(|m| n.depth >= m)
+                || b.pure(n.start, n.end)
+            {
+                continue;
+            }
+            let Some(s) = b.best_split(&mut n) else {
+                continue;
+            };
+            let (mid, lw, lwy, right) = b.partition(&mut n, &s);
+            let left = b.nodes.len();
+            b.nodes[n.node] = Node {
+                feature: s.feature,
+                left: left as u32,
+                t: s.threshold,
+            };
+            b.nodes.extend([leaf, leaf]);
+            stack.push(Pending {
+                node: left + 1,
+                start: mid,
+                end: n.end,
+                depth: n.depth + 1,
+                w: n.w - lw,
+                wy: n.wy - lwy,
+                features: right,
+            });
+            stack.push(Pending {
+                node: left,
+                start: n.start,
+                end: mid,
+                depth: n.depth + 1,
+                w: lw,
+                wy: lwy,
+                features: n.features,
+            });
+        }
+        Tree { nodes: b.nodes }
+    }
+
+    fn pure(&self, start: usize, end: usize) -> bool {
+        let first = self.y[self.idx[start] as usize];
+        self.idx[start + 1..end]
+            .iter()
+            .all(|&i| self.y[i as usize] == first)
+    }
+
+    /// The best split of a node; drops features found constant in it from `n.features`.
+    fn best_split(&mut self, n: &mut Pending) -> Option<Split> {
+        n.features.shuffle(self.rng);
+        let unique = n.end - n.start;
+        let mut best: Option<Split> = None;
+        let consider = |best: &mut Option<Split>, lw: f64, lwy: f64, f: u32, lo: f32, hi: f32| {
+            if hi > lo + FEATURE_THRESHOLD {
+                let (rw, rwy) = (n.w - lw, n.wy - lwy);
+                let score = lwy * lwy / lw + rwy * rwy / rw;
+                if best.as_ref().is_none_or(|s| score > s.score) {
+                    *best = Some(Split {
+                        feature: f,
+                        threshold: threshold(lo, hi),
+                        score,
+                    });
+                }
+            }
+        };
+        let mut constant = vec![false; n.features.len()];
+        for (k, a) in n.features.iter().enumerate() {
+            let seg = &self.lists[a.start as usize..a.end as usize];
+            let zeros = unique - seg.len();
+            if seg.is_empty() || (zeros == 0 && seg[0].v == seg[seg.len() - 1].v) {
+                constant[k] = true;
+                continue;
+            }
+            // The zeros' weight: the node's, less the non-zero entries'.
+            let (mut zw, mut zwy) = (n.w, n.wy);
+            for e in seg {
+                let (c, cy) = self.cw[e.row as usize];
+                zw -= c;
+                zwy -= cy;
+            }
+            let (mut lw, mut lwy) = (0.0, 0.0);
+            let mut prev: Option<f32> = None;
+            let mut zeros_done = zeros == 0;
+            for e in seg {
+                if !zeros_done && e.v > 0.0 {
+                    if let Some(p) = prev {
+                        consider(&mut best, lw, lwy, a.feature, p, 0.0);
+                    }
+                    lw += zw;
+                    lwy += zwy;
+                    prev = Some(0.0);
+                    zeros_done = true;
+                }
+                if let Some(p) = prev {
+                    consider(&mut best, lw, lwy, a.feature, p, e.v);
+                }
+                let (c, cy) = self.cw[e.row as usize];
+                lw += c;
+                lwy += cy;
+                prev = Some(e.v);
+            }
+            if !zeros_done && let Some(p) = prev {
+                consider(&mut best, lw, lwy, a.feature, p, 0.0);
+            }
+        }
+        let mut k = 0;
+        n.features.retain(|_| {
+            k += 1;
+            !constant[k - 1]
+        });
+        best
+    }
+
+    /// Splits the node's rows and every active column's entries stably by `x[f] <= t`: the left
+    /// part stays in place (`n.features` become the left child's), the right part follows.
+    /// Returns the row boundary, the left side's weight and weighted target sum, and the right
+    /// child's features.
+    fn partition(&mut self, n: &mut Pending, s: &Split) -> (usize, f64, f64, Vec<Active>) {
+        let zero_left = 0.0 <= s.threshold;
+        for &i in &self.idx[n.start..n.end] {
+            self.left[i as usize] = zero_left;
+        }
+        if let Some(a) = n.features.iter().find(|a| a.feature == s.feature) {
+            for e in &self.lists[a.start as usize..a.end as usize] {
+                self.left[e.row as usize] = e.v <= s.threshold;
+            }
+        }
+        let (mut l, mut r) = (n.start, 0);
+        let (mut lw, mut lwy) = (0.0, 0.0);
+        for k in n.start..n.end {
+            let i = self.idx[k];
+            if self.left[i as usize] {
+                let (c, cy) = self.cw[i as usize];
+                lw += c;
+                lwy += cy;
+                self.idx[l] = i;
+                l += 1;
+            } else {
+                self.tmp_idx[r] = i;
+                r += 1;
+            }
+        }
+        self.idx[l..n.end].copy_from_slice(&self.tmp_idx[..r]);
+        let mut right = Vec::with_capacity(n.features.len());
+        for a in &mut n.features {
+            let (s0, e0) = (a.start as usize, a.end as usize);
+            let (mut l, mut r) = (s0, 0);
+            for k in s0..e0 {
+                let e = self.lists[k];
+                if self.left[e.row as usize] {
+                    self.lists[l] = e;
+                    l += 1;
+                } else {
+                    self.tmp_list[r] = e;
+                    r += 1;
+                }
+            }
+            self.lists[l..e0].copy_from_slice(&self.tmp_list[..r]);
+            right.push(Active {
+                feature: a.feature,
+                start: l as u32,
+                end: a.end,
+            });
+            a.end = l as u32;
+        }
+        (l, lw, lwy, right)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(n: usize) -> (Vec<f64>, Vec<f64>) {
+        // y = a step in x0 plus a ramp in x1; x2 constant; x3 mostly zero, negative or positive.
+        let mut x = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..n {
+            let (a, b) = ((i % 17) as f64 / 17.0, (i / 17) as f64 / (n / 17) as f64);
+            let c = [0.0, 0.0, 0.0, -1.0, 2.0][i % 5];
+            x.extend([a, b, 3.0, c]);
+            y.push(if a > 0.5 { 1.0 } else { 0.0 } + 2.0 * b + 0.5 * c);
+        }
+        (x, y)
+    }
+
+    #[test]
+    fn a_tree_without_bootstrap_fits_its_training_rows() {
+        let (x, y) = grid(400);
+        let data = TrainData::new(&x, 4);
+        let p = Params {
+            n_trees: 1,
+            bootstrap: false,
+            ..Params::default()
+        };
+        let f = &Forest::fit_many(&data, &[&y], &p)[0];
+        for (r, &t) in x.chunks(4).zip(&y) {
+            assert!((f.predict_one(r) - t).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn a_stump_splits_the_best_feature_at_the_midpoint() {
+        // y depends only on x1 (zero for half the rows, 1 or 2 for the rest).
+        let x = [0.0, 0.0, 5.0, 1.0, 5.0, 2.0, 7.0, 0.0];
+        let y = [0.0, 1.0, 1.0, 0.0];
+        let data = TrainData::new(&x, 2);
+        let p = Params {
+            n_trees: 1,
+            bootstrap: false,
+            max_depth: Some(1),
+            ..Params::default()
+        };
+        let t = &Forest::fit_many(&data, &[&y], &p)[0].trees[0];
+        assert_eq!(t.nodes.len(), 3);
+        assert_eq!((t.nodes[0].feature, t.nodes[0].t), (1, 0.5));
+    }
+
+    #[test]
+    fn constant_features_never_split_and_forests_are_deterministic() {
+        let (x, y) = grid(2000);
+        let data = TrainData::new(&x, 4);
+        let p = Params {
+            n_trees: 10,
+            ..Params::default()
+        };
+        let a = Forest::fit_many(&data, &[&y, &y], &p);
+        assert_eq!(a, Forest::fit_many(&data, &[&y, &y], &p));
+        assert_ne!(a[0], a[1], "each target's trees have their own streams");
+        for t in &a[0].trees {
+            assert!(t.nodes.iter().all(|n| n.feature != 2));
+        }
+        let err = x
+            .chunks(4)
+            .zip(&y)
+            .map(|(r, t)| (a[0].predict_one(r) - t).abs())
+            .sum::<f64>()
+            / y.len() as f64;
+        assert!(err < 0.01, "{err}");
+    }
+}

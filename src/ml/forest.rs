@@ -199,9 +199,23 @@ impl Forest {
         self.trees.iter().map(|t| t.predict_one(x)).sum::<f64>() / self.trees.len().max(1) as f64
     }
 
+    /// Predictions for many rows: blocks of rows in parallel, tree by tree within a block (a
+    /// tree's upper nodes stay in cache across the block's rows).
     pub fn predict(&self, x: &[f64]) -> Vec<f64> {
-        x.chunks(self.n_features.max(1))
-            .map(|r| self.predict_one(r))
+        const BLOCK: usize = 128;
+        let d = self.n_features.max(1);
+        let n = self.trees.len().max(1) as f64;
+        x.par_chunks(d * BLOCK)
+            .flat_map_iter(|block| {
+                let mut sum = vec![0.0; block.len() / d];
+                for t in &self.trees {
+                    for (s, r) in sum.iter_mut().zip(block.chunks(d)) {
+                        *s += t.predict_one(r);
+                    }
+                }
+                // The same sum in the same order as `predict_one`.
+                sum.into_iter().map(move |s| s / n)
+            })
             .collect()
     }
 

@@ -445,7 +445,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         } else {
             format!("generated in {a_secs:.1} s")
         };
-        let _ = writeln!(summary, "Dataset A: {} images, {how}.\n", a.meta.images);
+        let _ = writeln!(summary, "Dataset A: {} images, {how}.", a.meta.images);
         Some(a)
     } else {
         None
@@ -486,7 +486,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
             Some(&paper),
         );
         files.push(("table2.csv".into(), csv));
-        summary += &md;
+        files.push(("table2.md".into(), md));
     }
 
     // Table 3.
@@ -515,9 +515,10 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
             None,
         );
         files.push(("table3.csv".into(), csv));
-        summary += "\n";
-        summary += &md;
-        summary += "\nThe paper's Table 3 (10, 5, 2.5, 1 mm): MAE x 0.0087/0.0057/0.0037/0.0024 m (from its Figure 12 and text; compare the trend, smaller steps give smaller errors).\n";
+        files.push((
+            "table3.md".into(),
+            md + "\nThe paper's Table 3 (10, 5, 2.5, 1 mm): MAE x 0.0087/0.0057/0.0037/0.0024 m (from its Figure 12 and text; compare the trend, smaller steps give smaller errors).\n",
+        ));
     }
 
     // Table 4: RF on all of C (= A per marker), floor markers only; analytic vs ML on D.
@@ -631,8 +632,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
             Some(&paper4),
         );
         files.push(("table4.csv".into(), csv));
-        summary += "\n";
-        summary += &md;
+        files.push(("table4.md".into(), md));
     }
 
     // The honest protocol.
@@ -766,18 +766,41 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
             &along_route(&mut ekf_ml, d, cfg.seed),
         );
         files.push(("honest.csv".into(), honest_csv));
-        summary += &honest;
+        files.push(("beyond.md".into(), honest));
     }
-    files.push(("README.md".into(), summary));
+    if !summary.is_empty() {
+        files.push(("datasets.md".into(), summary));
+    }
     Ok(Report { files, table2: t2 })
 }
 
-/// Writes the report's files into `out`.
+/// The parts of `README.md`, in order: written by this run or an earlier one into the same
+/// folder (a run of some tables keeps the others').
+const README_PARTS: &[&str] = &[
+    "datasets.md",
+    "table2.md",
+    "table3.md",
+    "table4.md",
+    "beyond.md",
+];
+
+/// Writes the report's files into `out`, then `README.md` from every part found there.
 pub fn write(report: &Report, out: &Path) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     for (name, text) in &report.files {
         crate::io::write_atomic(&out.join(name), text.as_bytes())
             .map_err(|e| format!("{}: {e}", out.join(name).display()))?;
     }
-    Ok(())
+    let mut readme = String::from(
+        "# `rafsim paper` results\n\nEach table beside the paper's values; how and when each part was \
+         made is in RUN.md. The parts are also in tableN.md / beyond.md, the numbers in the CSVs.\n",
+    );
+    for part in README_PARTS {
+        if let Ok(text) = std::fs::read_to_string(out.join(part)) {
+            readme.push('\n');
+            readme += text.trim_start_matches('\n');
+        }
+    }
+    crate::io::write_atomic(&out.join("README.md"), readme.as_bytes())
+        .map_err(|e| format!("{}: {e}", out.join("README.md").display()))
 }

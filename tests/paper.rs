@@ -1,29 +1,21 @@
-//! `rafsim paper --scale small`'s Table 2 keeps the paper's ordering. Runs in the default test
-//! run only (not again under `--features opencv`): about 2.5 minutes on 2 cores.
+//! `rafsim paper --scale small` (the whole report) keeps the paper's ordering, and the fused EKF
+//! beats the per-marker methods it fuses. Runs in the default test run only (not again under
+//! `--features opencv`): about 2 minutes on 2 cores.
 #![cfg(not(feature = "opencv"))]
 
 mod common;
 
-use rafsim::ml::dataset::{Kind, generate};
 use rafsim::ml::model::ModelKind;
-use rafsim::ml::paper::table2;
+use rafsim::ml::paper::{Config, Scale, run};
 
 #[test]
-fn small_scale_table_2_keeps_the_papers_ordering() {
+fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
     let l = common::official();
-    let mut spec = rafsim::ml::dataset::Spec::new(Kind::A);
-    spec.grid = 0.05;
-    spec.headings = 16;
-    let a = generate(&l, &spec, &|_| {});
-    assert!(a.meta.images > 5000, "{} images", a.meta.images);
-    let models = [
-        ModelKind::Baseline,
-        ModelKind::Gb,
-        ModelKind::Knn,
-        ModelKind::Mlp,
-        ModelKind::Rf,
-    ];
-    let t = table2(&a, l.marker_set_hash(), 0, &models).unwrap();
+    let cfg = Config::new(Scale::Small, 0);
+    let report = run(&l, &cfg, &|_| {}).unwrap();
+    let models = &cfg.models;
+    let t = &report.table2;
+    assert_eq!(t.len(), 5);
     let mae = |i: usize, target: usize| t[i].m[target].mae;
     for target in 0..2 {
         let base = mae(0, target);
@@ -61,4 +53,40 @@ fn small_scale_table_2_keeps_the_papers_ordering() {
     }
     // The baseline predicts the mean: R² about 0.
     assert!(t[0].m[0].r2.abs() < 0.05);
+
+    // Every part was written.
+    for f in [
+        "table2.md",
+        "table3.md",
+        "table4.md",
+        "beyond.md",
+        "datasets.md",
+    ] {
+        assert!(report.files.iter().any(|(n, _)| n == f), "{f} missing");
+    }
+
+    // Table 4 and beyond: the fused EKF (RF approach 2 as the EKF's measurement) along D is
+    // better in x, y and θ than both things it is made of or competes with per image: the
+    // analytic pose per marker (Table 4) and RF approach 1 trained on A (θ by sin/cos).
+    // (The analytic EKF, with the exact marker map, is better still.)
+    let [analytic, _ml] = report.table4.unwrap();
+    let row = |prefix: &str| {
+        report
+            .beyond
+            .iter()
+            .find(|(n, _)| n.starts_with(prefix))
+            .unwrap_or_else(|| panic!("no row {prefix}"))
+            .1
+    };
+    let fused = row("RF approach 2 fused in the EKF");
+    let rf1 = row("RF approach 1, θ Sincos");
+    for k in 0..3 {
+        assert!(
+            fused[k].mae < analytic[k].mae && fused[k].mae < rf1[k].mae,
+            "target {k}: fused {} vs analytic per marker {} and RF approach 1 {}",
+            fused[k].mae,
+            analytic[k].mae,
+            rf1[k].mae
+        );
+    }
 }

@@ -377,6 +377,10 @@ fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] 
 pub struct Report {
     pub files: Vec<(String, String)>,
     pub table2: Vec<Evaluated>,
+    /// Table 4: (analytic, RF approach 2) per marker on D, floor markers.
+    pub table4: Option<[[Metrics; 3]; 2]>,
+    /// The rows of "beyond the paper", by method name.
+    pub beyond: Vec<(String, [Metrics; 3])>,
 }
 
 /// Generates, trains, evaluates; `log` reports progress.
@@ -452,6 +456,8 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     };
     let rows: Vec<&str> = PAPER_T2.iter().map(|r| r.0).collect();
     let mut t2 = Vec::new();
+    let mut table4 = None;
+    let mut beyond = Vec::new();
 
     // Table 2.
     if let (true, Some(a)) = (want(Section::Table2), &a) {
@@ -585,6 +591,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
             metrics(&gy, &my, false),
             metrics(&gt, &mt, false),
         ];
+        table4 = Some([analytic, ml]);
         let rows4 = [
             "MAE x [m]",
             "MAE y [m]",
@@ -648,6 +655,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         let mut honest_csv =
             String::from("method,mae_x,mae_y,mae_theta_deg,rmse_x,rmse_y,rmse_theta_deg\n");
         let mut push = |name: &str, m: &[Metrics; 3]| {
+            beyond.push((name.to_string(), *m));
             let _ = writeln!(
                 honest,
                 "| {name} | {:.4} | {:.4} | {:.2} | {:.4} | {:.4} | {:.2} |",
@@ -771,7 +779,12 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     if !summary.is_empty() {
         files.push(("datasets.md".into(), summary));
     }
-    Ok(Report { files, table2: t2 })
+    Ok(Report {
+        files,
+        table2: t2,
+        table4,
+        beyond,
+    })
 }
 
 /// The parts of `README.md`, in order: written by this run or an earlier one into the same

@@ -67,27 +67,16 @@ pub fn run(c: BenchCommand) -> CliResult {
 
 fn rf(data: &std::path::Path, seed: u64) -> CliResult {
     use crate::ml::dataset::Dataset;
-    use crate::ml::model::{Approach, ModelKind, Theta};
-    use crate::ml::paper::{per_image, split};
+    use crate::ml::model::ModelKind;
+    use crate::ml::paper::{split, table2};
     let ds = Dataset::load(data).map_err(super::CliError::input)?;
-    let layout = &ds.meta.layout;
-    let (f, x, y, t) = per_image(&ds.images, layout);
-    let d = layout.approach1_len();
-    let (train, test) = split(x.len(), seed);
+    let d = ds.meta.layout.approach1_len();
     let hash = u64::from_str_radix(&ds.meta.marker_set_hash, 16).unwrap_or(0);
-    let e = crate::ml::paper::train_eval(
-        ModelKind::Rf,
-        Approach::PerImage,
-        Theta::Deg,
-        &f,
-        d,
-        (&x, &y, &t),
-        &train,
-        &test,
-        hash,
-        seed,
-    )
-    .map_err(super::CliError::failed)?;
+    let e = table2(&ds, hash, seed, &[ModelKind::Rf])
+        .map_err(super::CliError::failed)?
+        .remove(0);
+    // The split `table2` made, for scikit-learn.
+    let (train, test) = split(ds.images.len(), seed);
     println!(
         "RF approach 1 on {} ({} train / {} test images, {d} features), 2 cores",
         data.display(),

@@ -82,10 +82,6 @@ impl TrainData {
             cols,
         }
     }
-
-    pub fn rows(&self) -> usize {
-        self.n
-    }
 }
 
 /// Training parameters; [`Default`] is scikit-learn's regressor defaults.
@@ -154,10 +150,6 @@ impl Tree {
             k = n.left as usize + usize::from(x(n.feature as usize) > n.t);
         }
     }
-
-    pub fn node_count(&self) -> usize {
-        self.nodes.len()
-    }
 }
 
 /// A random forest: the mean of its trees.
@@ -218,14 +210,6 @@ impl Forest {
             })
             .collect()
     }
-
-    pub fn n_features(&self) -> usize {
-        self.n_features
-    }
-
-    pub fn node_count(&self) -> usize {
-        self.trees.iter().map(Tree::node_count).sum()
-    }
 }
 
 /// Bootstrap sample counts: `n` draws with replacement.
@@ -276,6 +260,24 @@ struct Builder<'a> {
     tmp_list: Vec<Entry>,
     left: Vec<bool>,
     nodes: Vec<Node>,
+}
+
+/// Reorders `v` stably so that the elements `is_left` come first; returns how many they are.
+/// `tmp` is scratch space at least as long as `v`.
+fn stable_partition<T: Copy>(v: &mut [T], tmp: &mut [T], is_left: impl Fn(&T) -> bool) -> usize {
+    let (mut l, mut r) = (0, 0);
+    for k in 0..v.len() {
+        let e = v[k];
+        if is_left(&e) {
+            v[l] = e;
+            l += 1;
+        } else {
+            tmp[r] = e;
+            r += 1;
+        }
+    }
+    v[l..].copy_from_slice(&tmp[..r]);
+    l
 }
 
 /// scikit-learn's threshold: the midpoint, or the lower value where the midpoint rounds up to
@@ -478,45 +480,30 @@ impl<'a> Builder<'a> {
                 self.left[e.row as usize] = e.v <= s.threshold;
             }
         }
-        let (mut l, mut r) = (n.start, 0);
-        let (mut lw, mut lwy) = (0.0, 0.0);
-        for k in n.start..n.end {
-            let i = self.idx[k];
-            if self.left[i as usize] {
+        let left = &self.left;
+        let mid = n.start
+            + stable_partition(&mut self.idx[n.start..n.end], &mut self.tmp_idx, |&i| {
+                left[i as usize]
+            });
+        let (lw, lwy) = self.idx[n.start..mid]
+            .iter()
+            .fold((0.0, 0.0), |(w, wy), &i| {
                 let (c, cy) = self.cw[i as usize];
-                lw += c;
-                lwy += cy;
-                self.idx[l] = i;
-                l += 1;
-            } else {
-                self.tmp_idx[r] = i;
-                r += 1;
-            }
-        }
-        self.idx[l..n.end].copy_from_slice(&self.tmp_idx[..r]);
+                (w + c, wy + cy)
+            });
         let mut right = Vec::with_capacity(n.features.len());
         for a in &mut n.features {
-            let (s0, e0) = (a.start as usize, a.end as usize);
-            let (mut l, mut r) = (s0, 0);
-            for k in s0..e0 {
-                let e = self.lists[k];
-                if self.left[e.row as usize] {
-                    self.lists[l] = e;
-                    l += 1;
-                } else {
-                    self.tmp_list[r] = e;
-                    r += 1;
-                }
-            }
-            self.lists[l..e0].copy_from_slice(&self.tmp_list[..r]);
+            let seg = &mut self.lists[a.start as usize..a.end as usize];
+            let l = a.start
+                + stable_partition(seg, &mut self.tmp_list, |e| left[e.row as usize]) as u32;
             right.push(Active {
                 feature: a.feature,
-                start: l as u32,
+                start: l,
                 end: a.end,
             });
-            a.end = l as u32;
+            a.end = l;
         }
-        (l, lw, lwy, right)
+        (mid, lw, lwy, right)
     }
 }
 

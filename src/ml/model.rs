@@ -110,12 +110,17 @@ fn fnv(bytes: &[u8]) -> u64 {
     })
 }
 
+fn mean(y: &[f64]) -> f64 {
+    y.iter().sum::<f64>() / y.len().max(1) as f64
+}
+
 fn matrix(x: &[f64], d: usize) -> Result<Matrix, String> {
     DenseMatrix::new(x.len() / d.max(1), d, x.to_vec(), false).map_err(|e| e.to_string())
 }
 
 impl Regressor {
-    /// Fits one regressor per target column (for `rf` all in one parallel batch of trees).
+    /// Fits one regressor per target column, in parallel (for `rf` all the trees of all the
+    /// targets in one parallel batch). Target `i`'s random stream is seeded by `seed + i`.
     fn fit_all(
         kind: ModelKind,
         x: &[f64],
@@ -123,7 +128,12 @@ impl Regressor {
         ys: &[Vec<f64>],
         seed: u64,
     ) -> Result<Vec<Self>, String> {
+        let seeded = ys
+            .par_iter()
+            .enumerate()
+            .map(|(i, y)| (y, seed.wrapping_add(i as u64)));
         match kind {
+            ModelKind::Baseline => Ok(ys.iter().map(|y| Regressor::Mean(mean(y))).collect()),
             ModelKind::Rf => {
                 let data = TrainData::new(x, d);
                 let cols: Vec<&[f64]> = ys.iter().map(Vec::as_slice).collect();
@@ -138,23 +148,28 @@ impl Regressor {
             }
             ModelKind::Gb => {
                 let data = TrainData::new(x, d);
-                Ok(ys
-                    .par_iter()
-                    .enumerate()
-                    .map(|(i, y)| Self::boost(&data, y, seed.wrapping_add(i as u64)))
-                    .collect())
+                Ok(seeded.map(|(y, s)| Self::boost(&data, y, s)).collect())
             }
-            _ => ys
-                .par_iter()
-                .enumerate()
-                .map(|(i, y)| Self::fit(kind, x, d, y, seed.wrapping_add(i as u64)))
-                .collect(),
+            ModelKind::Knn => {
+                let m = matrix(x, d)?;
+                seeded
+                    .map(|(y, _)| {
+                        let p = KNNRegressorParameters::default().with_k(5);
+                        KNNRegressor::fit(&m, y, p)
+                            .map(Regressor::Knn)
+                            .map_err(|e| e.to_string())
+                    })
+                    .collect()
+            }
+            ModelKind::Mlp => Ok(seeded
+                .map(|(y, s)| Regressor::Mlp(Mlp::fit(x, d, y, s)))
+                .collect()),
         }
     }
 
     /// Gradient boosting with squared error: each stage fits a depth-3 tree to the residuals.
     fn boost(data: &TrainData, y: &[f64], seed: u64) -> Self {
-        let init = y.iter().sum::<f64>() / y.len().max(1) as f64;
+        let init = mean(y);
         let mut f = vec![init; y.len()];
         let ones = vec![1u32; y.len()];
         let p = forest::Params {
@@ -177,21 +192,6 @@ impl Regressor {
             init,
             rate: 0.1,
             trees,
-        })
-    }
-
-    fn fit(kind: ModelKind, x: &[f64], d: usize, y: &[f64], seed: u64) -> Result<Self, String> {
-        let yv = y.to_vec();
-        Ok(match kind {
-            ModelKind::Baseline => Regressor::Mean(y.iter().sum::<f64>() / y.len().max(1) as f64),
-            ModelKind::Knn => {
-                let p = KNNRegressorParameters::default().with_k(5);
-                Regressor::Knn(
-                    KNNRegressor::fit(&matrix(x, d)?, &yv, p).map_err(|e| e.to_string())?,
-                )
-            }
-            ModelKind::Mlp => Regressor::Mlp(Mlp::fit(x, d, y, seed)),
-            ModelKind::Rf | ModelKind::Gb => unreachable!("fitted by fit_all"),
         })
     }
 

@@ -75,9 +75,7 @@ impl Config {
             ],
         }
     }
-}
 
-impl Config {
     pub fn spec(&self, kind: Kind) -> Spec {
         let mut s = Spec::new(kind);
         s.seed = self.seed;
@@ -388,7 +386,8 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     let hash = level.marker_set_hash();
     let floor: std::collections::HashSet<u32> =
         level.level.floor_markers.iter().map(|m| m.id).collect();
-    let make = |kind: Kind| -> Result<(Dataset, f64), String> {
+    // A dataset, and its generation time when it was not read from `cfg.data`.
+    let make = |kind: Kind| -> Result<(Dataset, Option<f64>), String> {
         let spec = cfg.spec(kind);
         let t = std::time::Instant::now();
         let dir = cfg.data.as_ref().map(|d| d.join(format!("{kind:?}")));
@@ -422,7 +421,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
                 m.images,
                 dir.display()
             ));
-            return Ok((d, f64::NAN));
+            return Ok((d, None));
         }
         log(&format!("dataset {kind:?}: generating"));
         let d = generate(level, &spec, &|_| {});
@@ -436,7 +435,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         if let Some(dir) = &dir {
             d.save(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         }
-        Ok((d, t.elapsed().as_secs_f64()))
+        Ok((d, Some(t.elapsed().as_secs_f64())))
     };
     let mut files = Vec::new();
     let mut summary = String::new();
@@ -444,11 +443,9 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     let need_a = want(Section::Table2) || want(Section::Table4) || want(Section::Beyond);
     let a = if need_a {
         let (a, a_secs) = make(Kind::A)?;
-        let how = if a_secs.is_nan() {
-            "read from disk".to_string()
-        } else {
-            format!("generated in {a_secs:.1} s")
-        };
+        let how = a_secs.map_or("read from disk".to_string(), |s| {
+            format!("generated in {s:.1} s")
+        });
         let _ = writeln!(summary, "Dataset A: {} images, {how}.", a.meta.images);
         Some(a)
     } else {

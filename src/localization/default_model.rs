@@ -1,7 +1,6 @@
 //! The default ML model: trained at first use and cached, so the ML localizers work on the first
-//! run without shipping a model in git (a random forest for the full field is tens of MB, and
-//! smartcore's forests differ between 64- and 32-bit targets, so a shipped file would not serve the
-//! browser build either).
+//! run without shipping a model in git (a random forest for the full field is tens of MB, and a
+//! shipped file would go stale with every change to the forest, the renderer or the level).
 //!
 //! ML approach 2 (per marker), random forest, θ by (sin, cos), on 85 % of dataset A at 10 cm × 16
 //! headings of the given level (about 15 s on 2 cores), its residuals measured on the other 15 %, cached under `$RAFSIM_CACHE`, else
@@ -32,7 +31,7 @@ pub fn cache_dir() -> PathBuf {
 pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, String> {
     let cam = &level.camera;
     let key = format!(
-        "ml2-rf-sincos-v4-{:016x}-{}-{}x{}-{:.1}.model",
+        "ml2-rf-sincos-v5-{:016x}-{}-{}x{}-{:.1}.model",
         level.marker_set_hash(),
         cam.name,
         cam.width,

@@ -15,7 +15,14 @@
 //!   stably, so the lists stay sorted and no node sorts anything;
 //! - a node's zeros are never visited: their count and sums are the node's less the non-zero
 //!   entries', and they sit in the sorted order where 0 falls;
-//! - features found constant in a node (all zero, say) are dropped for its descendants.
+//! - features found constant in a node (all zero, say) are dropped for its descendants;
+//! - a column is read once per node (negatives forwards, positives backwards), and candidate
+//!   splits are compared without dividing;
+//! - a thread's working memory is reused from tree to tree ([`Scratch`]).
+//!
+//! `paper::split` hands the rows over in dataset (grid) order, so that a deep node's rows, near
+//! poses, lie near each other for the gathers by row. With that and the above, all of A trained
+//! in 495 s instead of 668 s (docs/benchmarks.md; the share of each change was not isolated).
 //!
 //! Every tree's random stream is seeded by (seed, target, tree): the same forest whatever the
 //! thread count or scheduling.
@@ -29,6 +36,8 @@ use serde::{Deserialize, Serialize};
 /// scikit-learn's `FEATURE_THRESHOLD`: values closer than this are not split apart.
 const FEATURE_THRESHOLD: f32 = 1e-7;
 const LEAF: u32 = u32::MAX;
+/// Marks an active feature found constant in a node.
+const DROPPED: u32 = u32::MAX;
 
 /// A non-zero entry of a column.
 #[derive(Debug, Clone, Copy)]
@@ -124,8 +133,16 @@ impl Tree {
     /// `rng` orders the features searched at each node, as scikit-learn does: among equally good
     /// splits (common here: a marker's presence splits the same rows on any of its seven
     /// features) the first in that order wins.
-    pub fn fit(data: &TrainData, y: &[f64], w: &[u32], p: &Params, rng: &mut ChaCha8Rng) -> Tree {
-        Builder::grow(data, y, w, p, rng)
+    /// `scratch` is working memory that the next tree may reuse.
+    pub fn fit(
+        data: &TrainData,
+        y: &[f64],
+        w: &[u32],
+        p: &Params,
+        rng: &mut ChaCha8Rng,
+        scratch: &mut Scratch,
+    ) -> Tree {
+        Builder::grow(data, y, w, p, rng, scratch)
     }
 
     pub fn predict_one(&self, x: &[f64]) -> f64 {
@@ -167,7 +184,7 @@ impl Forest {
             .collect();
         let trees: Vec<Tree> = jobs
             .par_iter()
-            .map(|&(t, k)| {
+            .map_init(Scratch::default, |scratch, &(t, k)| {
                 let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
                 rng.set_stream(((t as u64) << 32) | k as u64);
                 let w = if p.bootstrap {
@@ -175,7 +192,7 @@ impl Forest {
                 } else {
                     vec![1; data.n]
                 };
-                Tree::fit(data, ys[t], &w, p, &mut rng)
+                Tree::fit(data, ys[t], &w, p, &mut rng, scratch)
             })
             .collect();
         let mut it = trees.into_iter();
@@ -246,10 +263,10 @@ struct Split {
     score: f64,
 }
 
-struct Builder<'a> {
-    y: &'a [f64],
-    p: &'a Params,
-    rng: &'a mut ChaCha8Rng,
+/// A tree's working memory, reused by the next tree grown on the same thread (on all of A it
+/// is ≈ 250 MB, which a fresh allocation would have the kernel zero page by page).
+#[derive(Default)]
+pub struct Scratch {
     /// Per row: sample count and count × target.
     cw: Vec<(f64, f64)>,
     /// The in-bag rows, partitioned node by node.
@@ -259,22 +276,31 @@ struct Builder<'a> {
     lists: Vec<Entry>,
     tmp_list: Vec<Entry>,
     left: Vec<bool>,
+}
+
+struct Builder<'a> {
+    y: &'a [f64],
+    p: &'a Params,
+    rng: &'a mut ChaCha8Rng,
+    s: &'a mut Scratch,
     nodes: Vec<Node>,
 }
 
 /// Reorders `v` stably so that the elements `is_left` come first; returns how many they are.
 /// `tmp` is scratch space at least as long as `v`.
+/// Branch-free: every element is written to both sides and only one side's cursor moves (which
+/// side is as good as random, so a branch would be mispredicted half the time).
 fn stable_partition<T: Copy>(v: &mut [T], tmp: &mut [T], is_left: impl Fn(&T) -> bool) -> usize {
+    let tmp = &mut tmp[..v.len()];
     let (mut l, mut r) = (0, 0);
     for k in 0..v.len() {
         let e = v[k];
-        if is_left(&e) {
-            v[l] = e;
-            l += 1;
-        } else {
-            tmp[r] = e;
-            r += 1;
-        }
+        let go = is_left(&e);
+        // `l <= k`: the slot was read already (or is `e`'s own).
+        v[l] = e;
+        tmp[r] = e;
+        l += usize::from(go);
+        r += usize::from(!go);
     }
     v[l..].copy_from_slice(&tmp[..r]);
     l
@@ -287,6 +313,39 @@ fn threshold(lo: f32, hi: f32) -> f32 {
     if m >= hi || !m.is_finite() { lo } else { m }
 }
 
+/// Offers `best` the split of a node with sums `node` (weight, weighted target) between the
+/// values `lo` and `hi` of feature `f`, its left side's sums being `left`: taken if better, or
+/// with `ties` as good (never where the values are too close to split).
+fn offer(
+    best: &mut Option<Split>,
+    ties: bool,
+    node: (f64, f64),
+    left: (f64, f64),
+    f: u32,
+    lo: f32,
+    hi: f32,
+) {
+    if hi > lo + FEATURE_THRESHOLD {
+        let (lw, lwy) = left;
+        let (rw, rwy) = (node.0 - lw, node.1 - lwy);
+        // scikit-learn's proxy lwy²/lw + rwy²/rw, compared as num / den without dividing
+        // (both weights are positive): most candidates lose, and the divisions were the
+        // costliest part of the search.
+        let (num, den) = (lwy * lwy * rw + rwy * rwy * lw, lw * rw);
+        let better = match best {
+            None => true,
+            Some(s) => num > s.score * den || (ties && num == s.score * den),
+        };
+        if better {
+            *best = Some(Split {
+                feature: f,
+                threshold: threshold(lo, hi),
+                score: num / den,
+            });
+        }
+    }
+}
+
 impl<'a> Builder<'a> {
     fn grow(
         data: &'a TrainData,
@@ -294,18 +353,22 @@ impl<'a> Builder<'a> {
         w: &[u32],
         p: &'a Params,
         rng: &'a mut ChaCha8Rng,
+        s: &'a mut Scratch,
     ) -> Tree {
-        let cw: Vec<(f64, f64)> = w
-            .iter()
-            .zip(y)
-            .map(|(&c, &y)| (f64::from(c), f64::from(c) * y))
-            .collect();
-        let idx: Vec<u32> = (0..data.n as u32).filter(|&i| w[i as usize] > 0).collect();
-        let mut lists = Vec::new();
+        s.cw.clear();
+        s.cw.extend(
+            w.iter()
+                .zip(y)
+                .map(|(&c, &y)| (f64::from(c), f64::from(c) * y)),
+        );
+        s.idx.clear();
+        s.idx
+            .extend((0..data.n as u32).filter(|&i| w[i as usize] > 0));
+        s.lists.clear();
         let mut features = Vec::with_capacity(data.d);
         for f in 0..data.d {
-            let start = lists.len() as u32;
-            lists.extend(
+            let start = s.lists.len() as u32;
+            s.lists.extend(
                 data.cols[data.col_ptr[f]..data.col_ptr[f + 1]]
                     .iter()
                     .filter(|e| w[e.row as usize] > 0),
@@ -313,24 +376,23 @@ impl<'a> Builder<'a> {
             features.push(Active {
                 feature: f as u32,
                 start,
-                end: lists.len() as u32,
+                end: s.lists.len() as u32,
             });
         }
-        let (tw, twy) = idx.iter().fold((0.0, 0.0), |(a, b), &i| {
-            let (c, cy) = cw[i as usize];
+        let (tw, twy) = s.idx.iter().fold((0.0, 0.0), |(a, b), &i| {
+            let (c, cy) = s.cw[i as usize];
             (a + c, b + cy)
         });
-        let end = idx.len();
+        let end = s.idx.len();
+        // Scratch contents are written before they are read: only the lengths matter.
+        s.tmp_idx.resize(end, 0);
+        s.tmp_list.resize(s.lists.len(), Entry { row: 0, v: 0.0 });
+        s.left.resize(data.n, false);
         let mut b = Builder {
             y,
             p,
             rng,
-            cw,
-            tmp_idx: vec![0; end],
-            idx,
-            tmp_list: vec![Entry { row: 0, v: 0.0 }; lists.len()],
-            lists,
-            left: vec![false; data.n],
+            s,
             nodes: Vec::new(),
         };
         b.nodes.push(Node {
@@ -394,75 +456,76 @@ impl<'a> Builder<'a> {
     }
 
     fn pure(&self, start: usize, end: usize) -> bool {
-        let first = self.y[self.idx[start] as usize];
-        self.idx[start + 1..end]
+        let first = self.y[self.s.idx[start] as usize];
+        self.s.idx[start + 1..end]
             .iter()
             .all(|&i| self.y[i as usize] == first)
     }
 
     /// The best split of a node; drops features found constant in it from `n.features`.
+    ///
+    /// Candidates are judged in ascending order of threshold, feature by feature, the first of
+    /// equal scores winning (scikit-learn's order). Each column is read once: its negative
+    /// entries forwards (left sums grow from nothing), its positive ones backwards (right sums
+    /// grow from nothing; the left side is the node less them), so the zeros' sums, which sit
+    /// between, are never needed.
     fn best_split(&mut self, n: &mut Pending) -> Option<Split> {
         n.features.shuffle(self.rng);
         let unique = n.end - n.start;
+        let node = (n.w, n.wy);
+        let cw = &self.s.cw;
         let mut best: Option<Split> = None;
-        let consider = |best: &mut Option<Split>, lw: f64, lwy: f64, f: u32, lo: f32, hi: f32| {
-            if hi > lo + FEATURE_THRESHOLD {
-                let (rw, rwy) = (n.w - lw, n.wy - lwy);
-                let score = lwy * lwy / lw + rwy * rwy / rw;
-                if best.as_ref().is_none_or(|s| score > s.score) {
-                    *best = Some(Split {
-                        feature: f,
-                        threshold: threshold(lo, hi),
-                        score,
-                    });
-                }
-            }
-        };
-        let mut constant = vec![false; n.features.len()];
-        for (k, a) in n.features.iter().enumerate() {
-            let seg = &self.lists[a.start as usize..a.end as usize];
+        for a in n.features.iter_mut() {
+            let seg = &self.s.lists[a.start as usize..a.end as usize];
             let zeros = unique - seg.len();
             if seg.is_empty() || (zeros == 0 && seg[0].v == seg[seg.len() - 1].v) {
-                constant[k] = true;
+                a.feature = DROPPED;
                 continue;
             }
-            // The zeros' weight: the node's, less the non-zero entries'.
-            let (mut zw, mut zwy) = (n.w, n.wy);
-            for e in seg {
-                let (c, cy) = self.cw[e.row as usize];
-                zw -= c;
-                zwy -= cy;
-            }
+            let f = a.feature;
             let (mut lw, mut lwy) = (0.0, 0.0);
-            let mut prev: Option<f32> = None;
-            let mut zeros_done = zeros == 0;
-            for e in seg {
-                if !zeros_done && e.v > 0.0 {
-                    if let Some(p) = prev {
-                        consider(&mut best, lw, lwy, a.feature, p, 0.0);
-                    }
-                    lw += zw;
-                    lwy += zwy;
-                    prev = Some(0.0);
-                    zeros_done = true;
+            let mut j = 0;
+            while j < seg.len() && seg[j].v < 0.0 {
+                let e = seg[j];
+                if j > 0 {
+                    offer(&mut best, false, node, (lw, lwy), f, seg[j - 1].v, e.v);
                 }
-                if let Some(p) = prev {
-                    consider(&mut best, lw, lwy, a.feature, p, e.v);
-                }
-                let (c, cy) = self.cw[e.row as usize];
+                let (c, cy) = cw[e.row as usize];
                 lw += c;
                 lwy += cy;
-                prev = Some(e.v);
+                j += 1;
             }
-            if !zeros_done && let Some(p) = prev {
-                consider(&mut best, lw, lwy, a.feature, p, 0.0);
+            let (neg, pos) = seg.split_at(j);
+            if zeros > 0
+                && let Some(last) = neg.last()
+            {
+                offer(&mut best, false, node, (lw, lwy), f, last.v, 0.0);
+            }
+            // The positive side, visited backwards: ties go to the later visit (the earlier
+            // threshold), and the side's best must beat everything before it outright.
+            let mut side: Option<Split> = None;
+            let (mut rw, mut rwy) = (0.0, 0.0);
+            for j in (0..pos.len()).rev() {
+                let e = pos[j];
+                let (c, cy) = cw[e.row as usize];
+                rw += c;
+                rwy += cy;
+                let lo = match j {
+                    0 if zeros > 0 => Some(0.0),
+                    0 => neg.last().map(|e| e.v),
+                    _ => Some(pos[j - 1].v),
+                };
+                if let Some(lo) = lo {
+                    offer(&mut side, true, node, (n.w - rw, n.wy - rwy), f, lo, e.v);
+                }
+            }
+            if let Some(s) = side
+                && best.as_ref().is_none_or(|b| s.score > b.score)
+            {
+                best = Some(s);
             }
         }
-        let mut k = 0;
-        n.features.retain(|_| {
-            k += 1;
-            !constant[k - 1]
-        });
+        n.features.retain(|a| a.feature != DROPPED);
         best
     }
 
@@ -471,31 +534,30 @@ impl<'a> Builder<'a> {
     /// Returns the row boundary, the left side's weight and weighted target sum, and the right
     /// child's features.
     fn partition(&mut self, n: &mut Pending, s: &Split) -> (usize, f64, f64, Vec<Active>) {
+        let sc = &mut *self.s;
         let zero_left = 0.0 <= s.threshold;
-        for &i in &self.idx[n.start..n.end] {
-            self.left[i as usize] = zero_left;
+        for &i in &sc.idx[n.start..n.end] {
+            sc.left[i as usize] = zero_left;
         }
         if let Some(a) = n.features.iter().find(|a| a.feature == s.feature) {
-            for e in &self.lists[a.start as usize..a.end as usize] {
-                self.left[e.row as usize] = e.v <= s.threshold;
+            for e in &sc.lists[a.start as usize..a.end as usize] {
+                sc.left[e.row as usize] = e.v <= s.threshold;
             }
         }
-        let left = &self.left;
+        let left = &sc.left;
         let mid = n.start
-            + stable_partition(&mut self.idx[n.start..n.end], &mut self.tmp_idx, |&i| {
+            + stable_partition(&mut sc.idx[n.start..n.end], &mut sc.tmp_idx, |&i| {
                 left[i as usize]
             });
-        let (lw, lwy) = self.idx[n.start..mid]
-            .iter()
-            .fold((0.0, 0.0), |(w, wy), &i| {
-                let (c, cy) = self.cw[i as usize];
-                (w + c, wy + cy)
-            });
+        let (lw, lwy) = sc.idx[n.start..mid].iter().fold((0.0, 0.0), |(w, wy), &i| {
+            let (c, cy) = sc.cw[i as usize];
+            (w + c, wy + cy)
+        });
         let mut right = Vec::with_capacity(n.features.len());
         for a in &mut n.features {
-            let seg = &mut self.lists[a.start as usize..a.end as usize];
-            let l = a.start
-                + stable_partition(seg, &mut self.tmp_list, |e| left[e.row as usize]) as u32;
+            let seg = &mut sc.lists[a.start as usize..a.end as usize];
+            let l =
+                a.start + stable_partition(seg, &mut sc.tmp_list, |e| left[e.row as usize]) as u32;
             right.push(Active {
                 feature: a.feature,
                 start: l,

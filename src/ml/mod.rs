@@ -6,6 +6,7 @@
 pub mod dataset;
 pub mod features;
 pub mod forest;
+pub mod knn;
 pub mod metrics;
 pub mod mlp;
 pub mod model;

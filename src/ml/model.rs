@@ -6,7 +6,8 @@
 //!   split candidate for regression, grown until pure): [`super::forest`], ours, because
 //!   smartcore's forest trains one tree at a time and is slower than scikit-learn's (why and by
 //!   how much in that module);
-//! - `knn`: smartcore's KNNRegressor, k = 5, uniform weights, Euclidean distance;
+//! - `knn`: k = 5, uniform weights, Euclidean distance, exact: [`super::knn`], ours, because
+//!   smartcore's KNNRegressor would take hours on the paper's A (why in that module);
 //! - `mlp`: [`super::mlp::Mlp`] (smartcore has none);
 //! - `gb`: gradient boosting with squared error, 100 stages, learning rate 0.1, depth-3 trees
 //!   ([`super::forest::Tree`]); the boosting loop is ours, because smartcore's XGRegressor is
@@ -24,11 +25,9 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use smartcore::linalg::basic::matrix::DenseMatrix;
-use smartcore::metrics::distance::euclidian::Euclidian;
-use smartcore::neighbors::knn_regressor::{KNNRegressor, KNNRegressorParameters};
 
 use super::forest::{self, Forest, TrainData, Tree};
+use super::knn::Knn;
 use super::mlp::Mlp;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -56,8 +55,6 @@ pub enum Approach {
     PerMarker = 2,
 }
 
-type Matrix = DenseMatrix<f64>;
-
 #[derive(Debug, Serialize, Deserialize)]
 struct Boosted {
     init: f64,
@@ -69,7 +66,7 @@ struct Boosted {
 enum Regressor {
     Mean(f64),
     Rf(Forest),
-    Knn(KNNRegressor<f64, f64, Matrix, Vec<f64>, Euclidian<f64>>),
+    Knn(Knn),
     Mlp(Mlp),
     Gb(Boosted),
 }
@@ -101,8 +98,8 @@ pub struct Model {
 }
 
 const MAGIC: &[u8] = b"RAFSIM-MODEL\n";
-/// 2: the forest and boosting trees are [`super::forest`]'s.
-const FORMAT: u32 = 2;
+/// 2: the forest and boosting trees are [`super::forest`]'s; 3: so is KNN ([`super::knn`]).
+const FORMAT: u32 = 3;
 
 fn fnv(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
@@ -112,10 +109,6 @@ fn fnv(bytes: &[u8]) -> u64 {
 
 fn mean(y: &[f64]) -> f64 {
     y.iter().sum::<f64>() / y.len().max(1) as f64
-}
-
-fn matrix(x: &[f64], d: usize) -> Result<Matrix, String> {
-    DenseMatrix::new(x.len() / d.max(1), d, x.to_vec(), false).map_err(|e| e.to_string())
 }
 
 impl Regressor {
@@ -150,17 +143,8 @@ impl Regressor {
                 let data = TrainData::new(x, d);
                 Ok(seeded.map(|(y, s)| Self::boost(&data, y, s)).collect())
             }
-            ModelKind::Knn => {
-                let m = matrix(x, d)?;
-                seeded
-                    .map(|(y, _)| {
-                        let p = KNNRegressorParameters::default().with_k(5);
-                        KNNRegressor::fit(&m, y, p)
-                            .map(Regressor::Knn)
-                            .map_err(|e| e.to_string())
-                    })
-                    .collect()
-            }
+            // One search for every target (the neighbours are the same).
+            ModelKind::Knn => Ok(vec![Regressor::Knn(Knn::fit(x, d, ys, 5)?)]),
             ModelKind::Mlp => Ok(seeded
                 .map(|(y, s)| Regressor::Mlp(Mlp::fit(x, d, y, s)))
                 .collect()),
@@ -180,9 +164,10 @@ impl Regressor {
         };
         let mut trees = Vec::with_capacity(100);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut scratch = forest::Scratch::default();
         for _ in 0..100 {
             let r: Vec<f64> = y.iter().zip(&f).map(|(a, b)| a - b).collect();
-            let t = Tree::fit(data, &r, &ones, &p, &mut rng);
+            let t = Tree::fit(data, &r, &ones, &p, &mut rng, &mut scratch);
             for (fi, s) in f.iter_mut().zip(t.predict_train(data)) {
                 *fi += 0.1 * s;
             }
@@ -195,20 +180,34 @@ impl Regressor {
         })
     }
 
-    fn predict(&self, x: &[f64], d: usize) -> Result<Vec<f64>, String> {
+    /// How many targets this regressor predicts.
+    fn outputs(&self) -> usize {
+        match self {
+            Regressor::Knn(k) => k.n_targets(),
+            _ => 1,
+        }
+    }
+
+    /// One column of predictions per output.
+    fn predict(&self, x: &[f64], d: usize) -> Vec<Vec<f64>> {
         let n = x.len() / d.max(1);
-        Ok(match self {
-            Regressor::Mean(m) => vec![*m; n],
-            Regressor::Rf(r) => r.predict(x),
-            Regressor::Knn(k) => k.predict(&matrix(x, d)?).map_err(|e| e.to_string())?,
-            Regressor::Mlp(m) => (0..n)
-                .map(|i| m.predict_one(&x[i * d..(i + 1) * d]))
-                .collect(),
-            Regressor::Gb(b) => x
-                .chunks(d.max(1))
-                .map(|r| b.init + b.rate * b.trees.iter().map(|t| t.predict_one(r)).sum::<f64>())
-                .collect(),
-        })
+        match self {
+            Regressor::Mean(m) => vec![vec![*m; n]],
+            Regressor::Rf(r) => vec![r.predict(x)],
+            Regressor::Knn(k) => k.predict(x),
+            Regressor::Mlp(m) => vec![
+                (0..n)
+                    .map(|i| m.predict_one(&x[i * d..(i + 1) * d]))
+                    .collect(),
+            ],
+            Regressor::Gb(b) => vec![
+                x.chunks(d.max(1))
+                    .map(|r| {
+                        b.init + b.rate * b.trees.iter().map(|t| t.predict_one(r)).sum::<f64>()
+                    })
+                    .collect(),
+            ],
+        }
     }
 }
 
@@ -272,12 +271,11 @@ impl Model {
                 features.len()
             ));
         }
-        let cols: Result<Vec<Vec<f64>>, String> = self
+        let cols: Vec<Vec<f64>> = self
             .targets
             .iter()
-            .map(|r| r.predict(features, d))
+            .flat_map(|r| r.predict(features, d))
             .collect();
-        let cols = cols?;
         let n = features.len() / d;
         Ok((0..n)
             .map(|i| {
@@ -369,11 +367,9 @@ impl Model {
         let targets: Vec<Regressor> =
             postcard::from_bytes(payload).map_err(|e| format!("bad model data: {e}"))?;
         let expected = if header.theta == Theta::Deg { 3 } else { 4 };
-        if targets.len() != expected {
-            return Err(format!(
-                "expected {expected} regressors, found {}",
-                targets.len()
-            ));
+        let found: usize = targets.iter().map(Regressor::outputs).sum();
+        if found != expected {
+            return Err(format!("expected {expected} targets, found {found}"));
         }
         Ok(Model { header, targets })
     }

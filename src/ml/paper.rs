@@ -130,7 +130,11 @@ pub fn split(n: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
     let mut idx: Vec<usize> = (0..n).collect();
     idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
     let cut = (n as f64 * 0.85).round() as usize;
-    let test = idx.split_off(cut);
+    let mut test = idx.split_off(cut);
+    // Each side in dataset order (grid order): rows of the same tree node, near poses, then sit
+    // near each other in memory, which is what keeps a forest's training in cache.
+    idx.sort_unstable();
+    test.sort_unstable();
     (idx, test)
 }
 

@@ -21,8 +21,8 @@
 //! - a thread's working memory is reused from tree to tree ([`Scratch`]).
 //!
 //! `paper::split` hands the rows over in dataset (grid) order, so that a deep node's rows, near
-//! poses, lie near each other for the gathers by row. With that and the above, all of A trained
-//! in 495 s instead of 668 s (docs/benchmarks.md; the share of each change was not isolated).
+//! poses, lie near each other. With that and the above, all of A trained in 495 s instead of
+//! 668 s (docs/benchmarks.md; the share of each change was not isolated).
 //!
 //! Every tree's random stream is seeded by (seed, target, tree): the same forest whatever the
 //! thread count or scheduling.

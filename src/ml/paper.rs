@@ -132,7 +132,8 @@ pub fn split(n: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
     let cut = (n as f64 * 0.85).round() as usize;
     let mut test = idx.split_off(cut);
     // Each side in dataset order (grid order): rows of the same tree node, near poses, then sit
-    // near each other in memory, which is what keeps a forest's training in cache.
+    // near each other in memory (with this the forest trained faster on all of A; see
+    // docs/benchmarks.md for what is and is not known about why).
     idx.sort_unstable();
     test.sort_unstable();
     (idx, test)

@@ -113,7 +113,9 @@ fn mean(y: &[f64]) -> f64 {
 
 impl Regressor {
     /// Fits one regressor per target column, in parallel (for `rf` all the trees of all the
-    /// targets in one parallel batch). Target `i`'s random stream is seeded by `seed + i`.
+    /// targets in one parallel batch; for `knn` one regressor for every column, as its
+    /// neighbours do not depend on the target). Target `i`'s random stream is seeded by
+    /// `seed + i`.
     fn fit_all(
         kind: ModelKind,
         x: &[f64],

@@ -8,13 +8,25 @@ use super::{CliResult, load_level};
 pub enum BenchCommand {
     /// RF (approach 1) training and response time on a dataset, beside scikit-learn's
     /// RandomForestRegressor (n_jobs = 2) on the same split of the same CSV, when python3 with
-    /// scikit-learn is installed (`benches/rf_sklearn.py`).
+    /// scikit-learn is installed (`benches/sklearn_fit.py`).
     Rf {
         /// A dataset folder with images.csv (kind A or B).
         #[arg(long)]
         data: PathBuf,
         #[arg(long, default_value_t = 0)]
         seed: u64,
+    },
+    /// MLP (approach 1) training and response time on a dataset, beside scikit-learn's
+    /// MLPRegressor (its defaults, inputs and target standardised) on the same split.
+    Mlp {
+        /// A dataset folder with images.csv (kind A or B).
+        #[arg(long)]
+        data: PathBuf,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Skip scikit-learn (it takes far longer than ours on a large dataset).
+        #[arg(long)]
+        no_sklearn: bool,
     },
     /// Detector parity and speed on the parity set: every backend built in, side by side.
     Vision {
@@ -40,7 +52,12 @@ pub enum BenchCommand {
 
 pub fn run(c: BenchCommand) -> CliResult {
     match c {
-        BenchCommand::Rf { data, seed } => rf(&data, seed),
+        BenchCommand::Rf { data, seed } => fit(&data, seed, Fitted::Rf, true),
+        BenchCommand::Mlp {
+            data,
+            seed,
+            no_sklearn,
+        } => fit(&data, seed, Fitted::Mlp, !no_sklearn),
         BenchCommand::Vision {
             level,
             per_condition,
@@ -65,20 +82,31 @@ pub fn run(c: BenchCommand) -> CliResult {
     }
 }
 
-fn rf(data: &std::path::Path, seed: u64) -> CliResult {
+/// The models `bench` compares with scikit-learn's.
+#[derive(Clone, Copy)]
+enum Fitted {
+    Rf,
+    Mlp,
+}
+
+fn fit(data: &std::path::Path, seed: u64, which: Fitted, sklearn: bool) -> CliResult {
     use crate::ml::dataset::Dataset;
     use crate::ml::model::ModelKind;
     use crate::ml::paper::{split, table2};
+    let (kind, name, ours, arg) = match which {
+        Fitted::Rf => (ModelKind::Rf, "RF", "rafsim (forest.rs)", "rf"),
+        Fitted::Mlp => (ModelKind::Mlp, "MLP", "rafsim (mlp.rs)", "mlp"),
+    };
     let ds = Dataset::load(data).map_err(super::CliError::input)?;
     let d = ds.meta.layout.approach1_len();
     let hash = u64::from_str_radix(&ds.meta.marker_set_hash, 16).unwrap_or(0);
-    let e = table2(&ds, hash, seed, &[ModelKind::Rf])
+    let e = table2(&ds, hash, seed, &[kind])
         .map_err(super::CliError::failed)?
         .remove(0);
     // The split `table2` made, for scikit-learn.
     let (train, test) = split(ds.images.len(), seed);
     println!(
-        "RF approach 1 on {} ({} train / {} test images, {d} features), 2 cores",
+        "{name} approach 1 on {} ({} train / {} test images, {d} features), 2 cores",
         data.display(),
         train.len(),
         test.len()
@@ -89,8 +117,15 @@ fn rf(data: &std::path::Path, seed: u64) -> CliResult {
     );
     println!(
         "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
-        "rafsim (forest.rs)", e.train_s, e.response_ms, e.m[0].mae, e.m[1].mae, e.m[2].mae
+        ours, e.train_s, e.response_ms, e.m[0].mae, e.m[1].mae, e.m[2].mae
     );
+    if !e.note.is_empty() {
+        println!("  rafsim: {}", e.note);
+    }
+    if !sklearn {
+        println!("  scikit-learn: not run (--no-sklearn)");
+        return Ok(());
+    }
     // scikit-learn on the same split, if available.
     let index: Vec<u64> = ds.images.iter().map(|i| i.index).collect();
     let split_json = format!(
@@ -100,11 +135,12 @@ fn rf(data: &std::path::Path, seed: u64) -> CliResult {
     );
     let split_file = std::env::temp_dir().join(format!("rafsim-split-{}.json", std::process::id()));
     std::fs::write(&split_file, split_json).map_err(super::CliError::failed)?;
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/rf_sklearn.py");
+    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/sklearn_fit.py");
     let out = std::process::Command::new("python3")
         .arg(&script)
         .arg(data)
         .arg(&split_file)
+        .arg(arg)
         .output();
     let _ = std::fs::remove_file(&split_file);
     match out {
@@ -115,7 +151,10 @@ fn rf(data: &std::path::Path, seed: u64) -> CliResult {
             let gm = |k: &str| v["mae"][k].as_f64().unwrap_or(f64::NAN);
             println!(
                 "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
-                "scikit-learn (n_jobs=2)",
+                match which {
+                    Fitted::Rf => "scikit-learn (n_jobs=2)",
+                    Fitted::Mlp => "scikit-learn",
+                },
                 g("train_seconds"),
                 g("response_ms_per_image"),
                 gm("x"),

@@ -176,15 +176,21 @@ pub fn train(a: TrainArgs) -> CliResult {
     )
     .map_err(CliError::failed)?;
     m.save(&a.out).map_err(CliError::failed)?;
+    let note = m.training_note();
     println!(
-        "{}: {:?} approach {} θ {:?}, {} rows x {} features, trained in {:.2} s",
+        "{}: {:?} approach {} θ {:?}, {} rows x {} features, trained in {:.2} s{}",
         a.out.display(),
         a.model,
         a.approach,
         a.theta,
         x.len(),
         d,
-        m.header.train_seconds
+        m.header.train_seconds,
+        if note.is_empty() {
+            String::new()
+        } else {
+            format!("; {note}")
+        }
     );
     Ok(())
 }

@@ -98,8 +98,9 @@ pub struct Model {
 }
 
 const MAGIC: &[u8] = b"RAFSIM-MODEL\n";
-/// 2: the forest and boosting trees are [`super::forest`]'s; 3: so is KNN ([`super::knn`]).
-const FORMAT: u32 = 3;
+/// 2: the forest and boosting trees are [`super::forest`]'s; 3: so is KNN ([`super::knn`]);
+/// 4: an MLP records its epochs.
+const FORMAT: u32 = 4;
 
 fn fnv(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
@@ -147,8 +148,9 @@ impl Regressor {
             }
             // One search for every target (the neighbours are the same).
             ModelKind::Knn => Ok(vec![Regressor::Knn(Knn::fit(x, d, ys, 5)?)]),
-            ModelKind::Mlp => Ok(seeded
-                .map(|(y, s)| Regressor::Mlp(Mlp::fit(x, d, y, s)))
+            ModelKind::Mlp => Ok(Mlp::fit_many(x, d, ys, seed)
+                .into_iter()
+                .map(Regressor::Mlp)
                 .collect()),
         }
     }
@@ -197,11 +199,7 @@ impl Regressor {
             Regressor::Mean(m) => vec![vec![*m; n]],
             Regressor::Rf(r) => vec![r.predict(x)],
             Regressor::Knn(k) => k.predict(x),
-            Regressor::Mlp(m) => vec![
-                (0..n)
-                    .map(|i| m.predict_one(&x[i * d..(i + 1) * d]))
-                    .collect(),
-            ],
+            Regressor::Mlp(m) => vec![m.predict(x)],
             Regressor::Gb(b) => vec![
                 x.chunks(d.max(1))
                     .map(|r| {
@@ -265,6 +263,24 @@ impl Model {
     }
 
     /// Predicts (x m, y m, θ deg in [0, 360)) for each row of `features`.
+    /// What training did beyond its time, for the user: an MLP's epochs per target ("" for
+    /// the other models).
+    pub fn training_note(&self) -> String {
+        let epochs: Vec<String> = self
+            .targets
+            .iter()
+            .filter_map(|r| match r {
+                Regressor::Mlp(m) => Some(m.epochs().to_string()),
+                _ => None,
+            })
+            .collect();
+        if epochs.is_empty() {
+            String::new()
+        } else {
+            format!("epochs per target {} (of 200)", epochs.join(", "))
+        }
+    }
+
     pub fn predict(&self, features: &[f64]) -> Result<Vec<(f64, f64, f64)>, String> {
         let d = self.header.n_features;
         if !features.len().is_multiple_of(d) {

@@ -156,6 +156,8 @@ pub struct Evaluated {
     pub m: [Metrics; 3],
     pub train_s: f64,
     pub response_ms: f64,
+    /// [`Model::training_note`].
+    pub note: String,
 }
 
 /// Trains `kind` on rows `train` and evaluates on `test`.
@@ -204,6 +206,7 @@ pub fn train_eval(
         ],
         train_s: model.header.train_seconds,
         response_ms,
+        note: model.training_note(),
     })
 }
 
@@ -227,6 +230,90 @@ const PAPER_T2: &[(&str, [f64; 5])] = &[
     ),
     ("Response time [ms]", [f64::NAN, 0.08, 4.16, 0.12, 0.46]),
 ];
+
+/// Table 2's columns, in the paper's order (`PAPER_T2`'s).
+const T2_COLS: [&str; 5] = ["Baseline", "GB", "KNR", "MLP", "RF"];
+
+/// Table 2 as markdown and CSV from its columns (any subset of `T2_COLS`, put in the paper's
+/// order), each beside the paper's; `kept` names the columns that came from an earlier run.
+fn table2_files(cols: &[(String, Vec<f64>)], kept: &[String]) -> (String, String) {
+    let mut cols: Vec<&(String, Vec<f64>)> = cols.iter().collect();
+    cols.sort_by_key(|(n, _)| T2_COLS.iter().position(|c| c == n));
+    let rows: Vec<&str> = PAPER_T2.iter().map(|r| r.0).collect();
+    let names: Vec<String> = cols.iter().map(|(n, _)| n.clone()).collect();
+    let ours: Vec<Vec<f64>> = cols.iter().map(|(_, v)| v.clone()).collect();
+    let paper: Vec<Vec<f64>> = cols
+        .iter()
+        .map(|(n, _)| {
+            let i = T2_COLS.iter().position(|c| c == n).unwrap_or(0);
+            PAPER_T2.iter().map(|r| r.1[i]).collect()
+        })
+        .collect();
+    let (mut md, csv) = table(
+        "Table 2: approach 1 on dataset A (15 % test split)",
+        &rows,
+        &names,
+        &ours,
+        Some(&paper),
+    );
+    if !kept.is_empty() {
+        let _ = writeln!(
+            md,
+            "\n{} from an earlier run into this folder (this run trained the others; RUN.md says \
+             when each was made).",
+            kept.join(", ")
+        );
+    }
+    (md, csv)
+}
+
+/// The columns of a Table 2 CSV written by [`table2_files`]: ours only, by name.
+fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .ok_or_else(|| format!("{}: empty", path.display()))?
+        .split(',')
+        .collect();
+    if header.first() != Some(&"metric") {
+        return Err(format!(
+            "{}:1: a Table 2 CSV starts with \"metric\"",
+            path.display()
+        ));
+    }
+    let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
+    let mut at = Vec::new();
+    for (i, h) in header.iter().enumerate().skip(1) {
+        if T2_COLS.contains(h) {
+            cols.push((h.to_string(), Vec::new()));
+            at.push(i);
+        } else if !h.ends_with(" (paper)") {
+            return Err(format!("{}:1: unknown column {h:?}", path.display()));
+        }
+    }
+    for (r, want) in PAPER_T2.iter().map(|r| r.0).enumerate() {
+        let line_no = r + 2;
+        let line = lines
+            .next()
+            .ok_or_else(|| format!("{}:{line_no}: missing row {want:?}", path.display()))?;
+        let cells: Vec<&str> = line.split(',').collect();
+        if cells.first() != Some(&want) || cells.len() != header.len() {
+            return Err(format!(
+                "{}:{line_no}: expected row {want:?} with {} cells",
+                path.display(),
+                header.len()
+            ));
+        }
+        for ((name, values), &i) in cols.iter_mut().zip(&at) {
+            let v = cells[i].parse::<f64>().map_err(|e| {
+                format!("{}:{line_no}: {name}: {:?}: {e}", path.display(), cells[i])
+            })?;
+            values.push(v);
+        }
+    }
+    Ok(cols)
+}
 
 fn row_value(e: &Evaluated, row: usize) -> f64 {
     let t = row % 3;
@@ -380,6 +467,8 @@ fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] 
 pub struct Report {
     pub files: Vec<(String, String)>,
     pub table2: Vec<Evaluated>,
+    /// Table 2's columns of this run: the model's name as in the table, its values by row.
+    pub table2_cols: Vec<(String, Vec<f64>)>,
     /// Table 4: (analytic, RF approach 2) per marker on D, floor markers.
     pub table4: Option<[[Metrics; 3]; 2]>,
     /// The rows of "beyond the paper", by method name.
@@ -458,6 +547,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     };
     let rows: Vec<&str> = PAPER_T2.iter().map(|r| r.0).collect();
     let mut t2 = Vec::new();
+    let mut t2_cols = Vec::new();
     let mut table4 = None;
     let mut beyond = Vec::new();
 
@@ -465,6 +555,9 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     if let (true, Some(a)) = (want(Section::Table2), &a) {
         log(&format!("table 2: training {:?} on A (85/15)", cfg.models));
         t2 = table2(a, hash, cfg.seed, &cfg.models)?;
+        for e in t2.iter().filter(|e| !e.note.is_empty()) {
+            log(&format!("table 2: {}: {}", e.name, e.note));
+        }
         let names = |k: &ModelKind| match k {
             ModelKind::Baseline => 0,
             ModelKind::Gb => 1,
@@ -472,27 +565,16 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
             ModelKind::Mlp => 3,
             ModelKind::Rf => 4,
         };
-        let cols: Vec<String> = cfg
+        t2_cols = cfg
             .models
             .iter()
-            .map(|k| ["Baseline", "GB", "KNR", "MLP", "RF"][names(k)].to_string())
+            .zip(&t2)
+            .map(|(k, e)| {
+                let values = (0..rows.len()).map(|r| row_value(e, r)).collect();
+                (T2_COLS[names(k)].to_string(), values)
+            })
             .collect();
-        let ours: Vec<Vec<f64>> = t2
-            .iter()
-            .map(|e| (0..rows.len()).map(|r| row_value(e, r)).collect())
-            .collect();
-        let paper: Vec<Vec<f64>> = cfg
-            .models
-            .iter()
-            .map(|k| PAPER_T2.iter().map(|r| r.1[names(k)]).collect())
-            .collect();
-        let (md, csv) = table(
-            "Table 2: approach 1 on dataset A (15 % test split)",
-            &rows,
-            &cols,
-            &ours,
-            Some(&paper),
-        );
+        let (md, csv) = table2_files(&t2_cols, &[]);
         files.push(("table2.csv".into(), csv));
         files.push(("table2.md".into(), md));
     }
@@ -784,6 +866,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     Ok(Report {
         files,
         table2: t2,
+        table2_cols: t2_cols,
         table4,
         beyond,
     })
@@ -800,9 +883,33 @@ const README_PARTS: &[&str] = &[
 ];
 
 /// Writes the report's files into `out`, then `README.md` from every part found there.
+///
+/// Table 2's columns for models this run did not train are kept from the table2.csv already
+/// in `out`, so models can be run one at a time at full scale.
 pub fn write(report: &Report, out: &Path) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    for (name, text) in &report.files {
+    let mut files = report.files.clone();
+    let earlier = out.join("table2.csv");
+    if !report.table2_cols.is_empty() && earlier.exists() {
+        let mut cols = report.table2_cols.clone();
+        let mut kept = Vec::new();
+        for (name, values) in read_table2_csv(&earlier)? {
+            if !cols.iter().any(|(n, _)| *n == name) {
+                kept.push(name.clone());
+                cols.push((name, values));
+            }
+        }
+        kept.sort_by_key(|n| T2_COLS.iter().position(|c| c == n));
+        let (md, csv) = table2_files(&cols, &kept);
+        for (name, text) in &mut files {
+            match name.as_str() {
+                "table2.csv" => *text = csv.clone(),
+                "table2.md" => *text = md.clone(),
+                _ => {}
+            }
+        }
+    }
+    for (name, text) in &files {
         crate::io::write_atomic(&out.join(name), text.as_bytes())
             .map_err(|e| format!("{}: {e}", out.join(name).display()))?;
     }
@@ -818,4 +925,64 @@ pub fn write(report: &Report, out: &Path) -> Result<(), String> {
     }
     crate::io::write_atomic(&out.join("README.md"), readme.as_bytes())
         .map_err(|e| format!("{}: {e}", out.join("README.md").display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(cols: Vec<(String, Vec<f64>)>) -> Report {
+        let (md, csv) = table2_files(&cols, &[]);
+        Report {
+            files: vec![("table2.csv".into(), csv), ("table2.md".into(), md)],
+            table2: Vec::new(),
+            table2_cols: cols,
+            table4: None,
+            beyond: Vec::new(),
+        }
+    }
+
+    fn col(name: &str, v: f64) -> (String, Vec<f64>) {
+        (
+            name.into(),
+            (0..PAPER_T2.len()).map(|r| v + r as f64).collect(),
+        )
+    }
+
+    #[test]
+    fn a_run_of_some_models_keeps_the_other_columns_of_table_2() {
+        let dir = tempfile::tempdir().unwrap();
+        write(
+            &report(vec![col("RF", 0.5), col("Baseline", 10.0)]),
+            dir.path(),
+        )
+        .unwrap();
+        write(&report(vec![col("MLP", 0.25), col("RF", 0.75)]), dir.path()).unwrap();
+        let cols = read_table2_csv(&dir.path().join("table2.csv")).unwrap();
+        let names: Vec<&str> = cols.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(names, ["Baseline", "MLP", "RF"]);
+        assert_eq!(cols[0].1, col("Baseline", 10.0).1, "kept exactly");
+        assert_eq!(cols[1].1, col("MLP", 0.25).1);
+        assert_eq!(cols[2].1, col("RF", 0.75).1, "replaced by this run's");
+        let md = std::fs::read_to_string(dir.path().join("table2.md")).unwrap();
+        assert!(md.contains("Baseline from an earlier run"), "{md}");
+        let readme = std::fs::read_to_string(dir.path().join("README.md")).unwrap();
+        assert!(readme.contains("| MLP | MLP (paper) | RF |"), "{readme}");
+    }
+
+    #[test]
+    fn a_bad_earlier_table_2_is_an_error_naming_file_and_line() {
+        let dir = tempfile::tempdir().unwrap();
+        write(&report(vec![col("RF", 0.5)]), dir.path()).unwrap();
+        let path = dir.path().join("table2.csv");
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, text.replacen(",0.5,", ",zero,", 1)).unwrap();
+        let e = write(&report(vec![col("MLP", 0.25)]), dir.path()).unwrap_err();
+        assert!(e.contains("table2.csv:2: RF"), "{e}");
+        // Nothing was written over.
+        assert!(std::fs::read_to_string(&path).unwrap().contains(",zero,"));
+        std::fs::write(&path, "metric,XGB\n").unwrap();
+        let e = write(&report(vec![col("MLP", 0.25)]), dir.path()).unwrap_err();
+        assert!(e.contains("table2.csv:1: unknown column \"XGB\""), "{e}");
+    }
 }

@@ -21,10 +21,9 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
         let base = mae(0, target);
         // The paper: KNR, MLP and RF 8–48x better than the baseline in x and y; GB 2.4–3.4x
         // (so the "every model ≥ 5x" does not hold for GB in the paper itself). At
-        // small scale (25x sparser grid, 4x fewer headings) measured: RF 8.6–11.7x, MLP
-        // 6.9–7.6x, KNN 4.5–6.6x (at full scale 20–29x: its 5 neighbours are 5 cm apart here),
-        // GB 2.9–3.6x.
-        for (i, need) in [(1, 2.0), (2, 4.0), (3, 5.0), (4, 5.0)] {
+        // small scale (16x sparser grid, 4x fewer headings) measured: RF 10.8–13.9x, MLP
+        // 9.0–9.1x, KNN 5.6–7.8x, GB 2.8–3.6x.
+        for (i, need) in [(1, 2.0), (2, 5.0), (3, 5.0), (4, 5.0)] {
             assert!(
                 base / mae(i, target) >= need,
                 "{} target {target}: MAE {} vs baseline {base}",

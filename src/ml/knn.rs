@@ -6,8 +6,8 @@
 //! its non-zero features' columns, not rows × 343.
 //!
 //! Why not smartcore's `KNNRegressor` (the first version): it searches a cover tree, which on
-//! this data is slower than brute force (5.3 ms per query at 5,697 training rows,
-//! `paper --scale small`), and it stores the matrix densely; on the paper's A (558 k training
+//! this data is slower than brute force (5.3 ms per query at 5,697 training rows, a 5 cm A),
+//! and it stores the matrix densely; on the paper's A (558 k training
 //! rows × 343 features, 98 k queries) that is hours, and 1.5 GB per target.
 //!
 //! Several targets share one search (scikit-learn's multi-output `y`): the neighbours do not

@@ -396,6 +396,30 @@ impl Mlp {
         }
     }
 
+    /// That the network's parts fit together and take `n_in` inputs (a model file's MLP is
+    /// checked before use, so a bad one is an error, not a panic).
+    pub fn check(&self, n_in: usize) -> Result<(), String> {
+        let (d, h) = (self.n_in, self.hidden);
+        if d != n_in
+            || self.x_mean.len() != d
+            || self.x_std.len() != d
+            || self.w1.len() != d.saturating_mul(h)
+            || self.b1.len() != h
+            || self.w2.len() != h
+        {
+            return Err(format!(
+                "bad MLP: {d} inputs × {h} hidden units with {} / {} / {} / {} / {} values \
+                 (the model takes {n_in} features)",
+                self.x_mean.len(),
+                self.x_std.len(),
+                self.w1.len(),
+                self.b1.len(),
+                self.w2.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// Epochs trained (at most 200).
     pub fn epochs(&self) -> u32 {
         self.epochs
@@ -615,6 +639,17 @@ mod tests {
             y[r] = x[r * d] - 0.5 * x[r * d + 4] + 0.1 * x[r * d + 7] * x[r * d + 1];
         }
         (x, y)
+    }
+
+    #[test]
+    fn a_network_that_does_not_fit_together_is_an_error() {
+        let (x, y) = sparse_rows(40, 9);
+        let m = Mlp::fit(&x, 9, &y, 0);
+        assert!(m.check(9).is_ok());
+        assert!(m.check(8).unwrap_err().contains("takes 8 features"));
+        let mut bad = m.clone();
+        bad.w2.pop();
+        assert!(bad.check(9).unwrap_err().contains("bad MLP"));
     }
 
     #[test]

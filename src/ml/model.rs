@@ -389,6 +389,11 @@ impl Model {
         if found != expected {
             return Err(format!("expected {expected} targets, found {found}"));
         }
+        for r in &targets {
+            if let Regressor::Mlp(m) = r {
+                m.check(header.n_features)?;
+            }
+        }
         Ok(Model { header, targets })
     }
 }

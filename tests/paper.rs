@@ -66,6 +66,28 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
         assert!(report.files.iter().any(|(n, _)| n == f), "{f} missing");
     }
 
+    // Table 3, as the paper found: the finer the grid, the smaller RF's errors in x and y.
+    let t3 = &report
+        .files
+        .iter()
+        .find(|(n, _)| n == "table3.csv")
+        .unwrap()
+        .1;
+    for metric in ["MAE x [m]", "MAE y [m]"] {
+        let line = t3.lines().find(|l| l.starts_with(metric)).unwrap();
+        // metric, then (ours, paper) for B1..B4.
+        let cells: Vec<f64> = line
+            .split(',')
+            .skip(1)
+            .map(|c| c.parse().unwrap())
+            .collect();
+        let ours: Vec<f64> = cells.iter().step_by(2).copied().collect();
+        let paper: Vec<f64> = cells.iter().skip(1).step_by(2).copied().collect();
+        assert_eq!(ours.len(), 4, "{line}");
+        assert!(ours.windows(2).all(|w| w[1] < w[0]), "{metric}: {ours:?}");
+        assert_eq!(paper, [0.005, 0.003, 0.002, 0.001], "{metric}");
+    }
+
     // Table 4 and beyond: the fused EKF (RF approach 2 as the EKF's measurement) along D is
     // better in x, y and θ than both things it is made of or competes with per image: the
     // analytic pose per marker (Table 4) and RF approach 1 trained on A (θ by sin/cos).

@@ -233,6 +233,23 @@ const PAPER_T2: &[(&str, [f64; 5])] = &[
     ("Response time [ms]", [f64::NAN, 0.08, 4.16, 0.12, 0.46]),
 ];
 
+/// The paper's Table 3 (RF on B1–B4: 10, 5, 2.5, 1 mm), by column: Table 2's first 12 rows, then
+/// the image count. (Its NRMSE x at 5 mm is printed "0,045".)
+const PAPER_T3: [[f64; 13]; 4] = [
+    [
+        0.005, 0.005, 2.04, 0.008, 0.007, 8.98, 0.073, 0.064, 0.025, 0.95, 0.95, 0.99, 8306.0,
+    ],
+    [
+        0.003, 0.003, 2.35, 0.005, 0.005, 12.46, 0.045, 0.043, 0.035, 0.97, 0.98, 0.99, 33281.0,
+    ],
+    [
+        0.002, 0.002, 2.01, 0.003, 0.003, 10.35, 0.030, 0.027, 0.029, 0.99, 0.99, 0.99, 113596.0,
+    ],
+    [
+        0.001, 0.001, 2.21, 0.002, 0.002, 10.60, 0.018, 0.018, 0.029, 0.99, 0.99, 0.99, 655130.0,
+    ],
+];
+
 /// Table 2's columns, in the paper's order (`PAPER_T2`'s).
 const T2_COLS: [&str; 5] = ["Baseline", "GB", "KNR", "MLP", "RF"];
 
@@ -332,6 +349,9 @@ fn row_value(e: &Evaluated, row: usize) -> f64 {
 fn fmt(v: f64) -> String {
     if v.is_nan() {
         "-".into()
+    } else if v.fract() == 0.0 && v.abs() >= 1.0 {
+        // Counts (images) and the paper's whole seconds.
+        format!("{v:.0}")
     } else if v.abs() >= 100.0 {
         format!("{v:.1}")
     } else if v.abs() >= 1.0 {
@@ -599,18 +619,25 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         }
         let mut rows3: Vec<&str> = rows[..12].to_vec();
         rows3.push("images");
+        // The paper's columns are its 10, 5, 2.5 and 1 mm; at small scale our steps are 4× those,
+        // so compare the trend (smaller steps, smaller errors in x and y; θ flat).
+        let paper: Vec<Vec<f64>> = PAPER_T3.iter().map(|c| c.to_vec()).collect();
         let (md, csv) = table(
             "Table 3: RF, approach 1, on B1–B4 (15 % test split)",
             &rows3,
             &t3_cols,
             &t3_ours,
-            None,
+            Some(&paper),
         );
+        let note = if cfg.scale == Scale::Full {
+            "\nThe paper's columns are at the same steps (10, 5, 2.5, 1 mm); its image counts \
+             (8,306 to 655,130) imply about the area of our 10 × 10 cm centre square.\n"
+        } else {
+            "\nThe paper's columns are at 10, 5, 2.5 and 1 mm, a quarter of this scale's steps: \
+             compare the trend (smaller steps, smaller errors in x and y).\n"
+        };
         files.push(("table3.csv".into(), csv));
-        files.push((
-            "table3.md".into(),
-            md + "\nThe paper's Table 3 (10, 5, 2.5, 1 mm): MAE x 0.0087/0.0057/0.0037/0.0024 m (from its Figure 12 and text; compare the trend, smaller steps give smaller errors).\n",
-        ));
+        files.push(("table3.md".into(), md + note));
     }
 
     // Table 4: RF on all of C (= A per marker), floor markers only; analytic vs ML on D.

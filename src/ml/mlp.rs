@@ -89,6 +89,76 @@ fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
     }
 }
 
+/// Each input column's mean and standard deviation (1 for a constant column), for z = (x − μ)/σ.
+fn input_scaling(x: &[f64], d: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = x.len() / d.max(1);
+    let (mut mean, mut std) = (vec![0.0; d], vec![0.0; d]);
+    for row in x.chunks(d.max(1)) {
+        for j in 0..d {
+            mean[j] += row[j] / n as f64;
+        }
+    }
+    for row in x.chunks(d.max(1)) {
+        for j in 0..d {
+            std[j] += (row[j] - mean[j]).powi(2) / n as f64;
+        }
+    }
+    for s in &mut std {
+        *s = if *s > 1e-24 { s.sqrt() } else { 1.0 };
+    }
+    (mean, std)
+}
+
+/// The target's mean and standard deviation (at least 1e-12).
+fn target_scaling(y: &[f64]) -> (f64, f64) {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let std = (y.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n)
+        .sqrt()
+        .max(1e-12);
+    (mean, std)
+}
+
+/// `len` weights drawn Glorot-uniform, as scikit-learn initialises a layer.
+fn glorot(rng: &mut ChaCha8Rng, fan_in: usize, fan_out: usize, len: usize) -> Vec<f64> {
+    let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
+    let u = Uniform::new(-limit, limit)
+        .unwrap_or_else(|_| Uniform::new(-1e-3, 1e-3).expect("valid range"));
+    (0..len).map(|_| u.sample(rng)).collect()
+}
+
+/// scikit-learn's stopping rule: stop after 10 epochs in a row whose training loss is not
+/// 1e-4 below the best so far.
+struct EarlyStop {
+    best: f64,
+    stale: u32,
+}
+
+impl Default for EarlyStop {
+    fn default() -> Self {
+        EarlyStop {
+            best: f64::INFINITY,
+            stale: 0,
+        }
+    }
+}
+
+impl EarlyStop {
+    /// Records an epoch's loss; true when training should stop.
+    fn after(&mut self, loss: f64) -> bool {
+        if loss > self.best - 1e-4 {
+            self.stale += 1;
+            if self.stale >= 10 {
+                return true;
+            }
+        } else {
+            self.stale = 0;
+        }
+        self.best = self.best.min(loss);
+        false
+    }
+}
+
 const HIDDEN: usize = 100;
 /// scikit-learn's `max_iter`.
 const MAX_EPOCHS: usize = 200;
@@ -236,21 +306,7 @@ impl Mlp {
     /// network and the same gradient as the dense one, at the cost of the non-zeros only.
     pub fn fit_many(x: &[f64], d: usize, ys: &[Vec<f64>], seed: u64) -> Vec<Self> {
         use rayon::prelude::*;
-        let n = x.len() / d.max(1);
-        let (mut x_mean, mut x_std) = (vec![0.0; d], vec![0.0; d]);
-        for row in x.chunks(d.max(1)) {
-            for j in 0..d {
-                x_mean[j] += row[j] / n as f64;
-            }
-        }
-        for row in x.chunks(d.max(1)) {
-            for j in 0..d {
-                x_std[j] += (row[j] - x_mean[j]).powi(2) / n as f64;
-            }
-        }
-        for s in &mut x_std {
-            *s = if *s > 1e-24 { s.sqrt() } else { 1.0 };
-        }
+        let (x_mean, x_std) = input_scaling(x, d);
         let sparse = Sparse::new(x, d, &x_std);
         let scale = (&x_mean[..], &x_std[..]);
         ys.par_iter()
@@ -273,26 +329,16 @@ impl Mlp {
         let (x_mean, x_std) = scale;
         let n = y.len();
         let h = HIDDEN;
-        let y_mean = y.iter().sum::<f64>() / n as f64;
-        let y_std = (y.iter().map(|v| (v - y_mean).powi(2)).sum::<f64>() / n as f64)
-            .sqrt()
-            .max(1e-12);
+        let (y_mean, y_std) = target_scaling(y);
         let ys: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
         // μ/σ per input: what the sparse inputs leave out of the centring.
         let shift: Vec<f64> = (0..d).map(|j| x_mean[j] / x_std[j]).collect();
 
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        // Glorot-uniform initialisation, as scikit-learn.
-        let init = |rng: &mut ChaCha8Rng, fan_in: usize, fan_out: usize, len: usize| {
-            let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
-            let u = Uniform::new(-limit, limit)
-                .unwrap_or_else(|_| Uniform::new(-1e-3, 1e-3).expect("valid range"));
-            (0..len).map(|_| u.sample(rng)).collect::<Vec<f64>>()
-        };
         // Parameters in one vector: the first layer's weights by input (wt[j·h + k] is input j
         // to unit k, so a non-zero input adds one contiguous row), its biases, the output
         // weights, the output bias.
-        let w1 = init(&mut rng, d, h, h * d);
+        let w1 = glorot(&mut rng, d, h, h * d);
         let (o_b1, o_w2, o_b2) = (d * h, d * h + h, d * h + 2 * h);
         let np = o_b2 + 1;
         let mut p = vec![0.0; np];
@@ -301,16 +347,16 @@ impl Mlp {
                 p[j * h + k] = w1[k * d + j];
             }
         }
-        p[o_b1..o_w2].copy_from_slice(&init(&mut rng, d, h, h));
-        p[o_w2..o_b2].copy_from_slice(&init(&mut rng, h, 1, h));
-        p[o_b2] = init(&mut rng, h, 1, 1)[0];
+        p[o_b1..o_w2].copy_from_slice(&glorot(&mut rng, d, h, h));
+        p[o_w2..o_b2].copy_from_slice(&glorot(&mut rng, h, 1, h));
+        p[o_b2] = glorot(&mut rng, h, 1, 1)[0];
 
         let (mut m1, mut m2) = (vec![0.0; np], vec![0.0; np]);
         let mut t = 0;
         let (lr, b1, b2, eps, alpha): (f64, f64, f64, f64, f64) = (1e-3, 0.9, 0.999, 1e-8, 1e-4);
         let batch = n.clamp(1, 200);
         let mut order: Vec<usize> = (0..n).collect();
-        let (mut best, mut stale) = (f64::INFINITY, 0);
+        let mut stop = EarlyStop::default();
         let mut trained = 0;
         let mut bias = vec![0.0; h];
         let mut halves = [Half::new(np), Half::new(np)];
@@ -364,16 +410,9 @@ impl Mlp {
                 };
                 adam.step_all(&mut p, g, &mut m1, &mut m2);
             }
-            let loss = epoch_loss / n as f64;
-            if loss > best - 1e-4 {
-                stale += 1;
-                if stale >= 10 {
-                    break;
-                }
-            } else {
-                stale = 0;
+            if stop.after(epoch_loss / n as f64) {
+                break;
             }
-            best = best.min(loss);
         }
         let mut w1 = vec![0.0; h * d];
         for k in 0..h {
@@ -482,44 +521,21 @@ mod tests {
     fn dense_fit(x: &[f64], d: usize, y: &[f64], seed: u64, epochs: usize) -> Mlp {
         let n = y.len();
         let hidden = 100;
-        let (mut x_mean, mut x_std) = (vec![0.0; d], vec![0.0; d]);
-        for r in 0..n {
-            for j in 0..d {
-                x_mean[j] += x[r * d + j] / n as f64;
-            }
-        }
-        for r in 0..n {
-            for j in 0..d {
-                x_std[j] += (x[r * d + j] - x_mean[j]).powi(2) / n as f64;
-            }
-        }
-        for s in &mut x_std {
-            *s = if *s > 1e-24 { s.sqrt() } else { 1.0 };
-        }
-        let y_mean = y.iter().sum::<f64>() / n as f64;
-        let y_std = (y.iter().map(|v| (v - y_mean).powi(2)).sum::<f64>() / n as f64)
-            .sqrt()
-            .max(1e-12);
+        let (x_mean, x_std) = input_scaling(x, d);
+        let (y_mean, y_std) = target_scaling(y);
         let xs: Vec<f64> = (0..n * d)
             .map(|i| (x[i] - x_mean[i % d]) / x_std[i % d])
             .collect();
         let ys: Vec<f64> = y.iter().map(|v| (v - y_mean) / y_std).collect();
 
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        // Glorot-uniform initialisation, as scikit-learn.
-        let init = |rng: &mut ChaCha8Rng, fan_in: usize, fan_out: usize, len: usize| {
-            let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
-            let u = Uniform::new(-limit, limit)
-                .unwrap_or_else(|_| Uniform::new(-1e-3, 1e-3).expect("valid range"));
-            (0..len).map(|_| u.sample(rng)).collect::<Vec<f64>>()
-        };
         let mut net = Mlp {
             n_in: d,
             hidden,
-            w1: init(&mut rng, d, hidden, hidden * d),
-            b1: init(&mut rng, d, hidden, hidden),
-            w2: init(&mut rng, hidden, 1, hidden),
-            b2: init(&mut rng, hidden, 1, 1)[0],
+            w1: glorot(&mut rng, d, hidden, hidden * d),
+            b1: glorot(&mut rng, d, hidden, hidden),
+            w2: glorot(&mut rng, hidden, 1, hidden),
+            b2: glorot(&mut rng, hidden, 1, 1)[0],
             x_mean,
             x_std,
             y_mean,
@@ -531,7 +547,7 @@ mod tests {
         let (lr, b1, b2, eps, alpha): (f64, f64, f64, f64, f64) = (1e-3, 0.9, 0.999, 1e-8, 1e-4);
         let batch = n.clamp(1, 200);
         let mut order: Vec<usize> = (0..n).collect();
-        let (mut best, mut stale) = (f64::INFINITY, 0);
+        let mut stop = EarlyStop::default();
         let mut h = vec![0.0; hidden];
         let mut grad = vec![0.0; n_params];
         for _epoch in 0..epochs {
@@ -596,16 +612,9 @@ mod tests {
                 let gb = grad[n_params - 1];
                 update(&mut net.b2, gb, false);
             }
-            let loss = epoch_loss / n as f64;
-            if loss > best - 1e-4 {
-                stale += 1;
-                if stale >= 10 {
-                    break;
-                }
-            } else {
-                stale = 0;
+            if stop.after(epoch_loss / n as f64) {
+                break;
             }
-            best = best.min(loss);
         }
         net
     }

@@ -262,7 +262,6 @@ impl Model {
         })
     }
 
-    /// Predicts (x m, y m, θ deg in [0, 360)) for each row of `features`.
     /// What training did beyond its time, for the user: an MLP's epochs per target ("" for
     /// the other models).
     pub fn training_note(&self) -> String {
@@ -281,6 +280,7 @@ impl Model {
         }
     }
 
+    /// Predicts (x m, y m, θ deg in [0, 360)) for each row of `features`.
     pub fn predict(&self, features: &[f64]) -> Result<Vec<(f64, f64, f64)>, String> {
         let d = self.header.n_features;
         if !features.len().is_multiple_of(d) {

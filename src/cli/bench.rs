@@ -136,11 +136,18 @@ fn fit(data: &std::path::Path, seed: u64, which: Fitted, sklearn: bool) -> CliRe
     let split_file = std::env::temp_dir().join(format!("rafsim-split-{}.json", std::process::id()));
     std::fs::write(&split_file, split_json).map_err(super::CliError::failed)?;
     let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/sklearn_fit.py");
+    println!(
+        "  scikit-learn: running {} (its progress below)",
+        script.display()
+    );
+    // stdout carries the result (one JSON line); stderr, its progress and any error, goes
+    // straight to the terminal, so that a run of hours shows where it is.
     let out = std::process::Command::new("python3")
         .arg(&script)
         .arg(data)
         .arg(&split_file)
         .arg(arg)
+        .stderr(std::process::Stdio::inherit())
         .output();
     let _ = std::fs::remove_file(&split_file);
     match out {
@@ -161,17 +168,21 @@ fn fit(data: &std::path::Path, seed: u64, which: Fitted, sklearn: bool) -> CliRe
                 gm("y"),
                 gm("theta_deg")
             );
+            if let Some(per) = v["train_seconds_per_target"].as_object() {
+                let parts: Vec<String> = ["x", "y", "theta_deg"]
+                    .iter()
+                    .filter_map(|k| Some(format!("{k} {:.2} s", per.get(*k)?.as_f64()?)))
+                    .collect();
+                println!("  scikit-learn train s per target: {}", parts.join(", "));
+            }
             println!(
                 "  ratio train time rafsim / scikit-learn: {:.2}x",
                 e.train_s / g("train_seconds")
             );
         }
         Ok(o) => println!(
-            "  scikit-learn: not run ({})",
-            String::from_utf8_lossy(&o.stderr)
-                .lines()
-                .last()
-                .unwrap_or("failed")
+            "  scikit-learn: failed ({}; its message is above)",
+            o.status
         ),
         Err(e) => println!("  scikit-learn: not run (python3: {e})"),
     }

@@ -9,5 +9,5 @@ fn main() {
             std::process::exit(2);
         }
     };
-    println!("{}", rafsim::bench::render(&level, 120, 3));
+    println!("{}", rafsim::lab::bench::render(&level, 120, 3));
 }

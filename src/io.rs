@@ -1,7 +1,63 @@
-//! File output that never leaves a half-written file: write beside the target, then rename.
+//! Files: output that never leaves a half-written file (write beside the target, then rename), and
+//! the located error of an input file that cannot be used (`file:line:column: message`).
 
 use std::io::Write;
 use std::path::Path;
+
+/// One problem in a file, with its place (line and column are 1-based).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Located {
+    pub line: usize,
+    pub col: usize,
+    pub message: String,
+}
+
+/// A level, route or scenario file that cannot be used: every problem found, each with file:line:col.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileError {
+    pub path: String,
+    pub problems: Vec<Located>,
+}
+
+impl std::fmt::Display for FileError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, p) in self.problems.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(f, "{}:{}:{}: {}", self.path, p.line, p.col, p.message)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for FileError {}
+
+impl FileError {
+    pub fn invalid(path: &Path, line: usize, col: usize, message: impl Into<String>) -> Self {
+        Self {
+            path: path.display().to_string(),
+            problems: vec![Located {
+                line,
+                col,
+                message: message.into(),
+            }],
+        }
+    }
+
+    pub fn io(path: &Path, e: &std::io::Error) -> Self {
+        Self::invalid(path, 1, 1, format!("cannot read: {e}"))
+    }
+
+    pub fn parse(path: &Path, e: &ron::error::SpannedError) -> Self {
+        Self::invalid(
+            path,
+            e.span.start.line,
+            e.span.start.col,
+            e.code.to_string(),
+        )
+    }
+}
 
 /// Writes `bytes` to `path` atomically (a temporary file in the same folder, then a rename),
 /// creating the folder if needed.

@@ -5,10 +5,13 @@
 //! (rapier3d), [`camera`] (model and CPU renderer), [`vision`] (ArUco dictionary), [`sim`] (one
 //! fixed tick, and `SimPlugin`), [`telemetry`]. See `docs/architecture.md`.
 
-pub mod bench;
+pub mod aruco;
 pub mod camera;
 pub mod cli;
+pub mod control;
+pub mod field;
 pub mod io;
+pub mod lab;
 pub mod level;
 pub mod localization;
 pub mod math;
@@ -19,5 +22,5 @@ pub mod sim;
 pub mod telemetry;
 pub mod vision;
 
-pub use sim::plugin::{SimPlugin, SimSet, headless_app, headless_app_with};
-pub use sim::{Sim, SimConfig};
+pub use sim::plugin::{RunState, SimPlugin, SimSet, headless_app, headless_app_with};
+pub use sim::{RunSetup, Sim, SimConfig};

@@ -112,3 +112,18 @@ mod tests {
         assert!((wrap_angle(7.0) - (7.0 - std::f64::consts::TAU)).abs() < 1e-12);
     }
 }
+
+/// A pose as written in files: metres and degrees.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseDeg {
+    pub x: f64,
+    pub y: f64,
+    pub theta_deg: f64,
+}
+
+impl From<PoseDeg> for Pose2 {
+    fn from(p: PoseDeg) -> Self {
+        Pose2::new(p.x, p.y, p.theta_deg.to_radians())
+    }
+}

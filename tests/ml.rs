@@ -3,7 +3,6 @@
 
 mod common;
 
-use rafsim::math::Pose2;
 use rafsim::ml::dataset::{Dataset, Kind, Spec, generate};
 use rafsim::ml::features::{Layout, MarkerObs, approach2};
 use rafsim::ml::model::{Approach, Model, ModelKind, Targets, Theta};
@@ -87,7 +86,7 @@ fn datasets_are_deterministic_and_shards_merge_to_the_same_files() {
 
 fn small_model(l: &rafsim::level::LoadedLevel) -> (Model, Vec<f64>) {
     let ds = generate(l, &tiny(Kind::A), &|_| {});
-    let (f, x, y, t) = rafsim::ml::paper::per_image(&ds.images, &ds.meta.layout);
+    let (f, x, y, t) = rafsim::ml::dataset::per_image(&ds.images, &ds.meta.layout);
     let m = Model::train(
         ModelKind::Knn,
         Approach::PerImage,
@@ -193,19 +192,20 @@ fn model_files_round_trip_and_bad_files_are_refused_clearly() {
 #[test]
 fn the_marker_map_recovers_the_robot_pose_from_true_marker_poses() {
     let l = common::official();
-    let scene = rafsim::camera::scene::Scene::from_level(&l);
+    let scene = rafsim::field::render_scene(&l);
     let map = rafsim::localization::MarkerMap::new(&l);
     let mut checked = 0;
-    for pose in rafsim::bench::field_poses(&l, 40) {
+    for pose in rafsim::lab::parity::field_poses(&l, 40) {
         let t = rafsim::camera::truth::truth(&scene, &[], &l.camera, &pose);
         for m in &t.markers {
-            let (p, _, _) = map
+            let p = map
                 .robot_pose(&MarkerObs {
                     id: m.id,
                     rvec: m.rvec,
                     tvec: m.tvec,
                 })
-                .unwrap();
+                .unwrap()
+                .pose;
             assert!(
                 (p.x - pose.x).abs() < 1e-9 && (p.y - pose.y).abs() < 1e-9,
                 "{p:?} vs {pose:?}"
@@ -219,22 +219,16 @@ fn the_marker_map_recovers_the_robot_pose_from_true_marker_poses() {
 
 #[test]
 fn localizers_run_side_by_side_and_the_analytic_ekf_beats_odometry() {
-    use rafsim::localization::plugin::{Estimates, LocalizationPlugin};
-    use rafsim::localization::{Ekf, GroundTruth, Localizer, MarkerMap, OdometryOnly};
+    use rafsim::localization::{Estimates, LocalizerSpec};
     let level = common::official_arc();
     // Odometry with a 3 % radius error on one wheel: it drifts.
     let mut lv = (*level).clone();
     lv.robot.odometry.right_scale = 1.03;
     let level = std::sync::Arc::new(lv);
-    let start: Pose2 = level.level.start_pose.into();
-    let locs: Vec<Box<dyn Localizer>> = vec![
-        Box::new(GroundTruth::new()),
-        Box::new(OdometryOnly::new(start)),
-        Box::new(Ekf::new(
-            "analytic-ekf",
-            MarkerMap::new(&level),
-            Some(start),
-        )),
+    let locs = vec![
+        LocalizerSpec::Truth,
+        LocalizerSpec::Odometry,
+        LocalizerSpec::AnalyticEkf,
     ];
     let route =
         rafsim::robot::route::Route::load(&common::root().join("levels/routes/tour.ron")).unwrap();
@@ -242,26 +236,23 @@ fn localizers_run_side_by_side_and_the_analytic_ekf_beats_odometry() {
         camera_hz: 10,
         ..Default::default()
     };
-    let mut app = rafsim::headless_app_with(
-        rafsim::SimPlugin::new(level.clone(), config, Some(route), None),
-        |app| {
-            app.add_plugins(rafsim::vision::plugin::VisionPlugin {
-                backend: rafsim::vision::Backend::Rust,
-            })
-            .add_plugins(LocalizationPlugin::new(locs));
-        },
+    let mut app = rafsim::headless_app(
+        rafsim::RunSetup::new(level.clone())
+            .with_config(config)
+            .with_route(route)
+            .with_localizers(rafsim::vision::Backend::Rust, locs),
     );
     let (mut odo_err, mut ekf_err, mut n) = (0.0, 0.0, 0);
     for _ in 0..2500 {
         app.update();
         let e = &app.world().resource::<Estimates>().0;
         assert_eq!(
-            e.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(),
+            e.iter().map(|e| e.name.as_str()).collect::<Vec<_>>(),
             ["truth", "odometry", "analytic-ekf"]
         );
-        let truth = e[0].1.unwrap().pose;
-        odo_err += rafsim::localization::position_error(&e[1].1.unwrap().pose, &truth);
-        ekf_err += rafsim::localization::position_error(&e[2].1.unwrap().pose, &truth);
+        let truth = e[0].estimate.unwrap().pose;
+        odo_err += rafsim::localization::position_error(&e[1].estimate.unwrap().pose, &truth);
+        ekf_err += rafsim::localization::position_error(&e[2].estimate.unwrap().pose, &truth);
         n += 1;
     }
     let (odo, ekf) = (odo_err / f64::from(n), ekf_err / f64::from(n));

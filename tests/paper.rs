@@ -5,8 +5,8 @@
 
 mod common;
 
+use rafsim::lab::paper::{Config, Scale, run};
 use rafsim::ml::model::ModelKind;
-use rafsim::ml::paper::{Config, Scale, run};
 
 #[test]
 fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {

@@ -5,10 +5,8 @@ mod common;
 use glam::{DVec2, DVec3};
 use rafsim::camera::CameraConfig;
 use rafsim::camera::render::{Frame, RenderOptions, Renderer};
-use rafsim::camera::scene::Scene;
 use rafsim::camera::truth::{FrameTruth, truth};
 use rafsim::math::Pose2;
-use rafsim::physics::Physics;
 
 fn pixel(f: &Frame, p: DVec2) -> Option<u8> {
     let (x, y) = (p.x.round(), p.y.round());
@@ -87,11 +85,11 @@ fn check_borders(frame: &Frame, t: &FrameTruth, cam: &CameraConfig) -> (usize, u
 #[test]
 fn true_corners_fall_on_the_rendered_black_border_across_the_field() {
     let level = common::official();
-    let scene = Scene::from_level(&level);
-    let parts = Physics::new(&level, level.level.start_pose.into(), 0.01).part_boxes();
+    let scene = rafsim::field::render_scene(&level);
+    let parts = rafsim::field::parts_at_rest(&level);
     for cam in [CameraConfig::simtwo(), CameraConfig::rpi_v2()] {
         let mut renderer = Renderer::new(&cam);
-        let poses = rafsim::bench::field_poses(&level, 110);
+        let poses = rafsim::lab::parity::field_poses(&level, 110);
         assert!(poses.len() >= 100);
         let (mut markers, mut samples, mut frames_with_markers) = (0, 0, 0);
         for pose in &poses {
@@ -123,7 +121,7 @@ fn a_marker_behind_a_wall_is_absent_from_frame_and_truth() {
     // East of machine A, looking west at its output face: floor marker 11 lies behind the wall.
     let pose = Pose2::new(-0.15, 0.0, std::f64::consts::PI);
     let cam = &level.camera;
-    let scene = Scene::from_level(&level);
+    let scene = rafsim::field::render_scene(&level);
     let t = truth(&scene, &[], cam, &pose);
     let ids: Vec<u32> = t.markers.iter().map(|m| m.id).collect();
     assert!(ids.contains(&57), "the output-face marker is seen: {ids:?}");
@@ -138,7 +136,7 @@ fn a_marker_behind_a_wall_is_absent_from_frame_and_truth() {
     open.level
         .solids
         .retain(|s| !s.name.starts_with("machine A"));
-    let open_scene = Scene::from_level(&open);
+    let open_scene = rafsim::field::render_scene(&open);
     let open_truth = truth(&open_scene, &[], cam, &pose);
     let m11 = open_truth
         .markers
@@ -167,7 +165,7 @@ fn a_marker_behind_a_wall_is_absent_from_frame_and_truth() {
 #[test]
 fn same_inputs_give_identical_bytes_and_noise_is_seeded() {
     let level = common::official();
-    let scene = Scene::from_level(&level);
+    let scene = rafsim::field::render_scene(&level);
     let pose = Pose2::new(-0.461, 0.24, 2.05f64.to_radians());
     let opts = RenderOptions {
         gain: 0.7,
@@ -254,7 +252,7 @@ fn cli_render_writes_png_and_truth_and_refuses_bad_poses() {
 fn truth_pose_matches_the_marker_geometry() {
     // Robot on marker 13 looking +x: marker 14 is 0.227 m ahead of the axle, camera 0.05 ahead.
     let level = common::official();
-    let scene = Scene::from_level(&level);
+    let scene = rafsim::field::render_scene(&level);
     let t = truth(&scene, &[], &level.camera, &Pose2::new(0.0, 0.0, 0.0));
     let m14 = t.markers.iter().find(|m| m.id == 14).unwrap();
     let tv = glam::DVec3::from(m14.tvec);

@@ -4,12 +4,13 @@ mod common;
 
 use std::sync::Arc;
 
+use rafsim::RunSetup;
 use rafsim::level::{LoadedLevel, PartKind, PartSlot, PartSpawn, SlotKind};
 use rafsim::math::{Pose2, wrap_angle};
 use rafsim::robot::route::{Route, RouteStep};
 use rafsim::sim::{CameraSensor, Clock};
 use rafsim::telemetry::Telemetry;
-use rafsim::{Sim, SimConfig, SimPlugin, headless_app};
+use rafsim::{Sim, SimConfig, headless_app};
 
 fn route(start: (f64, f64, f64), steps: Vec<RouteStep>) -> Route {
     Route {
@@ -33,10 +34,10 @@ fn no_camera() -> SimConfig {
 
 /// Runs until the route is done and the robot stands still (or `max_secs`).
 fn run(sim: &mut Sim, max_secs: f64) {
-    let max = (max_secs * f64::from(sim.config.tick_hz)) as u64;
+    let max = (max_secs * f64::from(sim.setup.config.tick_hz)) as u64;
     while sim.clock.tick < max {
         sim.step();
-        if sim.route_finished() {
+        if sim.finished() {
             break;
         }
     }
@@ -51,10 +52,14 @@ fn a_one_metre_straight_drive_ends_within_1_cm_and_1_degree() {
             seed,
             ..no_camera()
         };
-        let mut sim = Sim::new(common::official_arc(), cfg, Some(r.clone()), None);
+        let mut sim = Sim::new(
+            &RunSetup::new(common::official_arc())
+                .with_config(cfg)
+                .with_route(r.clone()),
+        );
         run(&mut sim, 20.0);
-        assert!(sim.route_finished(), "route done in 20 s");
-        let p = sim.physics.0.robot_pose();
+        assert!(sim.finished(), "route done in 20 s");
+        let p = sim.physics.robot_pose();
         let err = ((p.x - 0.5).powi(2) + (p.y + 0.4).powi(2)).sqrt();
         assert!(err < 0.01, "seed {seed}: ended at {p:?}, {err} m off");
         assert!(
@@ -77,9 +82,13 @@ fn driving_into_a_warehouse_wall_stops_the_robot_and_the_wheels_slip() {
             secs: 3.0,
         }],
     );
-    let mut sim = Sim::new(common::official_arc(), no_camera(), Some(r), None);
+    let mut sim = Sim::new(
+        &RunSetup::new(common::official_arc())
+            .with_config(no_camera())
+            .with_route(r),
+    );
     run(&mut sim, 5.0);
-    let p = sim.physics.0.robot_pose();
+    let p = sim.physics.robot_pose();
     let front = p.y - sim.robot.config.body[0] / 2.0;
     assert!(
         front > -0.565 - 0.003,
@@ -88,7 +97,7 @@ fn driving_into_a_warehouse_wall_stops_the_robot_and_the_wheels_slip() {
     assert!(front < -0.55, "it did reach the wall: front {front}");
     assert!((p.x - 0.395).abs() < 0.01, "stayed in the slot: {p:?}");
     // The encoders counted 0.9 m of wheel travel; odometry believes it went far beyond the wall.
-    let odo = sim.odometry.0.pose;
+    let odo = sim.odometry.pose;
     assert!(odo.y < p.y - 0.5, "odometry {odo:?} vs truth {p:?}");
 }
 
@@ -118,25 +127,33 @@ fn a_pushed_part_moves() {
             secs: 1.5,
         }],
     );
-    let mut sim = Sim::new(level.clone(), no_camera(), Some(r), None);
-    let before = sim.physics.0.part_poses()[0].centre;
+    let mut sim = Sim::new(
+        &RunSetup::new(level.clone())
+            .with_config(no_camera())
+            .with_route(r),
+    );
+    let before = sim.physics.part_poses()[0].centre;
     run(&mut sim, 3.0);
-    let after = sim.physics.0.part_poses()[0].centre;
+    let after = sim.physics.part_poses()[0].centre;
     assert!(after.x - before.x > 0.15, "pushed from {before} to {after}");
     assert!(
         (after.z - before.z).abs() < 0.01,
         "still on the floor: {after}"
     );
     // The robot was slowed by the part but kept in contact behind it.
-    let robot = sim.physics.0.robot_pose();
+    let robot = sim.physics.robot_pose();
     assert!(robot.x < after.x, "{robot:?} behind {after}");
 
     // Standing still, a part does not move.
-    let mut idle = Sim::new(level, no_camera(), None, Some(Pose2::new(-0.5, -0.25, 0.0)));
+    let mut idle = Sim::new(
+        &RunSetup::new(level)
+            .with_config(no_camera())
+            .with_start(Pose2::new(-0.5, -0.25, 0.0)),
+    );
     for _ in 0..200 {
         idle.step();
     }
-    let rest = idle.physics.0.part_poses()[0].centre;
+    let rest = idle.physics.part_poses()[0].centre;
     assert!((rest - before).length() < 1e-3, "{before} -> {rest}");
 }
 
@@ -150,12 +167,11 @@ fn app_run(seed: u64, ticks: u64) -> (String, Vec<Vec<u8>>) {
         seed,
         ..SimConfig::default()
     };
-    let mut app = headless_app(SimPlugin::new(
-        common::official_arc(),
-        cfg,
-        Some(tour()),
-        None,
-    ));
+    let mut app = headless_app(
+        RunSetup::new(common::official_arc())
+            .with_config(cfg)
+            .with_route(tour()),
+    );
     let mut frames = Vec::new();
     for _ in 0..ticks {
         app.update();
@@ -187,13 +203,11 @@ fn the_app_and_the_plain_sim_agree_tick_for_tick() {
         seed: 3,
         ..no_camera()
     };
-    let mut app = headless_app(SimPlugin::new(
-        common::official_arc(),
-        cfg.clone(),
-        Some(tour()),
-        None,
-    ));
-    let mut sim = Sim::new(common::official_arc(), cfg, Some(tour()), None);
+    let setup = RunSetup::new(common::official_arc())
+        .with_config(cfg)
+        .with_route(tour());
+    let mut app = headless_app(setup.clone());
+    let mut sim = Sim::new(&setup);
     for n in 1..=400u64 {
         app.update();
         sim.step();
@@ -213,16 +227,15 @@ fn the_app_and_the_plain_sim_agree_tick_for_tick() {
 fn the_tour_stays_clear_of_solids_and_ends_near_the_start() {
     let level = common::official_arc();
     let mut sim = Sim::new(
-        level.clone(),
-        SimConfig {
-            seed: 1,
-            ..no_camera()
-        },
-        Some(tour()),
-        None,
+        &RunSetup::new(level.clone())
+            .with_config(SimConfig {
+                seed: 1,
+                ..no_camera()
+            })
+            .with_route(tour()),
     );
     run(&mut sim, 90.0);
-    assert!(sim.route_finished(), "tour done in {} s", sim.clock.time());
+    assert!(sim.finished(), "tour done in {} s", sim.clock.time());
     for r in &sim.telemetry.records {
         assert!(
             level.robot_fits(&r.truth),
@@ -231,7 +244,7 @@ fn the_tour_stays_clear_of_solids_and_ends_near_the_start() {
             r.truth
         );
     }
-    let end = sim.physics.0.robot_pose();
+    let end = sim.physics.robot_pose();
     assert!(
         (end.x + 0.6).abs() < 0.05 && (end.y + 0.45).abs() < 0.05,
         "{end:?}"
@@ -288,4 +301,182 @@ fn cli_drive_writes_csv_and_frames() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.ron:1:"), "{err}");
     assert!(!dir.path().join("never.csv").exists());
+}
+
+/// A run with the camera, the detector and three localizers: the whole tick.
+fn localized(seed: u64) -> RunSetup {
+    use rafsim::localization::LocalizerSpec;
+    RunSetup::new(common::official_arc())
+        .with_config(SimConfig {
+            seed,
+            camera_hz: 10,
+            ..SimConfig::default()
+        })
+        .with_route(tour())
+        .with_localizers(
+            rafsim::vision::Backend::Rust,
+            vec![
+                LocalizerSpec::Truth,
+                LocalizerSpec::Odometry,
+                LocalizerSpec::AnalyticEkf,
+            ],
+        )
+}
+
+/// Telemetry, estimates and commands of an app's run, as text.
+fn app_logs(app: &bevy::app::App) -> (String, String, Vec<rafsim::robot::DriveCommand>) {
+    let w = app.world();
+    (
+        w.resource::<Telemetry>().to_csv(),
+        w.resource::<rafsim::telemetry::EstimateLog>().to_csv(),
+        w.resource::<rafsim::control::CommandLog>().commands.clone(),
+    )
+}
+
+#[test]
+fn restarting_a_run_in_the_same_app_gives_what_a_fresh_app_gives() {
+    let mut app = headless_app(localized(1));
+    for _ in 0..150 {
+        app.update();
+    }
+    let first = app_logs(&app);
+    assert_eq!(app.world().resource::<Clock>().tick, 150);
+    // A new seed in the run's setup restarts the run in the same app.
+    app.world_mut().resource_mut::<RunSetup>().config.seed = 2;
+    for _ in 0..300 {
+        app.update();
+    }
+    assert_eq!(app.world().resource::<Clock>().tick, 300, "restarted at 0");
+    let restarted = app_logs(&app);
+
+    let mut fresh = headless_app(localized(2));
+    for _ in 0..300 {
+        fresh.update();
+    }
+    let fresh_logs = app_logs(&fresh);
+    assert_eq!(restarted.0, fresh_logs.0, "telemetry");
+    assert_eq!(restarted.1, fresh_logs.1, "estimates");
+    assert_eq!(restarted.2, fresh_logs.2, "commands");
+    assert_eq!(restarted.1.lines().count(), 301, "a header and 300 ticks");
+    // The seed mattered (odometry slip), so the comparison could fail.
+    assert_ne!(first.0, restarted.0[..first.0.len()]);
+
+    // The same whole tick without an app: the same records to the byte.
+    let mut sim = Sim::new(&localized(2));
+    for _ in 0..300 {
+        sim.step();
+    }
+    assert_eq!(sim.telemetry.to_csv(), fresh_logs.0);
+    assert_eq!(sim.estimate_log.to_csv(), fresh_logs.1);
+    assert_eq!(sim.commands.commands, fresh_logs.2);
+}
+
+#[test]
+fn marking_the_setup_changed_restarts_the_same_run() {
+    use bevy::prelude::DetectChangesMut;
+    let setup = RunSetup::new(common::official_arc())
+        .with_config(no_camera())
+        .with_route(tour());
+    let mut app = headless_app(setup);
+    for _ in 0..120 {
+        app.update();
+    }
+    let before = app.world().resource::<Telemetry>().to_csv();
+    // As the window's R key does.
+    app.world_mut().resource_mut::<RunSetup>().set_changed();
+    for _ in 0..120 {
+        app.update();
+    }
+    assert_eq!(app.world().resource::<Telemetry>().to_csv(), before);
+}
+
+#[test]
+fn a_recorded_run_replays_to_the_same_telemetry_and_ends_with_it() {
+    use rafsim::control::ControllerSetup;
+    let setup = RunSetup::new(common::official_arc())
+        .with_config(SimConfig {
+            seed: 4,
+            ..no_camera()
+        })
+        .with_route(tour());
+    let mut sim = Sim::new(&setup);
+    run(&mut sim, 90.0);
+    assert!(sim.finished());
+    let mut replay_setup = setup.clone();
+    replay_setup.controller = ControllerSetup::Replay(std::sync::Arc::new(sim.commands.clone()));
+    // The route brought its start pose; a replay must be told it.
+    replay_setup.start = Some(setup.start_pose());
+    let mut replay = Sim::new(&replay_setup);
+    run(&mut replay, 90.0);
+    assert!(replay.finished());
+    assert_eq!(replay.clock.tick, sim.clock.tick);
+    assert_eq!(replay.telemetry.to_csv(), sim.telemetry.to_csv());
+    assert_eq!(replay.commands, sim.commands);
+}
+
+#[test]
+fn the_sim_plugin_reads_nothing_when_it_is_added() {
+    use bevy::prelude::*;
+    // SimPlugin before the time plugins, the setup inserted last: the same run as headless_app.
+    let setup = RunSetup::new(common::official_arc())
+        .with_config(no_camera())
+        .with_route(tour());
+    let mut app = App::new();
+    app.add_plugins(rafsim::SimPlugin)
+        .add_plugins(MinimalPlugins)
+        .insert_resource(bevy::time::TimeUpdateStrategy::ManualDuration(
+            std::time::Duration::from_secs_f64(setup.config.dt()),
+        ))
+        .insert_resource(setup.clone());
+    app.finish();
+    app.cleanup();
+    for _ in 0..101 {
+        app.update();
+    }
+    let mut reference = headless_app(setup);
+    for _ in 0..100 {
+        reference.update();
+    }
+    assert_eq!(app.world().resource::<Clock>().tick, 100);
+    assert_eq!(
+        app.world().resource::<Telemetry>().to_csv(),
+        reference.world().resource::<Telemetry>().to_csv()
+    );
+    assert_eq!(
+        *app.world().resource::<State<rafsim::RunState>>().get(),
+        rafsim::RunState::Running
+    );
+}
+
+#[test]
+fn a_run_ends_when_its_route_is_done_and_the_app_stops_ticking() {
+    let r = Route::load(&common::root().join("levels/routes/straight_1m.ron")).unwrap();
+    let mut app = headless_app(
+        RunSetup::new(common::official_arc())
+            .with_config(no_camera())
+            .with_route(r),
+    );
+    let mut ended_at = None;
+    for _ in 0..1000 {
+        app.update();
+        if ended_at.is_none()
+            && app.world().resource::<rafsim::sim::RunStatus>().ended
+                == Some(rafsim::sim::RunEnd::ControllerDone)
+        {
+            ended_at = Some(app.world().resource::<Clock>().tick);
+        }
+    }
+    let end = ended_at.expect("the route ended");
+    assert!(end < 500, "{end}");
+    assert_eq!(
+        app.world().resource::<Clock>().tick,
+        end,
+        "no tick after the end"
+    );
+    assert_eq!(
+        *app.world()
+            .resource::<bevy::prelude::State<rafsim::RunState>>()
+            .get(),
+        rafsim::RunState::Ended
+    );
 }

@@ -5,8 +5,8 @@ mod common;
 use std::sync::OnceLock;
 
 use image::GrayImage;
+use rafsim::lab::parity::{self, ParityFrame, Score};
 use rafsim::level::LoadedLevel;
-use rafsim::vision::parity::{self, ParityFrame, Score};
 use rafsim::vision::{Backend, MarkerSizes, Vision};
 
 fn level() -> &'static LoadedLevel {
@@ -210,7 +210,7 @@ fn distractor(kind: u64, rng: &mut Rng, w: u32, h: u32) -> GrayImage {
 fn ten_thousand_noise_texture_and_blank_frames_give_no_detections() {
     let vision = Vision::new(
         Backend::Rust,
-        rafsim::vision::dictionary::dict_5x5_100(),
+        rafsim::aruco::dict_5x5_100(),
         MarkerSizes::uniform(0.06),
     );
     let mut rng = Rng(0x5eed_cafe);
@@ -232,11 +232,11 @@ fn ten_thousand_noise_texture_and_blank_frames_give_no_detections() {
 fn markers_sliding_off_the_image_edge_are_never_misread() {
     // One spot, the camera turning through 360° in 2° steps: markers enter and leave the frame.
     let l = level();
-    let scene = rafsim::camera::scene::Scene::from_level(l);
+    let scene = rafsim::field::render_scene(l);
     let vision = Vision::new(
         Backend::Rust,
         l.dictionary,
-        MarkerSizes::from_level(&l.level),
+        rafsim::field::marker_sizes(&l.level),
     );
     let mut r = rafsim::camera::render::Renderer::new(&l.camera);
     let mut partial_views = 0;
@@ -259,20 +259,14 @@ fn markers_sliding_off_the_image_edge_are_never_misread() {
 
 #[test]
 fn vision_plugin_publishes_observations_for_each_frame() {
-    use rafsim::vision::plugin::{Observations, VisionPlugin};
-    let cfg = rafsim::SimConfig::default();
-    let mut app = rafsim::headless_app_with(
-        rafsim::SimPlugin::new(common::official_arc(), cfg, None, None),
-        |app| {
-            app.add_plugins(VisionPlugin {
-                backend: Backend::Rust,
-            });
-        },
-    );
+    use rafsim::vision::perception::Perception;
+    let mut setup = rafsim::RunSetup::new(common::official_arc());
+    setup.vision = Some(Backend::Rust);
+    let mut app = rafsim::headless_app(setup);
     for _ in 0..10 {
         app.update();
     }
-    let obs = app.world().resource::<Observations>();
+    let obs = app.world().resource::<Perception>();
     let latest = obs.latest.as_ref().expect("a frame was processed");
     let frame_tick = app
         .world()

@@ -1,11 +1,8 @@
-//! The level as the renderer sees it: oriented boxes (solids and parts) and marker decals on the
-//! floor and on box faces, in f32 for the per-pixel loop. Built once per level; parts are added per
-//! frame from their current poses.
+//! The world as the renderer sees it: oriented boxes (solids and parts) and marker decals on the
+//! floor and on box faces, in f32 for the per-pixel loop. Knows no level: [`crate::field`] builds a
+//! scene from one, once per level; parts are added per frame from their current poses.
 
 use glam::{DMat3, DVec3, Mat3, Vec2, Vec3};
-
-use crate::level::LoadedLevel;
-use crate::math::rotation_fixed_zyx;
 
 /// Cells per marker side including the black border (5 × 5 bits + border).
 pub const MARKER_CELLS: f32 = 7.0;
@@ -18,7 +15,7 @@ pub const PAPER_ALBEDO: f32 = 0.92;
 
 /// A marker's pattern as a 7 × 7 mask: bit `r * 7 + c` set when cell (row r from the printed
 /// top, column c from the left) is white. Border cells are black.
-pub fn marker_cells(dict: &crate::vision::dictionary::Dictionary, code: u32) -> u64 {
+pub fn marker_cells(dict: &crate::aruco::Dictionary, code: u32) -> u64 {
     let mut mask = 0u64;
     for r in 0..5 {
         for c in 0..5 {
@@ -174,104 +171,8 @@ pub struct PartBox {
 }
 
 impl Scene {
-    pub fn from_level(l: &LoadedLevel) -> Self {
-        let lv = &l.level;
-        let t = |p: (f64, f64, f64)| DVec3::new(p.0, p.1, p.2);
-        let mut boxes: Vec<SceneBox> = lv
-            .solids
-            .iter()
-            .map(|s| SceneBox::axis_aligned(t(s.min), t(s.max), s.albedo as f32))
-            .collect();
-        let mut markers = Vec::new();
-        let mut floor_decals = Vec::new();
-        for m in &lv.floor_markers {
-            let code = l.dictionary.code(m.id).unwrap_or(0);
-            let rotation = DMat3::from_rotation_z(m.rot_deg.to_radians());
-            let centre = DVec3::new(m.centre.0, m.centre.1, 0.0);
-            let sm = SceneMarker {
-                id: m.id,
-                size: m.size,
-                centre,
-                rotation,
-                on_box: None,
-                cells: marker_cells(l.dictionary, code),
-            };
-            floor_decals.push(decal_of(&sm));
-            markers.push(sm);
-        }
-        for m in &lv.wall_markers {
-            let code = l.dictionary.code(m.id).unwrap_or(0);
-            let (rx, ry, rz) = m.rot_deg;
-            let rotation = rotation_fixed_zyx(rx.to_radians(), ry.to_radians(), rz.to_radians());
-            let centre = t(m.centre);
-            let behind = centre - rotation.z_axis * 0.001;
-            let on_box = lv
-                .solids
-                .iter()
-                .position(|s| s.contains((behind.x, behind.y, behind.z), -1e-6));
-            let sm = SceneMarker {
-                id: m.id,
-                size: m.size,
-                centre,
-                rotation,
-                on_box,
-                cells: marker_cells(l.dictionary, code),
-            };
-            if let Some(b) = on_box {
-                let n = rotation.z_axis.as_vec3();
-                let face = (0..6)
-                    .max_by(|&a, &b2| {
-                        let da = boxes[b].face_normal(a).dot(n);
-                        let db = boxes[b].face_normal(b2).dot(n);
-                        da.total_cmp(&db)
-                    })
-                    .unwrap_or(0);
-                boxes[b].face_decals[face].push(decal_of(&sm));
-            }
-            markers.push(sm);
-        }
-        let mut outlines = Vec::new();
-        if let Some(f) = &lv.floor.frame {
-            let outer = Vec2::new(f.size.0 as f32, f.size.1 as f32) / 2.0;
-            outlines.push(Outline {
-                centre: Vec2::ZERO,
-                outer,
-                inner: outer - Vec2::splat(f.line_width as f32),
-            });
-        }
-        let w = lv.floor.slot_outline_width as f32;
-        if w > 0.0 {
-            for s in &lv.slots {
-                // The printed line runs just inside the footprint (59 × 89 mm for 60 × 90).
-                let outer = Vec2::new(s.footprint.0 as f32, s.footprint.1 as f32) / 2.0
-                    - Vec2::splat(0.0005);
-                outlines.push(Outline {
-                    centre: Vec2::new(s.centre.0 as f32, s.centre.1 as f32),
-                    outer,
-                    inner: outer - Vec2::splat(w),
-                });
-            }
-        }
-        let floor_half = Vec2::new(lv.floor.size.0 as f32, lv.floor.size.1 as f32) / 2.0;
-        let mut scene = Scene {
-            floor_half,
-            floor_albedo: lv.floor.albedo as f32,
-            surround_albedo: lv.floor.surround_albedo as f32,
-            boxes: std::mem::take(&mut boxes),
-            markers,
-            floor_decals,
-            outlines,
-            grid_cell: 0.04,
-            grid_cols: 0,
-            grid_rows: 0,
-            grid_start: Vec::new(),
-            grid_items: Vec::new(),
-        };
-        scene.build_grid();
-        scene
-    }
-
-    fn build_grid(&mut self) {
+    /// Indexes the floor decals and outlines in a bucket grid; call once the scene is filled.
+    pub fn build_grid(&mut self) {
         let cell = self.grid_cell;
         let cols = ((2.0 * self.floor_half.x / cell).ceil() as usize).max(1);
         let rows = ((2.0 * self.floor_half.y / cell).ceil() as usize).max(1);
@@ -408,7 +309,8 @@ impl Scene {
     }
 }
 
-fn decal_of(m: &SceneMarker) -> Decal {
+/// The decal of a marker, for the per-pixel loop.
+pub fn decal_of(m: &SceneMarker) -> Decal {
     Decal {
         centre: m.centre.as_vec3(),
         ax: m.rotation.x_axis.as_vec3(),

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use super::{CliResult, load_level};
+use crate::lab::sklearn::{BenchError, Fitted};
 
 #[derive(clap::Subcommand, Debug)]
 pub enum BenchCommand {
@@ -63,7 +64,7 @@ pub fn run(c: BenchCommand) -> CliResult {
             per_condition,
         } => {
             let l = load_level(&level)?;
-            println!("{}", crate::bench::vision_report(&l, per_condition)?);
+            println!("{}", crate::lab::bench::vision_report(&l, per_condition)?);
             Ok(())
         }
         BenchCommand::Render {
@@ -76,115 +77,16 @@ pub fn run(c: BenchCommand) -> CliResult {
             if let Some(p) = camera {
                 l.camera = crate::camera::config_io::load(&p).map_err(super::CliError::input)?;
             }
-            println!("{}", crate::bench::render(&l, poses, repeats));
+            println!("{}", crate::lab::bench::render(&l, poses, repeats));
             Ok(())
         }
     }
 }
 
-/// The models `bench` compares with scikit-learn's.
-#[derive(Clone, Copy)]
-enum Fitted {
-    Rf,
-    Mlp,
-}
-
 fn fit(data: &std::path::Path, seed: u64, which: Fitted, sklearn: bool) -> CliResult {
-    use crate::ml::dataset::Dataset;
-    use crate::ml::model::ModelKind;
-    use crate::ml::paper::{split, table2};
-    let (kind, name, ours, arg) = match which {
-        Fitted::Rf => (ModelKind::Rf, "RF", "rafsim (forest.rs)", "rf"),
-        Fitted::Mlp => (ModelKind::Mlp, "MLP", "rafsim (mlp.rs)", "mlp"),
-    };
-    let ds = Dataset::load(data).map_err(super::CliError::input)?;
-    let d = ds.meta.layout.approach1_len();
-    let hash = u64::from_str_radix(&ds.meta.marker_set_hash, 16).unwrap_or(0);
-    let e = table2(&ds, hash, seed, &[kind])
-        .map_err(super::CliError::failed)?
-        .remove(0);
-    // The split `table2` made, for scikit-learn.
-    let (train, test) = split(ds.images.len(), seed);
-    println!(
-        "{name} approach 1 on {} ({} train / {} test images, {d} features), 2 cores",
-        data.display(),
-        train.len(),
-        test.len()
-    );
-    println!(
-        "  {:<28} {:>10} {:>14} {:>9} {:>9} {:>9}",
-        "", "train s", "response ms", "MAE x m", "MAE y m", "MAE θ °"
-    );
-    println!(
-        "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
-        ours, e.train_s, e.response_ms, e.m[0].mae, e.m[1].mae, e.m[2].mae
-    );
-    if !e.note.is_empty() {
-        println!("  rafsim: {}", e.note);
-    }
-    if !sklearn {
-        println!("  scikit-learn: not run (--no-sklearn)");
-        return Ok(());
-    }
-    // scikit-learn on the same split, if available.
-    let index: Vec<u64> = ds.images.iter().map(|i| i.index).collect();
-    let split_json = format!(
-        "{{\"train\": {:?}, \"test\": {:?}}}",
-        train.iter().map(|&i| index[i]).collect::<Vec<_>>(),
-        test.iter().map(|&i| index[i]).collect::<Vec<_>>()
-    );
-    let split_file = std::env::temp_dir().join(format!("rafsim-split-{}.json", std::process::id()));
-    std::fs::write(&split_file, split_json).map_err(super::CliError::failed)?;
-    let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/sklearn_fit.py");
-    println!(
-        "  scikit-learn: running {} (its progress below)",
-        script.display()
-    );
-    // stdout carries the result (one JSON line); stderr, its progress and any error, goes
-    // straight to the terminal, so that a run of hours shows where it is.
-    let out = std::process::Command::new("python3")
-        .arg(&script)
-        .arg(data)
-        .arg(&split_file)
-        .arg(arg)
-        .stderr(std::process::Stdio::inherit())
-        .output();
-    let _ = std::fs::remove_file(&split_file);
-    match out {
-        Ok(o) if o.status.success() => {
-            let v: serde_json::Value =
-                serde_json::from_slice(&o.stdout).map_err(super::CliError::failed)?;
-            let g = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-            let gm = |k: &str| v["mae"][k].as_f64().unwrap_or(f64::NAN);
-            println!(
-                "  {:<28} {:>10.2} {:>14.4} {:>9.4} {:>9.4} {:>9.2}",
-                match which {
-                    Fitted::Rf => "scikit-learn (n_jobs=2)",
-                    Fitted::Mlp => "scikit-learn",
-                },
-                g("train_seconds"),
-                g("response_ms_per_image"),
-                gm("x"),
-                gm("y"),
-                gm("theta_deg")
-            );
-            if let Some(per) = v["train_seconds_per_target"].as_object() {
-                let parts: Vec<String> = ["x", "y", "theta_deg"]
-                    .iter()
-                    .filter_map(|k| Some(format!("{k} {:.2} s", per.get(*k)?.as_f64()?)))
-                    .collect();
-                println!("  scikit-learn train s per target: {}", parts.join(", "));
-            }
-            println!(
-                "  ratio train time rafsim / scikit-learn: {:.2}x",
-                e.train_s / g("train_seconds")
-            );
-        }
-        Ok(o) => println!(
-            "  scikit-learn: failed ({}; its message is above)",
-            o.status
-        ),
-        Err(e) => println!("  scikit-learn: not run (python3: {e})"),
-    }
-    Ok(())
+    crate::lab::sklearn::compare(data, seed, which, sklearn, &mut |line| println!("{line}"))
+        .map_err(|e| match e {
+            BenchError::Input(m) => super::CliError::input(m),
+            BenchError::Failed(m) => super::CliError::failed(m),
+        })
 }

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use super::{CliError, CliResult, load_level};
 use crate::camera::CameraConfig;
-use crate::vision::{Backend, MarkerSizes, Vision};
+use crate::vision::{Backend, Vision};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -97,14 +97,14 @@ pub fn run(a: Args) -> CliResult {
     }
     let mut sizes = level
         .as_ref()
-        .map(|l| MarkerSizes::from_level(&l.level))
+        .map(|l| crate::field::marker_sizes(&l.level))
         .unwrap_or_default();
     sizes.default = a
         .marker_size
         .or(if level.is_none() { Some(0.06) } else { None });
     let dict = level
         .as_ref()
-        .map_or(crate::vision::dictionary::dict_5x5_100(), |l| l.dictionary);
+        .map_or(crate::aruco::dict_5x5_100(), |l| l.dictionary);
     let vision = Vision::new(a.backend, dict, sizes);
     let obs = vision.observe(&img, &cam).map_err(CliError::input)?;
     if a.json {

@@ -3,10 +3,11 @@
 use std::path::PathBuf;
 
 use super::{CliError, CliResult, load_level};
+use crate::lab::paper::{self, Scale};
 use crate::ml::dataset::{Dataset, Kind, Spec, generate};
+use crate::ml::dataset::{per_image, per_marker};
 use crate::ml::metrics::metrics;
 use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
-use crate::ml::paper::{self, Scale, per_image, per_marker};
 
 #[derive(clap::Args, Debug)]
 #[command(args_conflicts_with_subcommands = true)]

@@ -4,10 +4,8 @@ use std::path::PathBuf;
 
 use super::{CliError, CliResult, load_level, write_file};
 use crate::camera::render::{RenderOptions, Renderer};
-use crate::camera::scene::Scene;
 use crate::camera::truth::truth;
 use crate::math::Pose2;
-use crate::physics::Physics;
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -70,11 +68,11 @@ pub fn run(a: Args) -> CliResult {
             )));
         }
     }
-    let scene = Scene::from_level(&level);
+    let scene = crate::field::render_scene(&level);
     let parts = if a.no_parts {
         Vec::new()
     } else {
-        Physics::new(&level, pose, 0.01).part_boxes()
+        crate::field::part_boxes(&crate::physics::Physics::new(&level, pose, 0.01))
     };
     let opts = RenderOptions {
         gain: a.gain,

@@ -2,72 +2,17 @@
 //! semantic checks, each located at the element it is about.
 
 use std::collections::HashMap;
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 
 use super::locate::{Pos, field_and_elements};
 use super::{ConfigRef, Level};
+use crate::aruco::Dictionary;
 use crate::camera::CameraConfig;
+use crate::io::{FileError as LevelError, Located};
 use crate::math::rotation_fixed_zyx;
 use crate::robot::RobotConfig;
-use crate::vision::dictionary::Dictionary;
-
-/// One problem in a file, with its place (line and column are 1-based).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Located {
-    pub line: usize,
-    pub col: usize,
-    pub message: String,
-}
-
-/// A level (or route) file that cannot be used: every problem found, each with file:line:col.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LevelError {
-    pub path: String,
-    pub problems: Vec<Located>,
-}
-
-impl fmt::Display for LevelError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (i, p) in self.problems.iter().enumerate() {
-            if i > 0 {
-                writeln!(f)?;
-            }
-            write!(f, "{}:{}:{}: {}", self.path, p.line, p.col, p.message)?;
-        }
-        Ok(())
-    }
-}
-
-impl std::error::Error for LevelError {}
-
-impl LevelError {
-    pub fn invalid(path: &Path, line: usize, col: usize, message: impl Into<String>) -> Self {
-        Self {
-            path: path.display().to_string(),
-            problems: vec![Located {
-                line,
-                col,
-                message: message.into(),
-            }],
-        }
-    }
-
-    pub fn io(path: &Path, e: &std::io::Error) -> Self {
-        Self::invalid(path, 1, 1, format!("cannot read: {e}"))
-    }
-
-    pub fn parse(path: &Path, e: &ron::error::SpannedError) -> Self {
-        Self::invalid(
-            path,
-            e.span.start.line,
-            e.span.start.col,
-            e.code.to_string(),
-        )
-    }
-}
 
 /// A validated level with its robot and camera resolved.
 #[derive(Debug, Clone)]

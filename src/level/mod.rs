@@ -7,12 +7,13 @@
 mod load;
 mod locate;
 
-pub use load::{LevelError, LoadedLevel, load, load_str};
+pub use crate::io::{FileError as LevelError, Located};
+pub use crate::math::PoseDeg as StartPose;
+pub use load::{LoadedLevel, load, load_str};
 
 use serde::{Deserialize, Serialize};
 
 use crate::camera::CameraConfig;
-use crate::math::Pose2;
 use crate::robot::RobotConfig;
 
 /// A level file.
@@ -189,21 +190,6 @@ pub struct Area {
 impl Area {
     pub fn contains(&self, x: f64, y: f64) -> bool {
         (self.min.0..=self.max.0).contains(&x) && (self.min.1..=self.max.1).contains(&y)
-    }
-}
-
-/// A pose as written in files: metres and degrees.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StartPose {
-    pub x: f64,
-    pub y: f64,
-    pub theta_deg: f64,
-}
-
-impl From<StartPose> for Pose2 {
-    fn from(p: StartPose) -> Self {
-        Pose2::new(p.x, p.y, p.theta_deg.to_radians())
     }
 }
 

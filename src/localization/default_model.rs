@@ -10,9 +10,9 @@
 use std::path::PathBuf;
 
 use crate::level::LoadedLevel;
+use crate::ml::dataset::per_marker;
 use crate::ml::dataset::{Kind, Spec, generate};
 use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
-use crate::ml::paper::per_marker;
 
 pub fn cache_dir() -> PathBuf {
     if let Some(d) = std::env::var_os("RAFSIM_CACHE") {
@@ -52,7 +52,7 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, Strin
     let ds = generate(level, &spec, &|_| {});
     let (f, x, y, t) = per_marker(&ds.images, &|_| true);
     // Train on 85 % of the rows and measure the residuals on the rest (the fused EKF's noise).
-    let (train, test) = crate::ml::paper::split(x.len(), 0);
+    let (train, test) = crate::ml::dataset::split(x.len(), 0);
     let pick = |v: &[f64], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
     let rows = |idx: &[usize]| {
         idx.iter()

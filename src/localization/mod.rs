@@ -1,8 +1,10 @@
 //! Localizers: each takes the odometry increment of every tick and the markers seen in each new
-//! camera frame, and yields a pose estimate. Independent of the ECS; [`plugin`] runs a set of them
-//! side by side in the simulation.
+//! camera frame, and yields a pose estimate. Independent of the ECS: a [`Roster`] (built from
+//! [`LocalizerSpec`]s) runs a set of them side by side; the simulation runs its run's roster in
+//! `SimSet::Localization`. No localizer is given the true pose: only [`GroundTruth`] reads it, and it is no
+//! [`Localizer`].
 //!
-//! - [`GroundTruth`]: the reference (reads the true pose);
+//! - [`GroundTruth`]: the reference (the true pose);
 //! - [`OdometryOnly`]: dead reckoning from the start pose;
 //! - [`Ekf`] with [`MarkerMap`] measurements: the analytic approach of the paper's reference [4]
 //!   (known marker map + camera extrinsics → a robot pose per marker, Mahalanobis gating, an EKF
@@ -16,7 +18,11 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod default_model;
-pub mod plugin;
+pub mod roster;
+
+pub use roster::{Estimates, LocalizerSpec, NamedEstimate, Roster};
+
+use std::sync::Arc;
 
 use glam::{DMat3, DVec2, DVec3};
 
@@ -36,16 +42,30 @@ pub struct PoseEstimate {
     pub fix: bool,
 }
 
-/// What a localizer gets each tick.
-pub struct TickInput<'a> {
-    /// Odometry increment: distance (m) and turn (rad).
-    pub odometry: (f64, f64),
-    /// Markers seen in a frame taken this tick, if any.
-    pub markers: Option<&'a [MarkerObs]>,
-    /// The true pose: only the reference may read it.
-    pub truth: Pose2,
+/// How far the odometry says the robot moved in one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Motion {
+    /// Distance along the heading (m).
+    pub distance: f64,
+    /// Turn (rad, CCW).
+    pub turn: f64,
 }
 
+impl From<(f64, f64)> for Motion {
+    fn from((distance, turn): (f64, f64)) -> Self {
+        Self { distance, turn }
+    }
+}
+
+/// What a localizer gets each tick: what the robot senses, never the truth (only
+/// [`GroundTruth`], which is no `Localizer`, is given that).
+pub struct TickInput<'a> {
+    pub odometry: Motion,
+    /// Markers seen in a frame taken this tick, if any.
+    pub markers: Option<&'a [MarkerObs]>,
+}
+
+/// A pose estimator fed each tick's [`TickInput`].
 pub trait Localizer: Send + Sync {
     fn name(&self) -> &str;
     fn update(&mut self, input: &TickInput);
@@ -56,35 +76,32 @@ fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
     [[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]]
 }
 
-fn dead_reckon(p: &mut Pose2, (ds, dth): (f64, f64)) {
+fn dead_reckon(p: &mut Pose2, m: Motion) {
+    let (ds, dth) = (m.distance, m.turn);
     let mid = p.theta + dth / 2.0;
     p.x += ds * mid.cos();
     p.y += ds * mid.sin();
     p.theta = wrap_angle(p.theta + dth);
 }
 
+/// The reference: the true pose. Not a [`Localizer`], so that no estimator can be given the truth.
+#[derive(Debug, Clone, Default)]
 pub struct GroundTruth(Option<Pose2>);
 
 impl GroundTruth {
     pub fn new() -> Self {
         Self(None)
     }
-}
 
-impl Default for GroundTruth {
-    fn default() -> Self {
-        Self::new()
-    }
-}
-
-impl Localizer for GroundTruth {
-    fn name(&self) -> &str {
+    pub fn name(&self) -> &str {
         "truth"
     }
-    fn update(&mut self, i: &TickInput) {
-        self.0 = Some(i.truth);
+
+    pub fn update(&mut self, truth: Pose2) {
+        self.0 = Some(truth);
     }
-    fn estimate(&self) -> Option<PoseEstimate> {
+
+    pub fn estimate(&self) -> Option<PoseEstimate> {
         self.0.map(|pose| PoseEstimate {
             pose,
             covariance: diag(0.0, 0.0, 0.0),
@@ -129,6 +146,16 @@ pub trait Measurer: Send + Sync {
     fn measure(&self, markers: &[MarkerObs]) -> Vec<Measurement>;
 }
 
+/// The robot pose implied by one marker seen, with what its noise depends on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerFix {
+    pub pose: Pose2,
+    /// Camera-to-marker distance (m).
+    pub distance: f64,
+    /// |cos| of the angle between the marker's normal and the ray to the camera (at least 0.2).
+    pub cos_view: f64,
+}
+
 /// The analytic measurement: the marker's known pose in the world, composed with the observed
 /// marker-in-camera pose and the camera's mounting, gives the robot's pose.
 pub struct MarkerMap {
@@ -165,7 +192,7 @@ impl MarkerMap {
     }
 
     /// The robot pose implied by one marker, or `None` for an unknown id.
-    pub fn robot_pose(&self, o: &MarkerObs) -> Option<(Pose2, f64, f64)> {
+    pub fn robot_pose(&self, o: &MarkerObs) -> Option<MarkerFix> {
         let (c_m, r_wm) = self.markers.get(&o.id)?;
         let r_cm = matrix_from_rodrigues(DVec3::from(o.rvec));
         let t_cm = DVec3::from(o.tvec);
@@ -177,11 +204,11 @@ impl MarkerMap {
         let distance = t_cm.length();
         // Viewing angle: between the marker's normal and the ray to the camera.
         let cos_view = (r_cm.z_axis.dot(-t_cm.normalize())).abs().max(0.2);
-        Some((
-            Pose2::new(origin.x, origin.y, yaw_of(&r_wr)),
+        Some(MarkerFix {
+            pose: Pose2::new(origin.x, origin.y, yaw_of(&r_wr)),
             distance,
             cos_view,
-        ))
+        })
     }
 }
 
@@ -191,21 +218,27 @@ impl Measurer for MarkerMap {
             .iter()
             .filter(|o| !self.floor_only || self.floor_ids.contains(&o.id))
             .filter_map(|o| self.robot_pose(o))
-            .map(|(pose, d, cos_view)| {
-                let s_pos = (0.004 + 0.02 * d * d) / cos_view;
-                let s_th = (1.0f64.to_radians() + 3.0f64.to_radians() * d) / cos_view;
-                Measurement {
-                    pose,
-                    variance: [s_pos * s_pos, s_pos * s_pos, s_th * s_th],
-                }
-            })
+            .map(
+                |MarkerFix {
+                     pose,
+                     distance: d,
+                     cos_view,
+                 }| {
+                    let s_pos = (0.004 + 0.02 * d * d) / cos_view;
+                    let s_th = (1.0f64.to_radians() + 3.0f64.to_radians() * d) / cos_view;
+                    Measurement {
+                        pose,
+                        variance: [s_pos * s_pos, s_pos * s_pos, s_th * s_th],
+                    }
+                },
+            )
             .collect()
     }
 }
 
 /// ML approach 2 as a measurement: each marker's predicted robot pose, with a fixed noise.
 pub struct MlMarkers {
-    pub model: Model,
+    pub model: Arc<Model>,
     pub sigma: [f64; 3],
 }
 
@@ -278,7 +311,7 @@ impl<M: Measurer> Localizer for Ekf<M> {
     fn update(&mut self, i: &TickInput) {
         self.fix = false;
         if let Some((pose, p)) = &mut self.state {
-            let (ds, dth) = i.odometry;
+            let (ds, dth) = (i.odometry.distance, i.odometry.turn);
             let mid = pose.theta + dth / 2.0;
             dead_reckon(pose, i.odometry);
             let f = [
@@ -375,7 +408,7 @@ struct Held {
 
 impl Held {
     /// Starts a tick: move the held pose by the odometry.
-    fn advance(&mut self, odometry: (f64, f64)) {
+    fn advance(&mut self, odometry: Motion) {
         self.fix = false;
         if let Some(p) = &mut self.pose {
             dead_reckon(p, odometry);
@@ -398,13 +431,13 @@ impl Held {
 
 /// ML approach 1: a per-image estimate from the 49 × 7 matrix; dead reckoning in between frames.
 pub struct MlPerImage {
-    pub model: Model,
+    pub model: Arc<Model>,
     pub layout: Layout,
     held: Held,
 }
 
 impl MlPerImage {
-    pub fn new(model: Model, layout: Layout) -> Self {
+    pub fn new(model: Arc<Model>, layout: Layout) -> Self {
         Self {
             model,
             layout,
@@ -433,12 +466,12 @@ impl Localizer for MlPerImage {
 
 /// ML approach 2: one estimate per marker, averaged; dead reckoning in between frames.
 pub struct MlPerMarker {
-    pub model: Model,
+    pub model: Arc<Model>,
     held: Held,
 }
 
 impl MlPerMarker {
-    pub fn new(model: Model) -> Self {
+    pub fn new(model: Arc<Model>) -> Self {
         Self {
             model,
             held: Held::default(),

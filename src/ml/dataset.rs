@@ -24,13 +24,11 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::features::{Layout, MarkerObs};
+use super::features::{Layout, MarkerObs, approach2};
 use crate::camera::render::{RenderOptions, Renderer};
-use crate::camera::scene::Scene;
 use crate::level::LoadedLevel;
 use crate::math::{Pose2, wrap_angle};
-use crate::physics::Physics;
-use crate::vision::{Backend, MarkerSizes, Vision, frame_image};
+use crate::vision::{Backend, Vision, frame_image};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum Kind {
@@ -212,12 +210,12 @@ pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync
         .filter(|(i, _)| (*i as u64) % u64::from(n) == u64::from(k - 1))
         .map(|(i, p)| (i as u64, *p))
         .collect();
-    let scene = Scene::from_level(level);
-    let parts = Physics::new(level, level.level.start_pose.into(), 0.01).part_boxes();
+    let scene = crate::field::render_scene(level);
+    let parts = crate::field::parts_at_rest(level);
     let vision = Vision::new(
         Backend::Rust,
         level.dictionary,
-        MarkerSizes::from_level(&level.level),
+        crate::field::marker_sizes(&level.level),
     );
     let done = std::sync::atomic::AtomicU64::new(0);
     let results: Vec<Option<Image>> = mine
@@ -442,4 +440,62 @@ impl Dataset {
         meta.observations = images.iter().map(|i| i.markers.len() as u64).sum();
         Ok(Dataset { meta, images })
     }
+}
+
+/// Rows of approach 1 (per image).
+pub fn per_image(ds: &[Image], layout: &Layout) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut f = Vec::new();
+    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
+    for im in ds {
+        f.extend(layout.approach1(&im.markers));
+        x.push(im.pose.x);
+        y.push(im.pose.y);
+        t.push(theta_deg(&im.pose));
+    }
+    (f, x, y, t)
+}
+
+/// Rows of approach 2 (per marker), optionally floor markers only.
+pub fn per_marker(
+    ds: &[Image],
+    keep: &dyn Fn(u32) -> bool,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut f = Vec::new();
+    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
+    for im in ds {
+        for m in im.markers.iter().filter(|m| keep(m.id)) {
+            f.extend(approach2(m));
+            x.push(im.pose.x);
+            y.push(im.pose.y);
+            t.push(theta_deg(&im.pose));
+        }
+    }
+    (f, x, y, t)
+}
+
+/// 85/15 random split of indices, seeded.
+pub fn split(n: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    use rand::seq::SliceRandom;
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let cut = (n as f64 * 0.85).round() as usize;
+    let mut test = idx.split_off(cut);
+    // Each side in dataset order (grid order): rows of the same tree node, near poses, then sit
+    // near each other in memory (with this the forest trained faster on all of A; see
+    // docs/benchmarks.md for what is and is not known about why).
+    idx.sort_unstable();
+    test.sort_unstable();
+    (idx, test)
+}
+
+/// The values at `idx`.
+pub fn take(v: &[f64], idx: &[usize]) -> Vec<f64> {
+    idx.iter().map(|&i| v[i]).collect()
+}
+
+/// The rows (of `d` values each) at `idx`.
+pub fn take_rows(f: &[f64], d: usize, idx: &[usize]) -> Vec<f64> {
+    idx.iter()
+        .flat_map(|&i| f[i * d..(i + 1) * d].iter().copied())
+        .collect()
 }

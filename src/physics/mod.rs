@@ -13,7 +13,6 @@
 use glam::{DMat3, DQuat, DVec3};
 use rapier3d::prelude::*;
 
-use crate::camera::scene::PartBox;
 use crate::level::{LoadedLevel, PartKind};
 use crate::math::Pose2;
 
@@ -33,6 +32,7 @@ pub struct PartPose {
 }
 
 /// The physics world of a level.
+#[derive(bevy::prelude::Resource)]
 pub struct Physics {
     pub world: PhysicsWorld,
     pub robot: RigidBodyHandle,
@@ -184,28 +184,5 @@ impl Physics {
                 }
             })
             .collect()
-    }
-
-    /// The parts as boxes for the renderer.
-    pub fn part_boxes(&self) -> Vec<PartBox> {
-        self.parts
-            .iter()
-            .zip(self.part_poses())
-            .map(|(p, pose)| PartBox {
-                centre: pose.centre,
-                rotation: pose.rotation,
-                half: p.half,
-                albedo: part_albedo(p.kind),
-            })
-            .collect()
-    }
-}
-
-/// Grey level of a part type as the grayscale camera sees it (luminance of blue, green, red).
-pub fn part_albedo(kind: PartKind) -> f32 {
-    match kind {
-        PartKind::Blue => 0.25,
-        PartKind::Green => 0.55,
-        PartKind::Red => 0.4,
     }
 }

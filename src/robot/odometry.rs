@@ -34,7 +34,7 @@ impl Encoders {
 }
 
 /// Dead reckoning from encoder counts.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, bevy::prelude::Resource)]
 pub struct Odometry {
     pub pose: Pose2,
     /// The last update's increment: distance (m) and turn (rad).

@@ -14,7 +14,7 @@ use crate::math::{Pose2, wrap_angle};
 pub struct Route {
     /// Start pose; the level's start pose when absent.
     #[serde(default)]
-    pub start: Option<crate::level::StartPose>,
+    pub start: Option<crate::math::PoseDeg>,
     /// Top speed the waypoint controller uses (m/s).
     #[serde(default = "default_max_speed")]
     pub max_speed: f64,
@@ -78,14 +78,13 @@ impl Route {
     }
 
     /// Loads and validates a route file, with located errors.
-    pub fn load(path: &std::path::Path) -> Result<Route, crate::level::LevelError> {
-        let text =
-            std::fs::read_to_string(path).map_err(|e| crate::level::LevelError::io(path, &e))?;
+    pub fn load(path: &std::path::Path) -> Result<Route, crate::io::FileError> {
+        let text = std::fs::read_to_string(path).map_err(|e| crate::io::FileError::io(path, &e))?;
         let route: Route =
-            ron::from_str(&text).map_err(|e| crate::level::LevelError::parse(path, &e))?;
+            ron::from_str(&text).map_err(|e| crate::io::FileError::parse(path, &e))?;
         route
             .validate()
-            .map_err(|m| crate::level::LevelError::invalid(path, 1, 1, m))?;
+            .map_err(|m| crate::io::FileError::invalid(path, 1, 1, m))?;
         Ok(route)
     }
 }

@@ -1,7 +1,8 @@
-//! One tick of the simulation, as plain functions over plain state, in a fixed order:
-//! input → drive → physics → sensors → telemetry. [`Sim`] runs them without an `App`;
-//! [`plugin::SimPlugin`] runs the same functions as Bevy systems in `FixedUpdate`. Either way a
-//! run is a pure function of the level, the route, the config and the seed.
+//! A run of the simulation: what it is made from ([`RunSetup`]), its state, and one tick as plain
+//! phase functions over that state, in a fixed order: input → drive → physics → sensors →
+//! perception → localization → telemetry. [`Sim`] runs a whole tick without an `App`;
+//! [`plugin::SimPlugin`] runs the same functions as Bevy systems in `FixedUpdate` and rebuilds the
+//! run's state whenever its `RunSetup` changes. Either way a run is a pure function of its setup.
 
 pub mod plugin;
 
@@ -11,14 +12,19 @@ use bevy::prelude::{Message, Resource};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::render::{Frame, RenderOptions, Renderer};
-use crate::camera::scene::Scene;
+use crate::control::{CommandLog, ControlInput, Controller, ControllerSetup, Teleop};
+use crate::field::{Field, part_boxes};
 use crate::level::LoadedLevel;
+use crate::localization::{Estimates, LocalizerSpec, Roster, TickInput};
 use crate::math::Pose2;
+use crate::ml::features::MarkerObs;
 use crate::physics::Physics;
 use crate::robot::odometry::{Encoders, Odometry};
-use crate::robot::route::{Route, RouteFollower};
+use crate::robot::route::Route;
 use crate::robot::{DriveCommand, RobotConfig, WheelState};
-use crate::telemetry::{Telemetry, TickRecord};
+use crate::telemetry::{EstimateLog, Telemetry, TickRecord};
+use crate::vision::perception::{FrameObservations, Perception};
+use crate::vision::{Backend, Vision};
 
 /// How a run is clocked and seeded.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Resource)]
@@ -65,6 +71,69 @@ impl SimConfig {
     }
 }
 
+/// Everything a run is made from. In an app, inserting it starts a run and changing it (or
+/// marking it changed) restarts the run from it; [`Sim::new`] builds the same run without an app.
+#[derive(Debug, Clone, Resource)]
+pub struct RunSetup {
+    pub level: Arc<LoadedLevel>,
+    pub config: SimConfig,
+    /// Where the robot starts; `None`: the controller's own start (a route's), else the level's.
+    pub start: Option<Pose2>,
+    pub controller: ControllerSetup,
+    /// The detector that turns camera frames into observations; `None` runs no perception
+    /// (frames are still rendered while the camera is on).
+    pub vision: Option<Backend>,
+    /// The localizers run side by side, in this order.
+    pub localizers: Vec<LocalizerSpec>,
+    /// The run ends after this many ticks even if the controller is not finished.
+    pub max_ticks: Option<u64>,
+}
+
+impl RunSetup {
+    /// A run on `level` with the default config, driven from outside ([`Teleop`]), no perception
+    /// and no localizers.
+    pub fn new(level: Arc<LoadedLevel>) -> Self {
+        Self {
+            level,
+            config: SimConfig::default(),
+            start: None,
+            controller: ControllerSetup::Teleop,
+            vision: None,
+            localizers: Vec::new(),
+            max_ticks: None,
+        }
+    }
+
+    pub fn with_config(mut self, config: SimConfig) -> Self {
+        self.config = config;
+        self
+    }
+
+    pub fn with_route(mut self, route: Route) -> Self {
+        self.controller = ControllerSetup::Route(route);
+        self
+    }
+
+    pub fn with_start(mut self, start: Pose2) -> Self {
+        self.start = Some(start);
+        self
+    }
+
+    /// Perception with `backend` and these localizers side by side.
+    pub fn with_localizers(mut self, backend: Backend, localizers: Vec<LocalizerSpec>) -> Self {
+        self.vision = Some(backend);
+        self.localizers = localizers;
+        self
+    }
+
+    /// The pose the robot starts from.
+    pub fn start_pose(&self) -> Pose2 {
+        self.start
+            .or_else(|| self.controller.start())
+            .unwrap_or_else(|| self.level.level.start_pose.into())
+    }
+}
+
 /// The fixed-step clock: tick n is the state after n steps, at time n · dt.
 #[derive(Debug, Clone, Copy, Default, Resource)]
 pub struct Clock {
@@ -75,6 +144,10 @@ pub struct Clock {
 impl Clock {
     pub fn time(&self) -> f64 {
         self.tick as f64 / f64::from(self.tick_hz)
+    }
+
+    pub fn dt(&self) -> f64 {
+        1.0 / f64::from(self.tick_hz)
     }
 }
 
@@ -87,23 +160,23 @@ pub struct Robot {
     pub encoders: Encoders,
 }
 
-/// The robot's dead-reckoning estimate.
-#[derive(Debug, Clone, Resource)]
-pub struct OdometryState(pub Odometry);
-
-/// Who drives: a route, or nothing (a user or test sets [`Robot::command`]).
-#[derive(Debug, Clone, Default, Resource)]
-pub struct Controller(pub Option<RouteFollower>);
-
-/// The rapier world.
+/// The run's controller.
 #[derive(Resource)]
-pub struct PhysicsState(pub Physics);
+pub struct Driver(pub Box<dyn Controller>);
 
-/// The level and its render scene, shared read-only.
-#[derive(Debug, Clone, Resource)]
-pub struct World {
-    pub level: Arc<LoadedLevel>,
-    pub scene: Arc<Scene>,
+/// Why a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum RunEnd {
+    /// The controller has nothing left to do and the robot has come to rest.
+    ControllerDone,
+    /// [`RunSetup::max_ticks`] reached.
+    TickLimit,
+}
+
+/// Whether the run has ended, checked after each tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Resource)]
+pub struct RunStatus {
+    pub ended: Option<RunEnd>,
 }
 
 /// A frame from the robot's camera, with the true pose it was taken from.
@@ -152,47 +225,64 @@ impl CameraSensor {
     }
 }
 
-// ---- The phases of one tick. Each is called by exactly one system of `SimPlugin`. ----
+// ---- The phases of one tick. Each is called by exactly one system of `SimPlugin`, and by
+// `Sim::step` in the same order. ----
 
-/// Input: the controller decides this tick's command from the odometry.
-pub fn input_phase(ctrl: &mut Controller, odo: &OdometryState, robot: &mut Robot, dt: f64) {
-    if let Some(f) = ctrl.0.as_mut() {
-        robot.command = f.command(&odo.0.pose, &robot.wheels, &robot.config, dt);
-    }
+/// Input: the controller decides this tick's command; it is recorded.
+pub fn input_phase(
+    driver: &mut Driver,
+    teleop: &Teleop,
+    odo: &Odometry,
+    robot: &mut Robot,
+    estimates: &Estimates,
+    clock: &Clock,
+    log: &mut CommandLog,
+) {
+    let input = ControlInput {
+        tick: clock.tick,
+        dt: clock.dt(),
+        odometry: odo.pose,
+        wheels: robot.wheels,
+        robot: &robot.config,
+        estimates,
+        teleop: teleop.0,
+    };
+    robot.command = driver.0.command(&input);
+    log.commands.push(robot.command);
 }
 
 /// Drive: the motors follow the command within their limits; the body gets their twist.
-pub fn drive_phase(robot: &mut Robot, physics: &mut PhysicsState, dt: f64) {
+pub fn drive_phase(robot: &mut Robot, physics: &mut Physics, dt: f64) {
     let cfg = robot.config.clone();
     robot.wheels.step(robot.command, &cfg, dt);
     let (v, omega) = robot.wheels.twist(cfg.track);
-    physics.0.drive_robot(v, omega);
+    physics.drive_robot(v, omega);
 }
 
 /// Physics: one rapier step; the clock advances.
-pub fn physics_phase(physics: &mut PhysicsState, clock: &mut Clock) {
-    physics.0.step();
+pub fn physics_phase(physics: &mut Physics, clock: &mut Clock) {
+    physics.step();
     clock.tick += 1;
 }
 
 /// Sensors: encoders and odometry every tick; a camera frame when one is due.
 pub fn sensor_phase(
     robot: &mut Robot,
-    odo: &mut OdometryState,
+    odo: &mut Odometry,
     camera: &mut CameraSensor,
-    physics: &PhysicsState,
-    world: &World,
+    physics: &Physics,
+    field: &Field,
     clock: &Clock,
 ) -> Option<Arc<CameraFrame>> {
-    let dt = 1.0 / f64::from(clock.tick_hz);
+    let dt = clock.dt();
     let cfg = robot.config.clone();
     let wheels = robot.wheels;
     robot.encoders.step(&wheels, &cfg, dt);
-    odo.0.update(&robot.encoders, &cfg);
+    odo.update(&robot.encoders, &cfg);
     if !camera.due(clock) {
         return None;
     }
-    let pose = physics.0.robot_pose();
+    let pose = physics.robot_pose();
     let mut options = camera.options.clone();
     // Each frame's noise differs, and depends only on the seed and the frame's index.
     options.noise_seed = options
@@ -200,7 +290,7 @@ pub fn sensor_phase(
         .wrapping_add(camera.frames_taken.wrapping_mul(0x9E37_79B9));
     let frame = camera
         .renderer
-        .render(&world.scene, &physics.0.part_boxes(), &pose, &options);
+        .render(&field.scene, &part_boxes(physics), &pose, &options);
     camera.frames_taken += 1;
     let f = Arc::new(CameraFrame {
         tick: clock.tick,
@@ -212,51 +302,105 @@ pub fn sensor_phase(
     Some(f)
 }
 
-/// Telemetry: one record per tick.
+/// Perception: a new frame's markers, when the run has a detector.
+pub fn perception_phase(
+    perception: &mut Perception,
+    field: &Field,
+    frame: &CameraFrame,
+) -> Option<Arc<FrameObservations>> {
+    perception.observe(frame, &field.level.camera)
+}
+
+/// Localization: every localizer gets this tick's odometry and markers; only the reference the
+/// true pose.
+pub fn localization_phase(
+    roster: &mut Roster,
+    estimates: &mut Estimates,
+    odo: &Odometry,
+    physics: &Physics,
+    observed: Option<&FrameObservations>,
+) {
+    if roster.is_empty() {
+        return;
+    }
+    let markers: Option<Vec<MarkerObs>> =
+        observed.map(|f| f.observations.iter().map(MarkerObs::from).collect());
+    let input = TickInput {
+        odometry: odo.last_increment.into(),
+        markers: markers.as_deref(),
+    };
+    roster.update(&input, physics.robot_pose(), estimates);
+}
+
+/// Telemetry: one record per tick, and the estimates when there are localizers.
 pub fn telemetry_phase(
     tel: &mut Telemetry,
+    estimate_log: &mut EstimateLog,
     clock: &Clock,
-    physics: &PhysicsState,
-    odo: &OdometryState,
+    physics: &Physics,
+    odo: &Odometry,
     robot: &Robot,
+    estimates: &Estimates,
 ) {
     tel.records.push(TickRecord {
         tick: clock.tick,
         time: clock.time(),
-        truth: physics.0.robot_pose(),
-        odometry: odo.0.pose,
+        truth: physics.robot_pose(),
+        odometry: odo.pose,
         left_ticks: robot.encoders.left_ticks,
         right_ticks: robot.encoders.right_ticks,
         left_speed: robot.wheels.left,
         right_speed: robot.wheels.right,
     });
+    if !estimates.0.is_empty() {
+        estimate_log.push(clock, estimates);
+    }
 }
 
-/// A whole simulation without an `App`: the same state and phases as [`plugin::SimPlugin`].
+/// Status: whether the run has ended after this tick.
+pub fn status_phase(
+    status: &mut RunStatus,
+    driver: &Driver,
+    robot: &Robot,
+    clock: &Clock,
+    max_ticks: Option<u64>,
+) {
+    let at_rest = robot.wheels.left.abs() < 1e-9 && robot.wheels.right.abs() < 1e-9;
+    status.ended = if driver.0.finished() && at_rest {
+        Some(RunEnd::ControllerDone)
+    } else if max_ticks.is_some_and(|m| clock.tick >= m) {
+        Some(RunEnd::TickLimit)
+    } else {
+        None
+    };
+}
+
+/// A whole run without an `App`: the same state and phases as [`plugin::SimPlugin`].
 pub struct Sim {
-    pub config: SimConfig,
-    pub world: World,
+    pub setup: RunSetup,
+    pub field: Field,
     pub clock: Clock,
     pub robot: Robot,
-    pub odometry: OdometryState,
-    pub controller: Controller,
-    pub physics: PhysicsState,
+    pub odometry: Odometry,
+    pub driver: Driver,
+    pub teleop: Teleop,
+    pub physics: Physics,
     pub camera: CameraSensor,
+    pub perception: Perception,
+    pub roster: Roster,
+    pub estimates: Estimates,
     pub telemetry: Telemetry,
+    pub commands: CommandLog,
+    pub estimate_log: EstimateLog,
+    pub status: RunStatus,
 }
 
 impl Sim {
-    /// A run on `level` from `start` (the level's start pose when `None`), following `route`.
-    pub fn new(
-        level: Arc<LoadedLevel>,
-        config: SimConfig,
-        route: Option<Route>,
-        start: Option<Pose2>,
-    ) -> Self {
-        let start = start
-            .or_else(|| route.as_ref().and_then(|r| r.start).map(Pose2::from))
-            .unwrap_or_else(|| level.level.start_pose.into());
-        let scene = Arc::new(Scene::from_level(&level));
+    /// The state of a fresh run of `setup`.
+    pub fn new(setup: &RunSetup) -> Self {
+        let level = setup.level.clone();
+        let config = &setup.config;
+        let start = setup.start_pose();
         Self {
             clock: Clock {
                 tick: 0,
@@ -268,20 +412,41 @@ impl Sim {
                 wheels: WheelState::default(),
                 encoders: Encoders::default(),
             },
-            odometry: OdometryState(Odometry::new(start, config.stream_seed(Stream::Odometry))),
-            controller: Controller(route.map(RouteFollower::new)),
-            physics: PhysicsState(Physics::new(&level, start, config.dt())),
-            camera: CameraSensor::new(&level, &config),
+            odometry: Odometry::new(start, config.stream_seed(Stream::Odometry)),
+            driver: Driver(setup.controller.build()),
+            teleop: Teleop::default(),
+            physics: Physics::new(&level, start, config.dt()),
+            camera: CameraSensor::new(&level, config),
+            perception: Perception::new(setup.vision.map(|b| {
+                Vision::new(
+                    b,
+                    level.dictionary,
+                    crate::field::marker_sizes(&level.level),
+                )
+            })),
+            roster: Roster::new(&setup.localizers, &level, start),
+            estimates: Estimates::default(),
             telemetry: Telemetry::default(),
-            world: World { level, scene },
-            config,
+            commands: CommandLog::default(),
+            estimate_log: EstimateLog::default(),
+            status: RunStatus::default(),
+            field: Field::new(level),
+            setup: setup.clone(),
         }
     }
 
-    /// One fixed tick; returns the camera frame taken in it, if any.
+    /// One whole tick; returns the camera frame taken in it, if any.
     pub fn step(&mut self) -> Option<Arc<CameraFrame>> {
-        let dt = self.config.dt();
-        input_phase(&mut self.controller, &self.odometry, &mut self.robot, dt);
+        let dt = self.clock.dt();
+        input_phase(
+            &mut self.driver,
+            &self.teleop,
+            &self.odometry,
+            &mut self.robot,
+            &self.estimates,
+            &self.clock,
+            &mut self.commands,
+        );
         drive_phase(&mut self.robot, &mut self.physics, dt);
         physics_phase(&mut self.physics, &mut self.clock);
         let frame = sensor_phase(
@@ -289,22 +454,40 @@ impl Sim {
             &mut self.odometry,
             &mut self.camera,
             &self.physics,
-            &self.world,
+            &self.field,
             &self.clock,
+        );
+        let observed = frame
+            .as_ref()
+            .and_then(|f| perception_phase(&mut self.perception, &self.field, f));
+        localization_phase(
+            &mut self.roster,
+            &mut self.estimates,
+            &self.odometry,
+            &self.physics,
+            observed.as_deref(),
         );
         telemetry_phase(
             &mut self.telemetry,
+            &mut self.estimate_log,
             &self.clock,
             &self.physics,
             &self.odometry,
             &self.robot,
+            &self.estimates,
+        );
+        status_phase(
+            &mut self.status,
+            &self.driver,
+            &self.robot,
+            &self.clock,
+            self.setup.max_ticks,
         );
         frame
     }
 
-    /// Whether the route is done and the robot has come to rest.
-    pub fn route_finished(&self) -> bool {
-        let done = self.controller.0.as_ref().is_none_or(|f| f.finished());
-        done && self.robot.wheels.left.abs() < 1e-9 && self.robot.wheels.right.abs() < 1e-9
+    /// Whether the run has ended (its controller done and the robot at rest, or its tick limit).
+    pub fn finished(&self) -> bool {
+        self.status.ended.is_some()
     }
 }

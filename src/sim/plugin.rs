@@ -1,23 +1,34 @@
-//! `SimPlugin`: the simulation as Bevy systems. Each system is a thin shell over one phase
-//! function of [`crate::sim`]; the sets are chained in `FixedUpdate`, which runs
+//! `SimPlugin`: a run of the simulation as Bevy systems. Each system is a thin shell over one
+//! phase function of [`crate::sim`]; the sets are chained in `FixedUpdate`, which runs
 //! single-threaded with ambiguity detection as an error, so the order is never left to chance.
+//!
+//! The run's lifecycle follows bevy_new_2d's screens: inserting or changing the [`RunSetup`]
+//! resource enters [`RunState::Running`] (again, if it was running), and `OnEnter` builds the
+//! whole run's state from the setup ([`Sim::new`], the same constructor as without an app). The
+//! sets run only while the state is `Running` and the run has not ended; when it ends the state
+//! becomes [`RunState::Ended`]. The plugin reads nothing at build time, so it composes with any
+//! other plugin in any order.
 
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use bevy::app::{App, Plugin};
 use bevy::ecs::schedule::{LogLevel, ScheduleBuildSettings, SingleThreadedExecutor};
 use bevy::prelude::*;
+use bevy::state::app::StatesPlugin;
 use bevy::time::TimeUpdateStrategy;
 
 use super::{
-    CameraSensor, Clock, Controller, FrameCaptured, OdometryState, PhysicsState, Robot, Sim,
-    SimConfig, World, drive_phase, input_phase, physics_phase, sensor_phase, telemetry_phase,
+    CameraSensor, Clock, Driver, FrameCaptured, Robot, RunSetup, RunStatus, Sim, drive_phase,
+    input_phase, localization_phase, perception_phase, physics_phase, sensor_phase, status_phase,
+    telemetry_phase,
 };
-use crate::level::LoadedLevel;
-use crate::math::Pose2;
-use crate::robot::route::Route;
-use crate::telemetry::Telemetry;
+use crate::control::{CommandLog, Teleop};
+use crate::field::Field;
+use crate::localization::{Estimates, Roster};
+use crate::physics::Physics;
+use crate::robot::odometry::Odometry;
+use crate::telemetry::{EstimateLog, Telemetry};
+use crate::vision::perception::{FrameObserved, Perception};
 
 /// The ordered stages of one fixed tick.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -26,66 +37,42 @@ pub enum SimSet {
     Drive,
     Physics,
     Sensors,
-    /// Camera frames → observations (`VisionPlugin`); empty without it.
+    /// Camera frames → observations.
     Perception,
-    /// Odometry + observations → pose estimates (`LocalizationPlugin`); empty without it.
+    /// Odometry + observations → pose estimates.
     Localization,
+    /// Records, then whether the run has ended.
     Telemetry,
 }
 
-/// The headless simulation core. Works with `MinimalPlugins`.
-pub struct SimPlugin {
-    pub level: Arc<LoadedLevel>,
-    pub config: SimConfig,
-    pub route: Option<Route>,
-    pub start: Option<Pose2>,
-    // Plugin::build takes &self; the state is built once and moved into the world.
-    prepared: Mutex<Option<Sim>>,
+/// Where a run is in its life.
+#[derive(States, Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum RunState {
+    /// No [`RunSetup`] yet.
+    #[default]
+    Idle,
+    /// Ticking.
+    Running,
+    /// Its controller is done or its tick limit reached; the state stays as it ended.
+    Ended,
 }
 
-impl SimPlugin {
-    pub fn new(
-        level: Arc<LoadedLevel>,
-        config: SimConfig,
-        route: Option<Route>,
-        start: Option<Pose2>,
-    ) -> Self {
-        Self {
-            level,
-            config,
-            route,
-            start,
-            prepared: Mutex::new(None),
-        }
-    }
-}
+/// The headless simulation core. Works with `MinimalPlugins`; insert a [`RunSetup`] to start.
+pub struct SimPlugin;
 
 impl Plugin for SimPlugin {
     fn build(&self, app: &mut App) {
-        let sim = self
-            .prepared
-            .lock()
-            .ok()
-            .and_then(|mut p| p.take())
-            .unwrap_or_else(|| {
-                Sim::new(
-                    self.level.clone(),
-                    self.config.clone(),
-                    self.route.clone(),
-                    self.start,
-                )
-            });
-        app.insert_resource(Time::<Fixed>::from_hz(f64::from(sim.config.tick_hz)))
-            .insert_resource(sim.config)
-            .insert_resource(sim.world)
-            .insert_resource(sim.clock)
-            .insert_resource(sim.robot)
-            .insert_resource(sim.odometry)
-            .insert_resource(sim.controller)
-            .insert_resource(sim.physics)
-            .insert_resource(sim.camera)
-            .insert_resource(sim.telemetry)
+        if !app.is_plugin_added::<StatesPlugin>() {
+            app.add_plugins(StatesPlugin);
+        }
+        app.init_state::<RunState>()
             .add_message::<FrameCaptured>()
+            .add_message::<FrameObserved>()
+            .add_systems(
+                PreUpdate,
+                restart_on_new_setup.run_if(resource_exists_and_changed::<RunSetup>),
+            )
+            .add_systems(OnEnter(RunState::Running), start_run)
             .configure_sets(
                 FixedUpdate,
                 (
@@ -97,7 +84,8 @@ impl Plugin for SimPlugin {
                     SimSet::Localization,
                     SimSet::Telemetry,
                 )
-                    .chain(),
+                    .chain()
+                    .run_if(in_state(RunState::Running).and_then(run_not_ended)),
             )
             .add_systems(
                 FixedUpdate,
@@ -106,7 +94,11 @@ impl Plugin for SimPlugin {
                     drive_system.in_set(SimSet::Drive),
                     physics_system.in_set(SimSet::Physics),
                     sensor_system.in_set(SimSet::Sensors),
-                    telemetry_system.in_set(SimSet::Telemetry),
+                    perception_system.in_set(SimSet::Perception),
+                    localization_system.in_set(SimSet::Localization),
+                    (telemetry_system, status_system)
+                        .chain()
+                        .in_set(SimSet::Telemetry),
                 ),
             );
         app.edit_schedule(FixedUpdate, |schedule| {
@@ -120,63 +112,158 @@ impl Plugin for SimPlugin {
     }
 }
 
-fn input_system(
-    mut ctrl: ResMut<Controller>,
-    odo: Res<OdometryState>,
-    mut robot: ResMut<Robot>,
-    cfg: Res<SimConfig>,
-) {
-    input_phase(&mut ctrl, &odo, &mut robot, cfg.dt());
+fn run_not_ended(status: Option<Res<RunStatus>>) -> bool {
+    status.is_some_and(|s| s.ended.is_none())
 }
 
-fn drive_system(mut robot: ResMut<Robot>, mut physics: ResMut<PhysicsState>, cfg: Res<SimConfig>) {
-    drive_phase(&mut robot, &mut physics, cfg.dt());
+/// A new or changed setup (re)starts the run: `set` enters `Running` even from `Running`.
+fn restart_on_new_setup(mut next: ResMut<NextState<RunState>>) {
+    next.set(RunState::Running);
 }
 
-fn physics_system(mut physics: ResMut<PhysicsState>, mut clock: ResMut<Clock>) {
-    physics_phase(&mut physics, &mut clock);
+/// Builds the run's state from the setup, replacing the previous run's.
+fn start_run(world: &mut World) {
+    let setup = world.resource::<RunSetup>().clone();
+    let hz = f64::from(setup.config.tick_hz);
+    match world.get_resource_mut::<Time<Fixed>>() {
+        Some(mut t) => t.set_timestep_hz(hz),
+        None => world.insert_resource(Time::<Fixed>::from_hz(hz)),
+    }
+    let sim = Sim::new(&setup);
+    world.insert_resource(sim.field);
+    world.insert_resource(sim.clock);
+    world.insert_resource(sim.robot);
+    world.insert_resource(sim.odometry);
+    world.insert_resource(sim.driver);
+    world.insert_resource(sim.teleop);
+    world.insert_resource(sim.physics);
+    world.insert_resource(sim.camera);
+    world.insert_resource(sim.perception);
+    world.insert_resource(sim.roster);
+    world.insert_resource(sim.estimates);
+    world.insert_resource(sim.telemetry);
+    world.insert_resource(sim.commands);
+    world.insert_resource(sim.estimate_log);
+    world.insert_resource(sim.status);
 }
 
 #[allow(clippy::too_many_arguments)]
+fn input_system(
+    mut driver: ResMut<Driver>,
+    teleop: Res<Teleop>,
+    odo: Res<Odometry>,
+    mut robot: ResMut<Robot>,
+    estimates: Res<Estimates>,
+    clock: Res<Clock>,
+    mut log: ResMut<CommandLog>,
+) {
+    input_phase(
+        &mut driver,
+        &teleop,
+        &odo,
+        &mut robot,
+        &estimates,
+        &clock,
+        &mut log,
+    );
+}
+
+fn drive_system(mut robot: ResMut<Robot>, mut physics: ResMut<Physics>, clock: Res<Clock>) {
+    drive_phase(&mut robot, &mut physics, clock.dt());
+}
+
+fn physics_system(mut physics: ResMut<Physics>, mut clock: ResMut<Clock>) {
+    physics_phase(&mut physics, &mut clock);
+}
+
 fn sensor_system(
     mut robot: ResMut<Robot>,
-    mut odo: ResMut<OdometryState>,
+    mut odo: ResMut<Odometry>,
     mut camera: ResMut<CameraSensor>,
-    physics: Res<PhysicsState>,
-    world: Res<World>,
+    physics: Res<Physics>,
+    field: Res<Field>,
     clock: Res<Clock>,
     mut frames: MessageWriter<FrameCaptured>,
 ) {
-    if let Some(f) = sensor_phase(&mut robot, &mut odo, &mut camera, &physics, &world, &clock) {
+    if let Some(f) = sensor_phase(&mut robot, &mut odo, &mut camera, &physics, &field, &clock) {
         frames.write(FrameCaptured(f));
     }
 }
 
+fn perception_system(
+    mut perception: ResMut<Perception>,
+    field: Res<Field>,
+    mut frames: MessageReader<FrameCaptured>,
+    mut out: MessageWriter<FrameObserved>,
+) {
+    for FrameCaptured(f) in frames.read() {
+        if let Some(o) = perception_phase(&mut perception, &field, f) {
+            out.write(FrameObserved(o));
+        }
+    }
+}
+
+fn localization_system(
+    mut roster: ResMut<Roster>,
+    mut estimates: ResMut<Estimates>,
+    odo: Res<Odometry>,
+    physics: Res<Physics>,
+    mut observed: MessageReader<FrameObserved>,
+) {
+    let last = observed.read().last().map(|o| o.0.clone());
+    localization_phase(&mut roster, &mut estimates, &odo, &physics, last.as_deref());
+}
+
+#[allow(clippy::too_many_arguments)]
 fn telemetry_system(
     mut tel: ResMut<Telemetry>,
+    mut estimate_log: ResMut<EstimateLog>,
     clock: Res<Clock>,
-    physics: Res<PhysicsState>,
-    odo: Res<OdometryState>,
+    physics: Res<Physics>,
+    odo: Res<Odometry>,
     robot: Res<Robot>,
+    estimates: Res<Estimates>,
 ) {
-    telemetry_phase(&mut tel, &clock, &physics, &odo, &robot);
+    telemetry_phase(
+        &mut tel,
+        &mut estimate_log,
+        &clock,
+        &physics,
+        &odo,
+        &robot,
+        &estimates,
+    );
 }
 
-/// A headless app (`MinimalPlugins` + `SimPlugin`) in which every `update()` after this returns
-/// runs exactly one fixed step. The first update (startup) is run here; it advances no time.
-pub fn headless_app(plugin: SimPlugin) -> App {
-    headless_app_with(plugin, |_| {})
+fn status_system(
+    mut status: ResMut<RunStatus>,
+    driver: Res<Driver>,
+    robot: Res<Robot>,
+    clock: Res<Clock>,
+    setup: Res<RunSetup>,
+    mut next: ResMut<NextState<RunState>>,
+) {
+    status_phase(&mut status, &driver, &robot, &clock, setup.max_ticks);
+    if status.ended.is_some() {
+        next.set(RunState::Ended);
+    }
 }
 
-/// [`headless_app`] with more plugins (vision, localization, ...), added by `extra` after
-/// `SimPlugin`, whose resources they read.
-pub fn headless_app_with(plugin: SimPlugin, extra: impl FnOnce(&mut App)) -> App {
+/// A headless app (`MinimalPlugins` + `SimPlugin`) running `setup`, in which every `update()`
+/// after this returns runs exactly one fixed step. The first update (startup, which builds the
+/// run) is run here; it advances no time.
+pub fn headless_app(setup: RunSetup) -> App {
+    headless_app_with(setup, |_| {})
+}
+
+/// [`headless_app`] with more plugins, added by `extra` (in any order with `SimPlugin`).
+pub fn headless_app_with(setup: RunSetup, extra: impl FnOnce(&mut App)) -> App {
     let mut app = App::new();
-    let tick = Duration::from_secs_f64(plugin.config.dt());
+    let tick = Duration::from_secs_f64(setup.config.dt());
     app.add_plugins(MinimalPlugins)
-        .insert_resource(TimeUpdateStrategy::ManualDuration(tick))
-        .add_plugins(plugin);
+        .insert_resource(TimeUpdateStrategy::ManualDuration(tick));
     extra(&mut app);
+    app.add_plugins(SimPlugin).insert_resource(setup);
     app.finish();
     app.cleanup();
     app.update();

@@ -1,11 +1,15 @@
-//! Per-tick records of a run and their CSV form (pandas-ready, fixed precision, so two runs of
-//! the same inputs give byte-identical files).
+//! What a run records, tick by tick, and its CSV forms (pandas-ready, fixed precision, so two runs
+//! of the same inputs give byte-identical files): the true and odometry poses, encoders and wheels
+//! ([`Telemetry`]), and every localizer's estimate ([`EstimateLog`]). The commands of a run are
+//! recorded by `control::CommandLog`.
 
 use std::fmt::Write as _;
 
 use bevy::prelude::Resource;
 
+use crate::localization::{Estimates, PoseEstimate};
 use crate::math::Pose2;
+use crate::sim::Clock;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct TickRecord {
@@ -49,6 +53,66 @@ impl Telemetry {
                 r.left_speed,
                 r.right_speed
             );
+        }
+        s
+    }
+}
+
+/// Every localizer's estimate at every tick of a run.
+#[derive(Debug, Clone, Default, Resource)]
+pub struct EstimateLog {
+    /// The localizers' names, in the roster's order.
+    pub names: Vec<String>,
+    pub records: Vec<EstimateRecord>,
+}
+
+/// The estimates after one tick, in [`EstimateLog::names`]' order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimateRecord {
+    pub tick: u64,
+    pub time: f64,
+    pub estimates: Vec<Option<PoseEstimate>>,
+}
+
+impl EstimateLog {
+    pub fn push(&mut self, clock: &Clock, estimates: &Estimates) {
+        if self.names.is_empty() {
+            self.names = estimates.0.iter().map(|e| e.name.clone()).collect();
+        }
+        self.records.push(EstimateRecord {
+            tick: clock.tick,
+            time: clock.time(),
+            estimates: estimates.0.iter().map(|e| e.estimate).collect(),
+        });
+    }
+
+    /// One row per tick: `tick,t`, then x, y, θ (deg) and whether markers corrected it (0/1) for
+    /// each localizer; empty cells before its first estimate.
+    pub fn to_csv(&self) -> String {
+        let mut s = String::with_capacity(40 * (1 + self.names.len()) * (self.records.len() + 1));
+        s.push_str("tick,t");
+        for name in &self.names {
+            let _ = write!(s, ",{name}_x,{name}_y,{name}_theta_deg,{name}_fix");
+        }
+        s.push('\n');
+        for r in &self.records {
+            let _ = write!(s, "{},{:.3}", r.tick, r.time);
+            for est in &r.estimates {
+                match est {
+                    Some(p) => {
+                        let _ = write!(
+                            s,
+                            ",{:.6},{:.6},{:.4},{}",
+                            p.pose.x,
+                            p.pose.y,
+                            p.pose.theta.to_degrees(),
+                            u8::from(p.fix)
+                        );
+                    }
+                    None => s.push_str(",,,,"),
+                }
+            }
+            s.push('\n');
         }
         s
     }

@@ -26,8 +26,8 @@ use imageproc::geometry::approximate_polygon_dp;
 use imageproc::point::Point;
 use serde::{Deserialize, Serialize};
 
-use super::dictionary::Dictionary;
 use super::geometry::{apply, homography, otsu};
+use crate::aruco::Dictionary;
 
 /// Detector parameters; the defaults are OpenCV 4.6's, except sub-pixel refinement (on here).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -604,7 +604,7 @@ mod tests {
 
     #[test]
     fn blank_and_tiny_images_give_nothing() {
-        let d = crate::vision::dictionary::dict_5x5_100();
+        let d = crate::aruco::dict_5x5_100();
         assert!(detect(&GrayImage::new(2, 2), d, &DetectorParams::default()).is_empty());
         assert!(
             detect(

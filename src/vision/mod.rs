@@ -1,18 +1,16 @@
-//! Vision: ArUco dictionaries (data), the pure-Rust detector, marker pose (IPPE), and what the
-//! localizers receive: timestamped [`Observation`]s. The `opencv` feature adds OpenCV 4.6 as a
-//! second backend, the yardstick for ours.
+//! Vision: the pure-Rust ArUco detector, marker pose (IPPE), and what the localizers receive:
+//! [`Observation`]s, one per marker seen. The `opencv` feature adds OpenCV 4.6 as a second backend,
+//! the yardstick for ours. The dictionaries are data in [`crate::aruco`].
 //!
-//! Owns pixels → markers → poses. Knows nothing of the ECS (see `plugin` for that) or the level
-//! beyond marker sizes.
+//! Owns pixels → markers → poses. Knows nothing of the ECS (see `plugin` for that) or of levels:
+//! it is given a dictionary, marker sizes ([`crate::field::marker_sizes`]) and a camera.
 
 pub mod contours;
 pub mod detect;
-pub mod dictionary;
 pub mod geometry;
 #[cfg(feature = "opencv")]
 pub mod opencv_backend;
-pub mod parity;
-pub mod plugin;
+pub mod perception;
 pub mod pose;
 
 use std::collections::HashMap;
@@ -21,10 +19,10 @@ use glam::DVec2;
 use image::GrayImage;
 use serde::{Deserialize, Serialize};
 
+use crate::aruco::Dictionary;
 use crate::camera::CameraConfig;
 use crate::camera::render::Frame;
 use detect::{DetectorParams, detect};
-use dictionary::Dictionary;
 
 /// One marker seen in one frame, with its pose in the camera frame (OpenCV conventions).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -61,16 +59,10 @@ pub struct MarkerSizes {
 }
 
 impl MarkerSizes {
-    pub fn from_level(level: &crate::level::Level) -> Self {
-        let mut by_id = HashMap::new();
-        for m in &level.floor_markers {
-            by_id.insert(m.id, m.size);
-        }
-        for m in &level.wall_markers {
-            by_id.insert(m.id, m.size);
-        }
+    /// Sides by id (a later pair for the same id wins).
+    pub fn from_sizes(sizes: impl IntoIterator<Item = (u32, f64)>) -> Self {
         Self {
-            by_id,
+            by_id: sizes.into_iter().collect(),
             default: None,
         }
     }

@@ -8,9 +8,9 @@ use opencv::core::{Mat, Point2f, Point3f, Vector};
 use opencv::prelude::*;
 use opencv::{aruco, calib3d};
 
-use super::dictionary::Dictionary;
 use super::pose::{MarkerPose, PoseSolution, reprojection_error};
 use super::{Corners, VisionError};
+use crate::aruco::Dictionary;
 use crate::camera::CameraConfig;
 use crate::camera::truth::marker_object_points;
 use crate::math::matrix_from_rodrigues;

@@ -34,7 +34,7 @@ pub struct Identified {
     pub hamming: u32,
 }
 
-const DICT_5X5_100_TXT: &str = include_str!("../../assets/dictionaries/dict_5x5_100.txt");
+const DICT_5X5_100_TXT: &str = include_str!("../assets/dictionaries/dict_5x5_100.txt");
 
 impl Dictionary {
     /// Looks a dictionary up by OpenCV's name (`DICT_5X5_50`, `DICT_5X5_100`).

@@ -4,37 +4,7 @@
 use std::time::Instant;
 
 use crate::camera::render::{RenderOptions, Renderer};
-use crate::camera::scene::Scene;
 use crate::level::LoadedLevel;
-use crate::math::Pose2;
-use crate::physics::Physics;
-
-/// Poses spread over the field where the robot stands clear of every solid: a grid of positions,
-/// headings turning by 137.5° from one to the next so every direction is covered.
-pub fn field_poses(level: &LoadedLevel, count: usize) -> Vec<Pose2> {
-    let (w, h) = level.level.floor.size;
-    let mut candidates = Vec::new();
-    let step = 0.05;
-    let (nx, ny) = ((w / step) as i64, (h / step) as i64);
-    for iy in 0..ny {
-        for ix in 0..nx {
-            let x = -w / 2.0 + (ix as f64 + 0.5) * step;
-            let y = -h / 2.0 + (iy as f64 + 0.5) * step;
-            let theta = ((candidates.len() as f64) * 137.5).to_radians();
-            let pose = Pose2::new(x, y, crate::math::wrap_angle(theta));
-            if level.robot_fits(&pose) {
-                candidates.push(pose);
-            }
-        }
-    }
-    if candidates.is_empty() || count == 0 {
-        return Vec::new();
-    }
-    // Evenly spaced picks from the whole grid.
-    (0..count)
-        .map(|i| candidates[i * candidates.len() / count])
-        .collect()
-}
 
 /// Median and 90th percentile of a sample (ms).
 #[derive(Debug, Clone, Copy)]
@@ -65,10 +35,10 @@ pub struct RenderReport {
 
 /// Times the renderer over `count` poses across the field, on the calling thread.
 pub fn render(level: &LoadedLevel, count: usize, repeats: usize) -> RenderReport {
-    let scene = Scene::from_level(level);
-    let parts = Physics::new(level, level.level.start_pose.into(), 0.01).part_boxes();
+    let scene = crate::field::render_scene(level);
+    let parts = crate::field::parts_at_rest(level);
     let mut renderer = Renderer::new(&level.camera);
-    let poses = field_poses(level, count);
+    let poses = super::parity::field_poses(level, count);
     let full_opts = RenderOptions::default();
     let single_opts = RenderOptions {
         antialias: false,
@@ -136,8 +106,8 @@ pub fn vision_report(
     level: &LoadedLevel,
     per_condition: usize,
 ) -> Result<String, crate::vision::VisionError> {
+    use super::parity::{common_corner_rms, conditions, frames, score};
     use crate::vision::Backend;
-    use crate::vision::parity::{common_corner_rms, conditions, frames, score};
     let set = frames(level, per_condition);
     #[cfg_attr(not(feature = "opencv"), allow(unused_mut))]
     let mut backends = vec![Backend::Rust];

@@ -10,13 +10,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::dataset::{Dataset, Image, Kind, Spec, generate, theta_deg};
-use super::features::{Layout, approach2};
-use super::metrics::{Metrics, metrics};
-use super::model::{Approach, Model, ModelKind, Targets, Theta};
 use crate::level::LoadedLevel;
-use crate::localization::{Ekf, Localizer, MarkerMap, MlMarkers, TickInput, average};
+use crate::localization::{Ekf, Localizer, MarkerFix, MarkerMap, MlMarkers, TickInput, average};
 use crate::math::{Pose2, wrap_angle};
+use crate::ml::dataset::{
+    Dataset, Image, Kind, Spec, generate, per_image, per_marker, split, take, take_rows, theta_deg,
+};
+use crate::ml::features::approach2;
+use crate::ml::metrics::{Metrics, metrics};
+use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Scale {
@@ -93,62 +95,6 @@ impl Config {
         }
         s
     }
-}
-
-/// Rows of approach 1 (per image).
-pub fn per_image(ds: &[Image], layout: &Layout) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-    let mut f = Vec::new();
-    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
-    for im in ds {
-        f.extend(layout.approach1(&im.markers));
-        x.push(im.pose.x);
-        y.push(im.pose.y);
-        t.push(theta_deg(&im.pose));
-    }
-    (f, x, y, t)
-}
-
-/// Rows of approach 2 (per marker), optionally floor markers only.
-pub fn per_marker(
-    ds: &[Image],
-    keep: &dyn Fn(u32) -> bool,
-) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-    let mut f = Vec::new();
-    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
-    for im in ds {
-        for m in im.markers.iter().filter(|m| keep(m.id)) {
-            f.extend(approach2(m));
-            x.push(im.pose.x);
-            y.push(im.pose.y);
-            t.push(theta_deg(&im.pose));
-        }
-    }
-    (f, x, y, t)
-}
-
-/// 85/15 random split of indices, seeded.
-pub fn split(n: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
-    use rand::seq::SliceRandom;
-    let mut idx: Vec<usize> = (0..n).collect();
-    idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let cut = (n as f64 * 0.85).round() as usize;
-    let mut test = idx.split_off(cut);
-    // Each side in dataset order (grid order): rows of the same tree node, near poses, then sit
-    // near each other in memory (with this the forest trained faster on all of A; see
-    // docs/benchmarks.md for what is and is not known about why).
-    idx.sort_unstable();
-    test.sort_unstable();
-    (idx, test)
-}
-
-fn take(v: &[f64], idx: &[usize]) -> Vec<f64> {
-    idx.iter().map(|&i| v[i]).collect()
-}
-
-fn take_rows(f: &[f64], d: usize, idx: &[usize]) -> Vec<f64> {
-    idx.iter()
-        .flat_map(|&i| f[i * d..(i + 1) * d].iter().copied())
-        .collect()
 }
 
 /// One evaluated model: metrics per target, training and response time.
@@ -473,9 +419,8 @@ fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] 
     let mut pairs = Vec::with_capacity(d.images.len());
     for (k, im) in d.images.iter().enumerate() {
         let input = TickInput {
-            odometry: if k == 0 { (0.0, 0.0) } else { odo[k - 1] },
+            odometry: if k == 0 { (0.0, 0.0) } else { odo[k - 1] }.into(),
             markers: Some(&im.markers),
-            truth: im.pose,
         };
         loc.update(&input);
         if let Some(e) = loc.estimate() {
@@ -509,7 +454,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         let dir = cfg.data.as_ref().map(|d| d.join(format!("{kind:?}")));
         if let Some(dir) = dir.as_ref().filter(|d| d.join("meta.json").exists()) {
             let d = Dataset::load(dir)?;
-            let want = super::dataset::poses(level, &spec).len() as u64;
+            let want = crate::ml::dataset::poses(level, &spec).len() as u64;
             let m = &d.meta;
             if m.kind != kind
                 || m.grid_m != spec.step()
@@ -679,7 +624,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         );
         for im in &d.images {
             for m in im.markers.iter().filter(|m| is_floor(m.id)) {
-                if let Some((p, _, _)) = map.robot_pose(m) {
+                if let Some(MarkerFix { pose: p, .. }) = map.robot_pose(m) {
                     let pred = rf2.predict(&approach2(m))?;
                     let (x, y, th) = pred[0];
                     ax.push(p.x);
@@ -825,7 +770,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
                 im.markers
                     .iter()
                     .filter_map(|m| full_map.robot_pose(m))
-                    .map(|r| r.0)
+                    .map(|r| r.pose)
                     .collect()
             }),
         );
@@ -872,7 +817,7 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         let mut ekf_ml = Ekf::new(
             "ml2-ekf",
             MlMarkers {
-                model: rf2_all,
+                model: std::sync::Arc::new(rf2_all),
                 sigma,
             },
             start,

@@ -5,14 +5,39 @@
 use glam::{DMat3, DVec2, DVec3};
 use image::GrayImage;
 
-use super::{Backend, MarkerSizes, Observation, Vision, VisionError, frame_image};
 use crate::camera::CameraConfig;
 use crate::camera::render::{RenderOptions, Renderer};
-use crate::camera::scene::Scene;
 use crate::camera::truth::{FrameTruth, truth};
 use crate::level::LoadedLevel;
 use crate::math::{Pose2, matrix_from_rodrigues};
-use crate::physics::Physics;
+use crate::vision::{Backend, Observation, Vision, VisionError, frame_image};
+
+/// Poses spread over the field where the robot stands clear of every solid: a grid of positions,
+/// headings turning by 137.5° from one to the next so every direction is covered.
+pub fn field_poses(level: &LoadedLevel, count: usize) -> Vec<Pose2> {
+    let (w, h) = level.level.floor.size;
+    let mut candidates = Vec::new();
+    let step = 0.05;
+    let (nx, ny) = ((w / step) as i64, (h / step) as i64);
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let x = -w / 2.0 + (ix as f64 + 0.5) * step;
+            let y = -h / 2.0 + (iy as f64 + 0.5) * step;
+            let theta = ((candidates.len() as f64) * 137.5).to_radians();
+            let pose = Pose2::new(x, y, crate::math::wrap_angle(theta));
+            if level.robot_fits(&pose) {
+                candidates.push(pose);
+            }
+        }
+    }
+    if candidates.is_empty() || count == 0 {
+        return Vec::new();
+    }
+    // Evenly spaced picks from the whole grid.
+    (0..count)
+        .map(|i| candidates[i * candidates.len() / count])
+        .collect()
+}
 
 /// One imaging condition of the set.
 #[derive(Debug, Clone)]
@@ -81,9 +106,9 @@ pub struct ParityFrame {
 
 /// Renders `per_condition` frames for each condition (seeded, deterministic).
 pub fn frames(level: &LoadedLevel, per_condition: usize) -> Vec<ParityFrame> {
-    let scene = Scene::from_level(level);
-    let parts = Physics::new(level, level.level.start_pose.into(), 0.01).part_boxes();
-    let poses = crate::bench::field_poses(level, per_condition * 3);
+    let scene = crate::field::render_scene(level);
+    let parts = crate::field::parts_at_rest(level);
+    let poses = field_poses(level, per_condition * 3);
     let mut out = Vec::new();
     for (ci, cond) in conditions().into_iter().enumerate() {
         let mut r = Renderer::new(&cond.camera);
@@ -180,7 +205,7 @@ pub fn score(
     let vision = Vision::new(
         backend,
         level.dictionary,
-        MarkerSizes::from_level(&level.level),
+        crate::field::marker_sizes(&level.level),
     );
     let mut s = Score::default();
     let start = std::time::Instant::now();

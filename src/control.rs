@@ -1,0 +1,130 @@
+//! Who drives the robot: one [`Controller`] interface that the route follower, the keyboard (and
+//! any external program) through [`Teleop`], a replay and, later, the autopilot all implement.
+//! Each tick the input phase asks the run's controller for one [`DriveCommand`] and records it in
+//! the run's [`CommandLog`], so that any run can be replayed by [`Replay`], which is just another
+//! controller.
+//!
+//! A controller sees what the robot knows, never the truth: its odometry, its wheels and every
+//! localizer's latest estimate ([`ControlInput`]). Owns no ECS state; `sim` holds the run's
+//! controller as the `Driver` resource.
+
+use std::sync::Arc;
+
+use bevy::prelude::Resource;
+use serde::{Deserialize, Serialize};
+
+use crate::localization::Estimates;
+use crate::math::Pose2;
+use crate::robot::route::{Route, RouteFollower};
+use crate::robot::{DriveCommand, RobotConfig, WheelState};
+
+/// What a controller may read when it decides a tick's command.
+pub struct ControlInput<'a> {
+    /// The tick about to be simulated (0 for the first).
+    pub tick: u64,
+    pub dt: f64,
+    /// The robot's dead-reckoning pose.
+    pub odometry: Pose2,
+    pub wheels: WheelState,
+    pub robot: &'a RobotConfig,
+    /// Every localizer's estimate after the previous tick.
+    pub estimates: &'a Estimates,
+    /// The latest command from outside the run (keyboard, external program, test).
+    pub teleop: DriveCommand,
+}
+
+/// Decides the wheel command of each tick.
+pub trait Controller: Send + Sync {
+    fn command(&mut self, input: &ControlInput) -> DriveCommand;
+    /// Whether it has nothing left to do (a route done, a replay played out). Teleop never is.
+    fn finished(&self) -> bool {
+        false
+    }
+}
+
+/// Which controller a run starts with (data: a run is rebuilt from it on every restart).
+#[derive(Debug, Clone, Default)]
+pub enum ControllerSetup {
+    /// The command comes from outside the run: the [`Teleop`] resource (keyboard, an external
+    /// program, a test). The robot stands until one is given.
+    #[default]
+    Teleop,
+    /// A scripted route, steered on odometry.
+    Route(Route),
+    /// The commands of a recorded run, tick by tick.
+    Replay(Arc<CommandLog>),
+}
+
+impl ControllerSetup {
+    /// A fresh controller for a new run.
+    pub fn build(&self) -> Box<dyn Controller> {
+        match self {
+            Self::Teleop => Box::new(TeleopController),
+            Self::Route(r) => Box::new(RouteFollower::new(r.clone())),
+            Self::Replay(log) => Box::new(Replay::new(log.clone())),
+        }
+    }
+
+    /// The start pose this controller's setup brings with it (a route's own start).
+    pub fn start(&self) -> Option<Pose2> {
+        match self {
+            Self::Route(r) => r.start.map(Pose2::from),
+            Self::Teleop | Self::Replay(_) => None,
+        }
+    }
+}
+
+/// The command from outside the run, read by the teleop controller at every tick.
+#[derive(Debug, Clone, Copy, Default, Resource)]
+pub struct Teleop(pub DriveCommand);
+
+struct TeleopController;
+
+impl Controller for TeleopController {
+    fn command(&mut self, input: &ControlInput) -> DriveCommand {
+        input.teleop
+    }
+}
+
+impl Controller for RouteFollower {
+    fn command(&mut self, i: &ControlInput) -> DriveCommand {
+        RouteFollower::command(self, &i.odometry, &i.wheels, i.robot, i.dt)
+    }
+    fn finished(&self) -> bool {
+        RouteFollower::finished(self)
+    }
+}
+
+/// Every command of a run, one per tick: entry n was applied in tick n + 1.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, Resource)]
+pub struct CommandLog {
+    pub commands: Vec<DriveCommand>,
+}
+
+/// Plays a [`CommandLog`] back; stops the robot once it is played out.
+pub struct Replay {
+    log: Arc<CommandLog>,
+    next: usize,
+}
+
+impl Replay {
+    pub fn new(log: Arc<CommandLog>) -> Self {
+        Self { log, next: 0 }
+    }
+}
+
+impl Controller for Replay {
+    fn command(&mut self, _: &ControlInput) -> DriveCommand {
+        let c = self
+            .log
+            .commands
+            .get(self.next)
+            .copied()
+            .unwrap_or(DriveCommand::STOP);
+        self.next += 1;
+        c
+    }
+    fn finished(&self) -> bool {
+        self.next >= self.log.commands.len()
+    }
+}

@@ -1,0 +1,67 @@
+//! Perception in a run: each new camera frame becomes [`FrameObservations`] for the localizers.
+//! [`Perception`] holds the run's detector and the latest frame's observations; the simulation's
+//! perception phase calls [`Perception::observe`] and publishes [`FrameObserved`].
+
+use std::sync::Arc;
+
+use bevy::prelude::{Message, Resource};
+
+use super::{Observation, Vision, frame_image};
+use crate::camera::CameraConfig;
+use crate::sim::CameraFrame;
+
+/// The markers seen in one camera frame.
+#[derive(Debug, Clone)]
+pub struct FrameObservations {
+    pub tick: u64,
+    pub time: f64,
+    pub observations: Vec<Observation>,
+}
+
+/// Published for every processed camera frame.
+#[derive(Debug, Clone, Message)]
+pub struct FrameObserved(pub Arc<FrameObservations>);
+
+/// The run's detector (none: no perception) and the latest frame's observations.
+#[derive(Resource)]
+pub struct Perception {
+    vision: Option<Vision>,
+    pub latest: Option<Arc<FrameObservations>>,
+    /// Frames the backend failed on (the error is logged once per frame).
+    pub failures: u64,
+}
+
+impl Perception {
+    pub fn new(vision: Option<Vision>) -> Self {
+        Self {
+            vision,
+            latest: None,
+            failures: 0,
+        }
+    }
+
+    /// The markers in `frame`, when the run has a detector and it succeeds.
+    pub fn observe(
+        &mut self,
+        frame: &CameraFrame,
+        camera: &CameraConfig,
+    ) -> Option<Arc<FrameObservations>> {
+        let vision = self.vision.as_ref()?;
+        match vision.observe(&frame_image(&frame.frame), camera) {
+            Ok(observations) => {
+                let o = Arc::new(FrameObservations {
+                    tick: frame.tick,
+                    time: frame.time,
+                    observations,
+                });
+                self.latest = Some(o.clone());
+                Some(o)
+            }
+            Err(e) => {
+                self.failures += 1;
+                bevy::log::error!("vision at tick {}: {e}", frame.tick);
+                None
+            }
+        }
+    }
+}

@@ -5,7 +5,7 @@ mod common;
 
 use rafsim::ml::dataset::{Dataset, Kind, Spec, generate};
 use rafsim::ml::features::{Layout, MarkerObs, approach2};
-use rafsim::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+use rafsim::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
 
 #[test]
 fn approach_1_matrix_is_49_by_7_in_id_order() {
@@ -86,23 +86,14 @@ fn datasets_are_deterministic_and_shards_merge_to_the_same_files() {
 
 fn small_model(l: &rafsim::level::LoadedLevel) -> (Model, Vec<f64>) {
     let ds = generate(l, &tiny(Kind::A), &|_| {});
-    let (f, x, y, t) = rafsim::ml::dataset::per_image(&ds.images, &ds.meta.layout);
-    let m = Model::train(
-        ModelKind::Knn,
-        Approach::PerImage,
-        Theta::Sincos,
-        &f,
-        343,
-        &Targets {
-            x: &x,
-            y: &y,
-            theta_deg: &t,
-        },
-        l.marker_set_hash(),
-        1,
-    )
-    .unwrap();
-    (m, f)
+    let rows = rafsim::ml::dataset::per_image(&ds.images, &ds.meta.layout);
+    assert_eq!(rows.width, 343);
+    let params = TrainParams::new(ModelKind::Knn, Approach::PerImage)
+        .theta(Theta::Sincos)
+        .marker_set_hash(l.marker_set_hash())
+        .seed(1);
+    let m = Model::train(&params, &rows).unwrap();
+    (m, rows.features)
 }
 
 #[test]
@@ -117,14 +108,13 @@ fn model_files_round_trip_and_bad_files_are_refused_clearly() {
         truth.iter().map(|p| p.2).collect(),
     );
     let sigma = m
-        .measure_residuals(
-            &f[..343 * 4],
-            &Targets {
-                x: &tx,
-                y: &ty,
-                theta_deg: &tt,
-            },
-        )
+        .measure_residuals(&rafsim::ml::dataset::Rows {
+            features: f[..343 * 4].to_vec(),
+            width: 343,
+            x: tx,
+            y: ty,
+            theta_deg: tt,
+        })
         .unwrap();
     assert!(
         (sigma[0] - 0.01).abs() < 1e-9 && sigma[1] < 1e-12 && sigma[2] < 1e-9,

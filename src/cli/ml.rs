@@ -5,9 +5,9 @@ use std::path::PathBuf;
 use super::{CliError, CliResult, load_level};
 use crate::lab::paper::{self, Scale};
 use crate::ml::dataset::{Dataset, Kind, Spec, generate};
-use crate::ml::dataset::{per_image, per_marker};
+use crate::ml::dataset::{Rows, per_image, per_marker};
 use crate::ml::metrics::metrics;
-use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
 
 #[derive(clap::Args, Debug)]
 #[command(args_conflicts_with_subcommands = true)]
@@ -138,13 +138,11 @@ pub struct TrainArgs {
     pub out: PathBuf,
 }
 
-fn rows(ds: &Dataset, approach: u8) -> (Vec<f64>, usize, Vec<f64>, Vec<f64>, Vec<f64>) {
+fn rows(ds: &Dataset, approach: u8) -> Rows {
     if approach == 1 {
-        let (f, x, y, t) = per_image(&ds.images, &ds.meta.layout);
-        (f, ds.meta.layout.approach1_len(), x, y, t)
+        per_image(&ds.images, &ds.meta.layout)
     } else {
-        let (f, x, y, t) = per_marker(&ds.images, &|_| true);
-        (f, 7, x, y, t)
+        per_marker(&ds.images, &|_| true)
     }
 }
 
@@ -155,27 +153,17 @@ fn hash_of(ds: &Dataset) -> Result<u64, CliError> {
 
 pub fn train(a: TrainArgs) -> CliResult {
     let ds = Dataset::load(&a.data).map_err(CliError::input)?;
-    let (f, d, x, y, t) = rows(&ds, a.approach);
+    let rows = rows(&ds, a.approach);
     let approach = if a.approach == 1 {
         Approach::PerImage
     } else {
         Approach::PerMarker
     };
-    let m = Model::train(
-        a.model,
-        approach,
-        a.theta,
-        &f,
-        d,
-        &Targets {
-            x: &x,
-            y: &y,
-            theta_deg: &t,
-        },
-        hash_of(&ds)?,
-        a.seed,
-    )
-    .map_err(CliError::failed)?;
+    let params = TrainParams::new(a.model, approach)
+        .theta(a.theta)
+        .marker_set_hash(hash_of(&ds)?)
+        .seed(a.seed);
+    let m = Model::train(&params, &rows).map_err(CliError::failed)?;
     m.save(&a.out).map_err(CliError::failed)?;
     let note = m.training_note();
     println!(
@@ -184,8 +172,8 @@ pub fn train(a: TrainArgs) -> CliResult {
         a.model,
         a.approach,
         a.theta,
-        x.len(),
-        d,
+        rows.len(),
+        rows.width,
         m.header.train_seconds,
         if note.is_empty() {
             String::new()
@@ -212,9 +200,9 @@ pub fn eval(a: EvalArgs) -> CliResult {
     } else {
         2
     };
-    let (f, _, x, y, t) = rows(&ds, approach);
+    let rows = rows(&ds, approach);
     let start = std::time::Instant::now();
-    let pred = model.predict(&f).map_err(CliError::input)?;
+    let pred = model.predict(&rows.features).map_err(CliError::input)?;
     let per = start.elapsed().as_secs_f64() * 1e3 / pred.len().max(1) as f64;
     let col = |k: usize| {
         pred.iter()
@@ -229,9 +217,14 @@ pub fn eval(a: EvalArgs) -> CliResult {
     );
     println!("  target       MAE       RMSE      NRMSE     R2        rel.err%");
     for (name, truth, k, wrap) in [
-        ("x [m]", &x, 0, false),
-        ("y [m]", &y, 1, false),
-        ("theta [deg]", &t, 2, model.header.theta == Theta::Sincos),
+        ("x [m]", &rows.x, 0, false),
+        ("y [m]", &rows.y, 1, false),
+        (
+            "theta [deg]",
+            &rows.theta_deg,
+            2,
+            model.header.theta == Theta::Sincos,
+        ),
     ] {
         let m = metrics(truth, &col(k), wrap);
         println!(

@@ -62,7 +62,7 @@ pub fn compare(
         out(format!("  rafsim: {}", e.note));
     }
     if !sklearn {
-        out(format!("  scikit-learn: not run (--no-sklearn)"));
+        out("  scikit-learn: not run (--no-sklearn)".to_string());
         return Ok(());
     }
     // scikit-learn on the same split, if available.

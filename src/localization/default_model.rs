@@ -10,9 +10,9 @@
 use std::path::PathBuf;
 
 use crate::level::LoadedLevel;
-use crate::ml::dataset::per_marker;
 use crate::ml::dataset::{Kind, Spec, generate};
-use crate::ml::model::{Approach, Model, ModelKind, Targets, Theta};
+use crate::ml::dataset::{per_marker, split};
+use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
 
 pub fn cache_dir() -> PathBuf {
     if let Some(d) = std::env::var_os("RAFSIM_CACHE") {
@@ -50,39 +50,14 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, Strin
     spec.grid = 0.10;
     spec.headings = 16;
     let ds = generate(level, &spec, &|_| {});
-    let (f, x, y, t) = per_marker(&ds.images, &|_| true);
+    let rows = per_marker(&ds.images, &|_| true);
     // Train on 85 % of the rows and measure the residuals on the rest (the fused EKF's noise).
-    let (train, test) = crate::ml::dataset::split(x.len(), 0);
-    let pick = |v: &[f64], idx: &[usize]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
-    let rows = |idx: &[usize]| {
-        idx.iter()
-            .flat_map(|&i| f[i * 7..(i + 1) * 7].iter().copied())
-            .collect::<Vec<f64>>()
-    };
-    let (xt, yt, tt) = (pick(&x, &train), pick(&y, &train), pick(&t, &train));
-    let mut m = Model::train(
-        ModelKind::Rf,
-        Approach::PerMarker,
-        Theta::Sincos,
-        &rows(&train),
-        7,
-        &Targets {
-            x: &xt,
-            y: &yt,
-            theta_deg: &tt,
-        },
-        level.marker_set_hash(),
-        0,
-    )?;
-    let (xv, yv, tv) = (pick(&x, &test), pick(&y, &test), pick(&t, &test));
-    let sigma = m.measure_residuals(
-        &rows(&test),
-        &Targets {
-            x: &xv,
-            y: &yv,
-            theta_deg: &tv,
-        },
-    )?;
+    let (train, test) = split(rows.len(), 0);
+    let params = TrainParams::new(ModelKind::Rf, Approach::PerMarker)
+        .theta(Theta::Sincos)
+        .marker_set_hash(level.marker_set_hash());
+    let mut m = Model::train(&params, &rows.subset(&train))?;
+    let sigma = m.measure_residuals(&rows.subset(&test))?;
     log(&format!(
         "default ML model: held-out RMS error {:.1} mm, {:.1} mm, {:.1} deg",
         sigma[0] * 1e3,
@@ -94,7 +69,7 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, Strin
     log(&format!(
         "default ML model: trained on {} of {} rows in {:.1} s",
         train.len(),
-        x.len(),
+        rows.len(),
         m.header.train_seconds
     ));
     Model::load(&path, Some(level.marker_set_hash()))

@@ -442,35 +442,70 @@ impl Dataset {
     }
 }
 
-/// Rows of approach 1 (per image).
-pub fn per_image(ds: &[Image], layout: &Layout) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-    let mut f = Vec::new();
-    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
-    for im in ds {
-        f.extend(layout.approach1(&im.markers));
-        x.push(im.pose.x);
-        y.push(im.pose.y);
-        t.push(theta_deg(&im.pose));
+/// Training rows: a feature matrix (row-major, `width` values a row) and the pose targets.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Rows {
+    pub features: Vec<f64>,
+    pub width: usize,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    /// θ in degrees in [0, 360).
+    pub theta_deg: Vec<f64>,
+}
+
+impl Rows {
+    fn empty(width: usize) -> Self {
+        Self {
+            width,
+            ..Self::default()
+        }
     }
-    (f, x, y, t)
+
+    fn push(&mut self, features: impl IntoIterator<Item = f64>, pose: &Pose2) {
+        self.features.extend(features);
+        self.x.push(pose.x);
+        self.y.push(pose.y);
+        self.theta_deg.push(theta_deg(pose));
+    }
+
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// The rows at `idx`, in that order.
+    pub fn subset(&self, idx: &[usize]) -> Rows {
+        Rows {
+            features: take_rows(&self.features, self.width, idx),
+            width: self.width,
+            x: take(&self.x, idx),
+            y: take(&self.y, idx),
+            theta_deg: take(&self.theta_deg, idx),
+        }
+    }
+}
+
+/// Rows of approach 1 (per image).
+pub fn per_image(ds: &[Image], layout: &Layout) -> Rows {
+    let mut rows = Rows::empty(layout.approach1_len());
+    for im in ds {
+        rows.push(layout.approach1(&im.markers), &im.pose);
+    }
+    rows
 }
 
 /// Rows of approach 2 (per marker), optionally floor markers only.
-pub fn per_marker(
-    ds: &[Image],
-    keep: &dyn Fn(u32) -> bool,
-) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
-    let mut f = Vec::new();
-    let (mut x, mut y, mut t) = (Vec::new(), Vec::new(), Vec::new());
+pub fn per_marker(ds: &[Image], keep: &dyn Fn(u32) -> bool) -> Rows {
+    let mut rows = Rows::empty(super::features::APPROACH2_LEN);
     for im in ds {
         for m in im.markers.iter().filter(|m| keep(m.id)) {
-            f.extend(approach2(m));
-            x.push(im.pose.x);
-            y.push(im.pose.y);
-            t.push(theta_deg(&im.pose));
+            rows.push(approach2(m), &im.pose);
         }
     }
-    (f, x, y, t)
+    rows
 }
 
 /// 85/15 random split of indices, seeded.

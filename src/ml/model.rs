@@ -26,6 +26,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::dataset::Rows;
 use super::forest::{self, Forest, TrainData, Tree};
 use super::knn::Knn;
 use super::mlp::Mlp;
@@ -211,48 +212,97 @@ impl Regressor {
     }
 }
 
-/// Training targets: x, y and θ (degrees) per row.
-pub struct Targets<'a> {
-    pub x: &'a [f64],
-    pub y: &'a [f64],
-    pub theta_deg: &'a [f64],
+/// What to train: the model kind, the approach its features follow, θ's encoding, the marker set
+/// it is for, and the seed of its random streams (target `i`'s is `seed + i`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainParams {
+    pub kind: ModelKind,
+    pub approach: Approach,
+    pub theta: Theta,
+    pub marker_set_hash: u64,
+    pub seed: u64,
+}
+
+impl TrainParams {
+    /// `kind` on `approach`'s features, θ in degrees, seed 0, no marker set.
+    pub fn new(kind: ModelKind, approach: Approach) -> Self {
+        Self {
+            kind,
+            approach,
+            theta: Theta::Deg,
+            marker_set_hash: 0,
+            seed: 0,
+        }
+    }
+
+    pub fn theta(mut self, theta: Theta) -> Self {
+        self.theta = theta;
+        self
+    }
+
+    pub fn marker_set_hash(mut self, hash: u64) -> Self {
+        self.marker_set_hash = hash;
+        self
+    }
+
+    pub fn seed(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self
+    }
 }
 
 impl Model {
-    /// Trains one regressor per target, in parallel.
-    #[allow(clippy::too_many_arguments)]
-    pub fn train(
-        kind: ModelKind,
-        approach: Approach,
-        theta: Theta,
-        features: &[f64],
-        n_features: usize,
-        t: &Targets,
-        marker_set_hash: u64,
-        seed: u64,
-    ) -> Result<Model, String> {
+    /// Trains one regressor per target, in parallel. The rows are checked first: at least one,
+    /// and a whole number of rows of features.
+    pub fn train(params: &TrainParams, rows: &Rows) -> Result<Model, String> {
         let start = std::time::Instant::now();
-        let mut cols: Vec<Vec<f64>> = vec![t.x.to_vec(), t.y.to_vec()];
-        match theta {
-            Theta::Deg => cols.push(t.theta_deg.to_vec()),
-            Theta::Sincos => {
-                cols.push(t.theta_deg.iter().map(|d| d.to_radians().sin()).collect());
-                cols.push(t.theta_deg.iter().map(|d| d.to_radians().cos()).collect());
-            }
-        }
-        if t.x.is_empty() {
+        if rows.is_empty() {
             return Err("no training rows".into());
         }
-        let targets = Regressor::fit_all(kind, features, n_features, &cols, seed);
+        let n = rows.len();
+        if rows.width == 0
+            || rows.features.len() != n * rows.width
+            || rows.y.len() != n
+            || rows.theta_deg.len() != n
+        {
+            return Err(format!(
+                "{} feature values and {}/{}/{} targets do not make {n} rows of {} features",
+                rows.features.len(),
+                rows.x.len(),
+                rows.y.len(),
+                rows.theta_deg.len(),
+                rows.width
+            ));
+        }
+        let mut cols: Vec<Vec<f64>> = vec![rows.x.clone(), rows.y.clone()];
+        match params.theta {
+            Theta::Deg => cols.push(rows.theta_deg.clone()),
+            Theta::Sincos => {
+                cols.push(
+                    rows.theta_deg
+                        .iter()
+                        .map(|d| d.to_radians().sin())
+                        .collect(),
+                );
+                cols.push(
+                    rows.theta_deg
+                        .iter()
+                        .map(|d| d.to_radians().cos())
+                        .collect(),
+                );
+            }
+        }
+        let targets =
+            Regressor::fit_all(params.kind, &rows.features, rows.width, &cols, params.seed);
         Ok(Model {
             header: Header {
                 format: FORMAT,
-                approach,
-                model: kind,
-                theta,
-                marker_set_hash: format!("{marker_set_hash:016x}"),
-                n_features,
-                train_rows: t.x.len(),
+                approach: params.approach,
+                model: params.kind,
+                theta: params.theta,
+                marker_set_hash: format!("{:016x}", params.marker_set_hash),
+                n_features: rows.width,
+                train_rows: n,
                 train_seconds: start.elapsed().as_secs_f64(),
                 payload_len: 0,
                 checksum: String::new(),
@@ -307,14 +357,21 @@ impl Model {
     }
 
     /// Measures the RMS residuals on held-out rows and records them in the header.
-    pub fn measure_residuals(&mut self, features: &[f64], t: &Targets) -> Result<[f64; 3], String> {
-        let pred = self.predict(features)?;
+    pub fn measure_residuals(&mut self, rows: &Rows) -> Result<[f64; 3], String> {
+        let pred = self.predict(&rows.features)?;
+        if pred.len() != rows.len() {
+            return Err(format!(
+                "{} predictions for {} rows",
+                pred.len(),
+                rows.len()
+            ));
+        }
         let n = pred.len().max(1) as f64;
         let mut sq = [0.0; 3];
         for (i, p) in pred.iter().enumerate() {
-            sq[0] += (p.0 - t.x[i]).powi(2);
-            sq[1] += (p.1 - t.y[i]).powi(2);
-            let dth = ((p.2 - t.theta_deg[i] + 180.0).rem_euclid(360.0) - 180.0).to_radians();
+            sq[0] += (p.0 - rows.x[i]).powi(2);
+            sq[1] += (p.1 - rows.y[i]).powi(2);
+            let dth = ((p.2 - rows.theta_deg[i] + 180.0).rem_euclid(360.0) - 180.0).to_radians();
             sq[2] += dth * dth;
         }
         let sigma = sq.map(|s| (s / n).sqrt());

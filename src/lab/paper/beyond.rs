@@ -1,0 +1,181 @@
+//! Beyond the paper: the protocol it did not run. Approach 1 trained on A and tested on D
+//! (positions never seen in training), θ also by (sin, cos); per-image means of the per-marker
+//! estimates; and the EKFs (analytic, and ML approach 2 fused) along D's route.
+
+use std::fmt::Write as _;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::{Config, Report};
+use crate::level::LoadedLevel;
+use crate::localization::{Ekf, Localizer, MarkerMap, MlMarkers, MlPerMarker, TickInput, average};
+use crate::math::{Pose2, wrap_angle};
+use crate::ml::dataset::{Dataset, Image, per_image, per_marker, split, theta_deg};
+use crate::ml::metrics::{Metrics, metrics};
+use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
+
+/// Simulated odometry increments along a pose sequence (the route's true motion plus slip).
+fn odometry_along(route: &[Pose2], seed: u64) -> Vec<(f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0D0);
+    let slip = Normal::new(0.0, 0.02).unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("valid"));
+    route
+        .windows(2)
+        .map(|w| {
+            let (dx, dy) = (w[1].x - w[0].x, w[1].y - w[0].y);
+            let ds = dx.hypot(dy) * (1.0 + slip.sample(&mut rng));
+            let dth = wrap_angle(w[1].theta - w[0].theta) * (1.0 + slip.sample(&mut rng));
+            (ds, dth)
+        })
+        .collect()
+}
+
+/// Metrics of (estimate, truth) pose pairs: x, y, and θ in degrees, wrapped.
+fn pose_metrics(pairs: &[(Pose2, Pose2)]) -> [Metrics; 3] {
+    let (mut est, mut truth) = ([vec![], vec![], vec![]], [vec![], vec![], vec![]]);
+    for (e, t) in pairs {
+        for (k, (a, b)) in [(e.x, t.x), (e.y, t.y), (theta_deg(e), theta_deg(t))]
+            .into_iter()
+            .enumerate()
+        {
+            est[k].push(a);
+            truth[k].push(b);
+        }
+    }
+    [
+        metrics(&truth[0], &est[0], false),
+        metrics(&truth[1], &est[1], false),
+        metrics(&truth[2], &est[2], true),
+    ]
+}
+
+/// Runs a localizer along D and returns its metrics (x, y, θ wrapped).
+fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] {
+    let route: Vec<Pose2> = d.images.iter().map(|i| i.pose).collect();
+    let odo = odometry_along(&route, seed);
+    let mut pairs = Vec::with_capacity(d.images.len());
+    for (k, im) in d.images.iter().enumerate() {
+        let input = TickInput {
+            odometry: if k == 0 { (0.0, 0.0) } else { odo[k - 1] }.into(),
+            markers: Some(&im.markers),
+        };
+        loc.update(&input);
+        if let Some(e) = loc.estimate() {
+            pairs.push((e.pose, im.pose));
+        }
+    }
+    pose_metrics(&pairs)
+}
+
+/// The "beyond the paper" part of the report.
+pub(super) fn section(
+    level: &LoadedLevel,
+    cfg: &Config,
+    a: &Dataset,
+    d: &Dataset,
+    log: &dyn Fn(&str),
+    report: &mut Report,
+) -> Result<(), String> {
+    let hash = level.marker_set_hash();
+    log("honest protocol: approach 1 trained on A, tested on D; EKFs along D");
+    let layout = &a.meta.layout;
+    let on_a = per_image(&a.images, layout);
+    let on_d = per_image(&d.images, layout);
+    let mut honest = String::from(
+        "\n### Beyond the paper: trained on A, tested on D (positions never seen in training)\n\n| method | MAE x [m] | MAE y [m] | MAE θ [°] (wrapped) | RMSE x [m] | RMSE y [m] | RMSE θ [°] |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut honest_csv =
+        String::from("method,mae_x,mae_y,mae_theta_deg,rmse_x,rmse_y,rmse_theta_deg\n");
+    let mut push = |name: &str, m: &[Metrics; 3]| {
+        report.beyond.push((name.to_string(), *m));
+        let _ = writeln!(
+            honest,
+            "| {name} | {:.4} | {:.4} | {:.2} | {:.4} | {:.4} | {:.2} |",
+            m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
+        );
+        let _ = writeln!(
+            honest_csv,
+            "{name},{},{},{},{},{},{}",
+            m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
+        );
+    };
+    for theta in [Theta::Deg, Theta::Sincos] {
+        let params = TrainParams::new(ModelKind::Rf, Approach::PerImage)
+            .theta(theta)
+            .marker_set_hash(hash)
+            .seed(cfg.seed);
+        let m = Model::train(&params, &on_a)?;
+        let pred = m.predict(&on_d.features)?;
+        let col = |k: usize| {
+            pred.iter()
+                .map(|p| [p.0, p.1, p.2][k])
+                .collect::<Vec<f64>>()
+        };
+        push(
+            &format!("RF approach 1, θ {theta:?}"),
+            &[
+                metrics(&on_d.x, &col(0), false),
+                metrics(&on_d.y, &col(1), false),
+                metrics(&on_d.theta_deg, &col(2), true),
+            ],
+        );
+    }
+    let per_image_avg = |preds: &dyn Fn(&Image) -> Vec<Pose2>| {
+        let pairs: Vec<(Pose2, Pose2)> = d
+            .images
+            .iter()
+            .filter_map(|im| average(&preds(im)).map(|p| (p, im.pose)))
+            .collect();
+        pose_metrics(&pairs)
+    };
+    let full_map = MarkerMap::new(level);
+    push(
+        "analytic, per image (mean of markers)",
+        &per_image_avg(&|im| {
+            im.markers
+                .iter()
+                .filter_map(|m| full_map.robot_pose(m))
+                .map(|r| r.pose)
+                .collect()
+        }),
+    );
+    // Approach 2 on 85 % of C; the other 15 % measures its noise for the fused EKF.
+    let on_c = per_marker(&a.images, &|_| true);
+    let (tr, va) = split(on_c.len(), cfg.seed);
+    let params = TrainParams::new(ModelKind::Rf, Approach::PerMarker)
+        .marker_set_hash(hash)
+        .seed(cfg.seed);
+    let mut rf2_all = Model::train(&params, &on_c.subset(&tr))?;
+    let sigma = rf2_all.measure_residuals(&on_c.subset(&va))?;
+    push(
+        "RF approach 2 (85 % of C), per image (mean of markers)",
+        &per_image_avg(&|im| MlPerMarker::per_marker(&rf2_all, &im.markers)),
+    );
+    let start = d.images.first().map(|i| i.pose);
+    let mut ekf_a = Ekf::new("analytic-ekf", MarkerMap::new(level), start);
+    push(
+        "analytic EKF along D (odometry + markers)",
+        &along_route(&mut ekf_a, d, cfg.seed),
+    );
+    let mut ekf_ml = Ekf::new(
+        "ml2-ekf",
+        MlMarkers {
+            model: std::sync::Arc::new(rf2_all),
+            sigma,
+        },
+        start,
+    );
+    push(
+        &format!(
+            "RF approach 2 fused in the EKF along D (noise from held-out residuals: {:.0} mm, {:.0} mm, {:.1}°)",
+            sigma[0] * 1e3,
+            sigma[1] * 1e3,
+            sigma[2].to_degrees()
+        ),
+        &along_route(&mut ekf_ml, d, cfg.seed),
+    );
+    report.files.push(("honest.csv".into(), honest_csv));
+    report.files.push(("beyond.md".into(), honest));
+    Ok(())
+}

@@ -1,0 +1,122 @@
+//! Table 4: per marker on dataset D's floor markers, the analytic pose (known marker map) against
+//! the random forest on approach 2 trained on all of C, beside the paper's.
+
+use super::{Config, Report, table};
+use crate::level::LoadedLevel;
+use crate::localization::{MarkerFix, MarkerMap};
+use crate::ml::dataset::{Dataset, per_marker, theta_deg};
+use crate::ml::features::approach2;
+use crate::ml::metrics::{Metrics, metrics};
+use crate::ml::model::{Approach, Model, ModelKind, TrainParams};
+
+/// Table 4's part of the report.
+pub(super) fn section(
+    level: &LoadedLevel,
+    cfg: &Config,
+    a: &Dataset,
+    d: &Dataset,
+    log: &dyn Fn(&str),
+    report: &mut Report,
+) -> Result<(), String> {
+    let hash = level.marker_set_hash();
+    let floor: std::collections::HashSet<u32> =
+        level.level.floor_markers.iter().map(|m| m.id).collect();
+    log("table 4: RF approach 2 on all of C (floor markers), analytic vs ML on D");
+    let is_floor = |id: u32| floor.contains(&id);
+    let rf2 = Model::train(
+        &TrainParams::new(ModelKind::Rf, Approach::PerMarker)
+            .marker_set_hash(hash)
+            .seed(cfg.seed),
+        &per_marker(&a.images, &is_floor),
+    )?;
+    let mut map = MarkerMap::new(level);
+    map.floor_only = true;
+    let (mut ax, mut ay, mut at, mut mx, mut my, mut mt, mut gx, mut gy, mut gt) = (
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+        vec![],
+    );
+    for im in &d.images {
+        for m in im.markers.iter().filter(|m| is_floor(m.id)) {
+            if let Some(MarkerFix { pose: p, .. }) = map.robot_pose(m) {
+                let pred = rf2.predict(&approach2(m))?;
+                let (x, y, th) = pred[0];
+                ax.push(p.x);
+                ay.push(p.y);
+                at.push(theta_deg(&p));
+                mx.push(x);
+                my.push(y);
+                mt.push(th);
+                gx.push(im.pose.x);
+                gy.push(im.pose.y);
+                gt.push(theta_deg(&im.pose));
+            }
+        }
+    }
+    let analytic = [
+        metrics(&gx, &ax, false),
+        metrics(&gy, &ay, false),
+        metrics(&gt, &at, false),
+    ];
+    let ml = [
+        metrics(&gx, &mx, false),
+        metrics(&gy, &my, false),
+        metrics(&gt, &mt, false),
+    ];
+    report.table4 = Some([analytic, ml]);
+    let rows4 = [
+        "MAE x [m]",
+        "MAE y [m]",
+        "MAE θ [°]",
+        "RMSE x [m]",
+        "RMSE y [m]",
+        "RMSE θ [°]",
+        "NRMSE x",
+        "NRMSE y",
+        "NRMSE θ",
+        "rel. error x [%]",
+        "rel. error y [%]",
+        "rel. error θ [%]",
+    ];
+    let col4 = |m: &[Metrics; 3]| -> Vec<f64> {
+        (0..12)
+            .map(|r| {
+                let t = r % 3;
+                match r / 3 {
+                    0 => m[t].mae,
+                    1 => m[t].rmse,
+                    2 => m[t].nrmse,
+                    _ => m[t].rel_error_pct,
+                }
+            })
+            .collect()
+    };
+    let paper4 = vec![
+        vec![
+            0.028, 0.031, 6.00, 0.034, 0.037, 8.89, 0.023, 0.044, 0.025, 29.6, 35.9, 17.2,
+        ],
+        vec![
+            0.022, 0.023, 7.27, 0.037, 0.043, 14.91, 0.025, 0.051, 0.041, 27.6, 22.2, 17.3,
+        ],
+    ];
+    let (md, csv) = table(
+        &format!(
+            "Table 4: per marker on dataset D ({} images, {} floor-marker views)",
+            d.meta.images,
+            gx.len()
+        ),
+        &rows4,
+        &["Analytical".to_string(), "ML (RF)".to_string()],
+        &[col4(&analytic), col4(&ml)],
+        Some(&paper4),
+    );
+    report.files.push(("table4.csv".into(), csv));
+    report.files.push(("table4.md".into(), md));
+    Ok(())
+}

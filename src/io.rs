@@ -4,6 +4,23 @@
 use std::io::Write;
 use std::path::Path;
 
+/// A value that breaks a rule, said in words; whoever read it says where (file, line, column).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Invalid(pub String);
+
+impl From<String> for Invalid {
+    fn from(message: String) -> Self {
+        Self(message)
+    }
+}
+
+impl From<&str> for Invalid {
+    fn from(message: &str) -> Self {
+        Self(message.to_string())
+    }
+}
+
 /// One problem in a file, with its place (line and column are 1-based).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Located {

@@ -77,6 +77,7 @@ fn datasets_are_deterministic_and_shards_merge_to_the_same_files() {
     assert!(
         Dataset::merge(vec![s1])
             .unwrap_err()
+            .to_string()
             .contains("whole dataset")
     );
     // D is a route: consecutive poses 2 cm apart or turns on the spot.
@@ -132,14 +133,24 @@ fn model_files_round_trip_and_bad_files_are_refused_clearly() {
     let bytes = std::fs::read(&path).unwrap();
     let cut = dir.path().join("cut.model");
     std::fs::write(&cut, &bytes[..bytes.len() - 100]).unwrap();
-    assert!(Model::load(&cut, None).unwrap_err().contains("truncated"));
+    assert!(
+        Model::load(&cut, None)
+            .unwrap_err()
+            .to_string()
+            .contains("truncated")
+    );
     let mut flipped = bytes.clone();
     let n = flipped.len();
     flipped[n - 10] ^= 0xff;
     let bad = dir.path().join("bad.model");
     std::fs::write(&bad, &flipped).unwrap();
-    assert!(Model::load(&bad, None).unwrap_err().contains("corrupted"));
-    let err = Model::load(&path, Some(0x1234)).unwrap_err();
+    assert!(
+        Model::load(&bad, None)
+            .unwrap_err()
+            .to_string()
+            .contains("corrupted")
+    );
+    let err = Model::load(&path, Some(0x1234)).unwrap_err().to_string();
     assert!(
         err.contains("marker set") && err.contains("m.model"),
         "{err}"
@@ -148,6 +159,7 @@ fn model_files_round_trip_and_bad_files_are_refused_clearly() {
     assert!(
         Model::load(&dir.path().join("x.model"), None)
             .unwrap_err()
+            .to_string()
             .contains("not a rafsim model")
     );
 

@@ -6,6 +6,7 @@
 //! the way. OpenCV's YAML has no mounting pose; optional `mount_*` keys carry it (FileStorage
 //! ignores keys it is not asked for), otherwise the SimTwo mount is used.
 
+use crate::io::Invalid;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -33,7 +34,7 @@ pub fn load(path: &Path) -> Result<CameraConfig, CameraFileError> {
     let text = std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     let cam = match ext {
-        "yaml" | "yml" => from_opencv_yaml(&text).map_err(|m| err(path, m))?,
+        "yaml" | "yml" => from_opencv_yaml(&text).map_err(|m| err(path, m.0))?,
         _ => ron::from_str::<CameraConfig>(&text).map_err(|e| {
             err(
                 path,
@@ -41,7 +42,7 @@ pub fn load(path: &Path) -> Result<CameraConfig, CameraFileError> {
             )
         })?,
     };
-    cam.validate().map_err(|m| err(path, m))?;
+    cam.validate().map_err(|m| err(path, m.0))?;
     Ok(cam)
 }
 
@@ -94,10 +95,10 @@ fn number(y: &Yaml) -> Option<f64> {
     }
 }
 
-fn matrix(doc: &Yaml, key: &str, min_len: usize) -> Result<Vec<f64>, String> {
+fn matrix(doc: &Yaml, key: &str, min_len: usize) -> Result<Vec<f64>, Invalid> {
     let node = &doc[key];
     if node.is_badvalue() {
-        return Err(format!("missing `{key}`"));
+        return Err(format!("missing `{key}`").into());
     }
     let data = node["data"]
         .as_vec()
@@ -108,13 +109,14 @@ fn matrix(doc: &Yaml, key: &str, min_len: usize) -> Result<Vec<f64>, String> {
         return Err(format!(
             "`{key}.data` has {} values, expected at least {min_len}",
             values.len()
-        ));
+        )
+        .into());
     }
     Ok(values)
 }
 
 /// Parses OpenCV's calibration YAML.
-pub fn from_opencv_yaml(text: &str) -> Result<CameraConfig, String> {
+pub fn from_opencv_yaml(text: &str) -> Result<CameraConfig, Invalid> {
     let body: String = text
         .lines()
         .filter(|l| !l.trim_start().starts_with("%YAML"))
@@ -129,11 +131,11 @@ pub fn from_opencv_yaml(text: &str) -> Result<CameraConfig, String> {
         )
     })?;
     let doc = docs.first().ok_or("empty YAML file")?;
-    let int = |key: &str| -> Result<u32, String> {
+    let int = |key: &str| -> Result<u32, Invalid> {
         doc[key]
             .as_i64()
             .and_then(|v| u32::try_from(v).ok())
-            .ok_or_else(|| format!("missing or invalid `{key}`"))
+            .ok_or_else(|| format!("missing or invalid `{key}`").into())
     };
     let k = matrix(doc, "camera_matrix", 9)?;
     let d = matrix(doc, "distortion_coefficients", 4)?;
@@ -188,6 +190,6 @@ mod tests {
     #[test]
     fn missing_matrix_is_named() {
         let e = from_opencv_yaml("image_width: 640\nimage_height: 480\n").unwrap_err();
-        assert!(e.contains("camera_matrix"), "{e}");
+        assert!(e.0.contains("camera_matrix"), "{e}");
     }
 }

@@ -12,6 +12,7 @@ pub mod render;
 pub mod scene;
 pub mod truth;
 
+use crate::io::Invalid;
 use glam::{DMat3, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -109,12 +110,13 @@ impl CameraConfig {
     pub const PRESETS: &'static [&'static str] = &["simtwo", "rpi_v2"];
 
     /// Checks the numbers make a usable camera.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if self.width == 0 || self.height == 0 || self.width > 8192 || self.height > 8192 {
             return Err(format!(
                 "resolution {}x{} must be between 1 and 8192 on each side",
                 self.width, self.height
-            ));
+            )
+            .into());
         }
         let nums = [self.fx, self.fy, self.cx, self.cy];
         if nums
@@ -128,7 +130,8 @@ impl CameraConfig {
             return Err(format!(
                 "focal lengths must be positive (fx = {}, fy = {})",
                 self.fx, self.fy
-            ));
+            )
+            .into());
         }
         if !(0.0..90.0).contains(&self.mount.pitch_down_deg.abs()) || self.mount.height <= 0.0 {
             return Err("mount: height must be positive and |pitch_down_deg| below 90".into());

@@ -61,7 +61,7 @@ fn parse_shard(s: &str) -> Result<(u32, u32), CliError> {
 
 pub fn dataset(a: DatasetArgs) -> CliResult {
     if let Some(DatasetCommand::Merge { out, shards }) = a.merge {
-        let parts: Result<Vec<Dataset>, String> = shards.iter().map(|p| Dataset::load(p)).collect();
+        let parts: Result<Vec<Dataset>, _> = shards.iter().map(|p| Dataset::load(p)).collect();
         let merged = Dataset::merge(parts.map_err(CliError::input)?).map_err(CliError::input)?;
         merged
             .save(&out)

@@ -1,5 +1,6 @@
 //! `rafsim render`: one camera frame and its ground truth.
 
+use crate::io::Invalid;
 use std::path::PathBuf;
 
 use super::{CliError, CliResult, load_level, write_file};
@@ -42,7 +43,7 @@ pub struct Args {
 }
 
 /// Parses `X,Y,THETA_DEG`.
-pub fn parse_pose(s: &str) -> Result<Pose2, String> {
+pub fn parse_pose(s: &str) -> Result<Pose2, Invalid> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     let nums: Result<Vec<f64>, _> = parts.iter().map(|p| p.parse::<f64>()).collect();
     match nums {
@@ -51,7 +52,8 @@ pub fn parse_pose(s: &str) -> Result<Pose2, String> {
         }
         _ => Err(format!(
             "--pose `{s}`: expected X,Y,THETA_DEG (three numbers, metres and degrees)"
-        )),
+        )
+        .into()),
     }
 }
 

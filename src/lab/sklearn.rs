@@ -36,7 +36,7 @@ pub fn compare(
         Fitted::Rf => (ModelKind::Rf, "RF", "rafsim (forest.rs)", "rf"),
         Fitted::Mlp => (ModelKind::Mlp, "MLP", "rafsim (mlp.rs)", "mlp"),
     };
-    let ds = Dataset::load(data).map_err(BenchError::Input)?;
+    let ds = Dataset::load(data).map_err(|e| BenchError::Input(e.to_string()))?;
     let d = ds.meta.layout.approach1_len();
     let hash = u64::from_str_radix(&ds.meta.marker_set_hash, 16).unwrap_or(0);
     let e = table2(&ds, hash, seed, &[kind])

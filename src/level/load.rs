@@ -1,6 +1,7 @@
 //! Reading a level: RON parse (syntax and unknown-field errors come located from `ron`), then the
 //! semantic checks, each located at the element it is about.
 
+use crate::io::Invalid;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -74,21 +75,21 @@ pub fn load_str(text: &str, path: &Path) -> Result<LoadedLevel, LevelError> {
     let dictionary = v.check(&level);
     let base = path.parent().unwrap_or(Path::new("."));
     let robot = v.resolve("robot", &level.robot, base, RobotConfig::preset, |p| {
-        let t =
-            std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+        let t = std::fs::read_to_string(p)
+            .map_err(|e| Invalid(format!("cannot read {}: {e}", p.display())))?;
         ron::from_str::<RobotConfig>(&t).map_err(|e| {
-            format!(
+            Invalid(format!(
                 "{}:{}:{}: {}",
                 p.display(),
                 e.span.start.line,
                 e.span.start.col,
                 e.code
-            )
+            ))
         })
     });
     let robot = robot.and_then(|r| v.validated("robot", r, RobotConfig::validate));
     let camera = v.resolve("camera", &level.camera, base, CameraConfig::preset, |p| {
-        crate::camera::config_io::load(p).map_err(|e| e.to_string())
+        crate::camera::config_io::load(p).map_err(|e| Invalid(e.to_string()))
     });
     let camera = camera.and_then(|c| v.validated("camera", c, CameraConfig::validate));
     if v.problems.is_empty()
@@ -134,7 +135,7 @@ impl Validator<'_> {
         r: &ConfigRef<T>,
         base: &Path,
         preset: impl Fn(&str) -> Option<T>,
-        from_file: impl Fn(&Path) -> Result<T, String>,
+        from_file: impl Fn(&Path) -> Result<T, Invalid>,
     ) -> Option<T> {
         let at = self.places(field).0;
         match r {
@@ -172,13 +173,13 @@ impl Validator<'_> {
         &mut self,
         field: &str,
         t: T,
-        check: impl Fn(&T) -> Result<(), String>,
+        check: impl Fn(&T) -> Result<(), Invalid>,
     ) -> Option<T> {
         match check(&t) {
             Ok(()) => Some(t),
             Err(e) => {
                 let at = self.places(field).0;
-                self.at(at, e);
+                self.at(at, e.0);
                 None
             }
         }

@@ -10,6 +10,7 @@
 use std::path::PathBuf;
 
 use crate::level::LoadedLevel;
+use crate::ml::MlError;
 use crate::ml::dataset::{Kind, Spec, generate};
 use crate::ml::dataset::{per_marker, split};
 use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
@@ -28,7 +29,7 @@ pub fn cache_dir() -> PathBuf {
 }
 
 /// The cached model for `level`, training it first if needed; `log` tells the user.
-pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, String> {
+pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlError> {
     let cam = &level.camera;
     let key = format!(
         "ml2-rf-sincos-v6-{:016x}-{}-{}x{}-{:.1}.model",

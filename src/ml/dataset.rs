@@ -15,6 +15,7 @@
 //! the images whose index is K-1 modulo N; merging shards sorts by image index, which gives the
 //! same files as an unsharded run.
 
+use super::MlError;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -343,7 +344,7 @@ impl Dataset {
     }
 
     /// Reads a dataset folder, with located errors.
-    pub fn load(dir: &Path) -> Result<Dataset, String> {
+    pub fn load(dir: &Path) -> Result<Dataset, MlError> {
         let meta_path = dir.join("meta.json");
         let meta_text = std::fs::read_to_string(&meta_path)
             .map_err(|e| format!("{}: {e}", meta_path.display()))?;
@@ -357,14 +358,15 @@ impl Dataset {
             return Err(format!(
                 "{}:1: expected the header `{OBS_HEADER}`",
                 obs_path.display()
-            ));
+            )
+            .into());
         }
         let mut by_image: BTreeMap<u64, Image> = BTreeMap::new();
         for (n, line) in lines.enumerate() {
             let bad = |what: &str| format!("{}:{}: {what}", obs_path.display(), n + 2);
             let f: Vec<&str> = line.split(',').collect();
             if f.len() != 11 {
-                return Err(bad(&format!("expected 11 fields, found {}", f.len())));
+                return Err(bad(&format!("expected 11 fields, found {}", f.len())).into());
             }
             let num = |i: usize| {
                 f[i].parse::<f64>()
@@ -399,7 +401,7 @@ impl Dataset {
     }
 
     /// Joins shards of one dataset: the same files as an unsharded run.
-    pub fn merge(parts: Vec<Dataset>) -> Result<Dataset, String> {
+    pub fn merge(parts: Vec<Dataset>) -> Result<Dataset, MlError> {
         let first = parts.first().ok_or("nothing to merge")?.meta.clone();
         let mut images = Vec::new();
         let mut meta = first.clone();
@@ -430,10 +432,7 @@ impl Dataset {
                 .enumerate()
                 .any(|(i, s)| s.0 != i as u32 + 1 || s.1 != n)
         {
-            return Err(format!(
-                "shards {:?} do not make one whole dataset",
-                meta.shards
-            ));
+            return Err(format!("shards {:?} do not make one whole dataset", meta.shards).into());
         }
         meta.shards = vec![(1, 1)];
         meta.images = images.len() as u64;

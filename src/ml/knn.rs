@@ -14,6 +14,7 @@
 //! depend on the target, so this is exactly the paper's three separate regressors, searched once.
 //! Ties (equal distances) go to the lower training row, so predictions are deterministic.
 
+use super::MlError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -34,20 +35,20 @@ pub struct Knn {
 
 impl Knn {
     /// `x` holds rows of `d` features; `ys` a value per row for each target.
-    pub fn fit(x: &[f64], d: usize, ys: &[Vec<f64>], k: usize) -> Result<Self, String> {
+    pub fn fit(x: &[f64], d: usize, ys: &[Vec<f64>], k: usize) -> Result<Self, MlError> {
         let d = d.max(1);
         let n = x.len() / d;
         if let Some(y) = ys.iter().find(|y| y.len() != n) {
-            return Err(format!("{} target values for {n} rows", y.len()));
+            return Err(format!("{} target values for {n} rows", y.len()).into());
         }
         if x.len() != n * d {
-            return Err(format!("{} values for {n} rows of {d} features", x.len()));
+            return Err(format!("{} values for {n} rows of {d} features", x.len()).into());
         }
         if n == 0 || k == 0 {
-            return Err(format!("k = {k} neighbours of {n} training rows"));
+            return Err(format!("k = {k} neighbours of {n} training rows").into());
         }
         if n > u32::MAX as usize {
-            return Err(format!("{n} training rows: at most {}", u32::MAX));
+            return Err(format!("{n} training rows: at most {}", u32::MAX).into());
         }
         let mut counts = vec![0usize; d];
         for r in x.chunks(d) {

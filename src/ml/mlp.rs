@@ -18,6 +18,7 @@
 // Numeric loops over parallel arrays read better indexed.
 #![allow(clippy::needless_range_loop)]
 
+use super::MlError;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -437,7 +438,7 @@ impl Mlp {
 
     /// That the network's parts fit together and take `n_in` inputs (a model file's MLP is
     /// checked before use, so a bad one is an error, not a panic).
-    pub fn check(&self, n_in: usize) -> Result<(), String> {
+    pub fn check(&self, n_in: usize) -> Result<(), MlError> {
         let (d, h) = (self.n_in, self.hidden);
         if d != n_in
             || self.x_mean.len() != d
@@ -454,7 +455,8 @@ impl Mlp {
                 self.w1.len(),
                 self.b1.len(),
                 self.w2.len()
-            ));
+            )
+            .into());
         }
         Ok(())
     }
@@ -655,10 +657,15 @@ mod tests {
         let (x, y) = sparse_rows(40, 9);
         let m = Mlp::fit(&x, 9, &y, 0);
         assert!(m.check(9).is_ok());
-        assert!(m.check(8).unwrap_err().contains("takes 8 features"));
+        assert!(
+            m.check(8)
+                .unwrap_err()
+                .to_string()
+                .contains("takes 8 features")
+        );
         let mut bad = m.clone();
         bad.w2.pop();
-        assert!(bad.check(9).unwrap_err().contains("bad MLP"));
+        assert!(bad.check(9).unwrap_err().to_string().contains("bad MLP"));
     }
 
     #[test]

@@ -26,6 +26,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::MlError;
 use super::dataset::Rows;
 use super::forest::{self, Forest, TrainData, Tree};
 use super::knn::Knn;
@@ -124,7 +125,7 @@ impl Regressor {
         d: usize,
         ys: &[Vec<f64>],
         seed: u64,
-    ) -> Result<Vec<Self>, String> {
+    ) -> Result<Vec<Self>, MlError> {
         let seeded = ys
             .par_iter()
             .enumerate()
@@ -254,7 +255,7 @@ impl TrainParams {
 impl Model {
     /// Trains one regressor per target, in parallel. The rows are checked first: at least one,
     /// and a whole number of rows of features.
-    pub fn train(params: &TrainParams, rows: &Rows) -> Result<Model, String> {
+    pub fn train(params: &TrainParams, rows: &Rows) -> Result<Model, MlError> {
         let start = std::time::Instant::now();
         if rows.is_empty() {
             return Err("no training rows".into());
@@ -272,7 +273,8 @@ impl Model {
                 rows.y.len(),
                 rows.theta_deg.len(),
                 rows.width
-            ));
+            )
+            .into());
         }
         let mut cols: Vec<Vec<f64>> = vec![rows.x.clone(), rows.y.clone()];
         match params.theta {
@@ -331,13 +333,14 @@ impl Model {
     }
 
     /// Predicts (x m, y m, θ deg in [0, 360)) for each row of `features`.
-    pub fn predict(&self, features: &[f64]) -> Result<Vec<(f64, f64, f64)>, String> {
+    pub fn predict(&self, features: &[f64]) -> Result<Vec<(f64, f64, f64)>, MlError> {
         let d = self.header.n_features;
         if !features.len().is_multiple_of(d) {
             return Err(format!(
                 "features come in rows of {d}, got {} values",
                 features.len()
-            ));
+            )
+            .into());
         }
         let cols: Vec<Vec<f64>> = self
             .targets
@@ -357,14 +360,10 @@ impl Model {
     }
 
     /// Measures the RMS residuals on held-out rows and records them in the header.
-    pub fn measure_residuals(&mut self, rows: &Rows) -> Result<[f64; 3], String> {
+    pub fn measure_residuals(&mut self, rows: &Rows) -> Result<[f64; 3], MlError> {
         let pred = self.predict(&rows.features)?;
         if pred.len() != rows.len() {
-            return Err(format!(
-                "{} predictions for {} rows",
-                pred.len(),
-                rows.len()
-            ));
+            return Err(format!("{} predictions for {} rows", pred.len(), rows.len()).into());
         }
         let n = pred.len().max(1) as f64;
         let mut sq = [0.0; 3];
@@ -380,31 +379,35 @@ impl Model {
     }
 
     /// Writes the model file atomically.
-    pub fn save(&self, path: &Path) -> Result<(), String> {
-        let payload = postcard::to_allocvec(&self.targets).map_err(|e| e.to_string())?;
+    pub fn save(&self, path: &Path) -> Result<(), MlError> {
+        let write_error = |message: String| MlError::Write {
+            path: path.display().to_string(),
+            message,
+        };
+        let payload =
+            postcard::to_allocvec(&self.targets).map_err(|e| write_error(e.to_string()))?;
         let mut header = self.header.clone();
         header.payload_len = payload.len() as u64;
         header.checksum = format!("{:016x}", fnv(&payload));
         let mut bytes = MAGIC.to_vec();
         bytes.extend(
             serde_json::to_string(&header)
-                .map_err(|e| e.to_string())?
+                .map_err(|e| write_error(e.to_string()))?
                 .as_bytes(),
         );
         bytes.push(b'\n');
         bytes.extend(payload);
-        crate::io::write_atomic(path, &bytes)
-            .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+        crate::io::write_atomic(path, &bytes).map_err(|e| write_error(e.to_string()))
     }
 
     /// Reads a model file; with `expect_hash`, refuses a model of another marker set.
-    pub fn load(path: &Path, expect_hash: Option<u64>) -> Result<Model, String> {
-        let name = path.display();
-        let bytes = std::fs::read(path).map_err(|e| format!("{name}: cannot read: {e}"))?;
-        Self::from_bytes(&bytes, expect_hash).map_err(|e| format!("{name}: {e}"))
+    pub fn load(path: &Path, expect_hash: Option<u64>) -> Result<Model, MlError> {
+        let bytes = std::fs::read(path)
+            .map_err(|e| MlError::Data(format!("cannot read: {e}")).in_file(path))?;
+        Self::from_bytes(&bytes, expect_hash).map_err(|e| e.in_file(path))
     }
 
-    pub fn from_bytes(bytes: &[u8], expect_hash: Option<u64>) -> Result<Model, String> {
+    pub fn from_bytes(bytes: &[u8], expect_hash: Option<u64>) -> Result<Model, MlError> {
         let rest = bytes.strip_prefix(MAGIC).ok_or("not a rafsim model file")?;
         let nl = rest
             .iter()
@@ -416,7 +419,8 @@ impl Model {
             return Err(format!(
                 "model format {} is not supported (this build reads {FORMAT})",
                 header.format
-            ));
+            )
+            .into());
         }
         let payload = &rest[nl + 1..];
         if (payload.len() as u64) < header.payload_len {
@@ -424,7 +428,8 @@ impl Model {
                 "truncated: {} of {} bytes of model data",
                 payload.len(),
                 header.payload_len
-            ));
+            )
+            .into());
         }
         if (payload.len() as u64) != header.payload_len
             || format!("{:016x}", fnv(payload)) != header.checksum
@@ -437,14 +442,15 @@ impl Model {
             return Err(format!(
                 "trained for marker set {}, but this level's is {h:016x}: retrain on this level",
                 header.marker_set_hash
-            ));
+            )
+            .into());
         }
         let targets: Vec<Regressor> =
             postcard::from_bytes(payload).map_err(|e| format!("bad model data: {e}"))?;
         let expected = if header.theta == Theta::Deg { 3 } else { 4 };
         let found: usize = targets.iter().map(Regressor::outputs).sum();
         if found != expected {
-            return Err(format!("expected {expected} targets, found {found}"));
+            return Err(format!("expected {expected} targets, found {found}").into());
         }
         for r in &targets {
             if let Regressor::Mlp(m) = r {

@@ -7,6 +7,7 @@
 pub mod odometry;
 pub mod route;
 
+use crate::io::Invalid;
 use serde::{Deserialize, Serialize};
 
 /// Robot parameters. Defaults are the SimTwo AGV of the competition's simulator (field spec §7).
@@ -60,7 +61,7 @@ impl RobotConfig {
 
     pub const PRESETS: &'static [&'static str] = &["simtwo_agv"];
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         let positive = [
             ("wheel_radius", self.wheel_radius),
             ("track", self.track),
@@ -73,7 +74,7 @@ impl RobotConfig {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("robot {name} must be a positive number, got {v}"));
+                return Err(format!("robot {name} must be a positive number, got {v}").into());
             }
         }
         if self.encoder_ppr == 0 {

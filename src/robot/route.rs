@@ -3,6 +3,7 @@
 //! The follower steers on the robot's own odometry, never on the true pose: like a real robot
 //! it does not know where it is, so odometry error shows up as path error.
 
+use crate::io::Invalid;
 use serde::{Deserialize, Serialize};
 
 use super::{DriveCommand, RobotConfig, WheelState};
@@ -48,7 +49,7 @@ pub enum RouteStep {
 }
 
 impl Route {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(self.max_speed > 0.0 && self.max_speed.is_finite()) {
             return Err("max_speed must be a positive number".into());
         }
@@ -64,14 +65,14 @@ impl Route {
                 RouteStep::Turn { theta_deg } => &[*theta_deg],
             };
             if nums.iter().any(|v| !v.is_finite()) {
-                return Err(format!("step {} has a number that is not finite", i + 1));
+                return Err(format!("step {} has a number that is not finite", i + 1).into());
             }
             if let RouteStep::Wheels { secs, .. }
             | RouteStep::Twist { secs, .. }
             | RouteStep::Wait { secs } = s
                 && *secs < 0.0
             {
-                return Err(format!("step {}: secs must not be negative", i + 1));
+                return Err(format!("step {}: secs must not be negative", i + 1).into());
             }
         }
         Ok(())
@@ -84,7 +85,7 @@ impl Route {
             ron::from_str(&text).map_err(|e| crate::io::FileError::parse(path, &e))?;
         route
             .validate()
-            .map_err(|m| crate::io::FileError::invalid(path, 1, 1, m))?;
+            .map_err(|m| crate::io::FileError::invalid(path, 1, 1, m.0))?;
         Ok(route)
     }
 }

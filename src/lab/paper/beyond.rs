@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::{Config, Report};
+use super::{Config, PaperError, Report};
 use crate::level::LoadedLevel;
 use crate::localization::{Ekf, Localizer, MarkerMap, MlMarkers, MlPerMarker, TickInput, average};
 use crate::math::{Pose2, wrap_angle};
@@ -76,7 +76,7 @@ pub(super) fn section(
     d: &Dataset,
     log: &dyn Fn(&str),
     report: &mut Report,
-) -> Result<(), String> {
+) -> Result<(), PaperError> {
     let hash = level.marker_set_hash();
     log("honest protocol: approach 1 trained on A, tested on D; EKFs along D");
     let layout = &a.meta.layout;

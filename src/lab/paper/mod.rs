@@ -11,6 +11,25 @@ mod table4;
 
 pub use table2::table2;
 
+/// Why `rafsim paper` could not make its report.
+#[derive(Debug, thiserror::Error)]
+pub enum PaperError {
+    #[error(transparent)]
+    Ml(#[from] crate::ml::MlError),
+    /// A kept dataset or an earlier run's file that cannot be used, and why.
+    #[error("{0}")]
+    Input(String),
+    /// An output that could not be written.
+    #[error("{0}")]
+    Write(String),
+}
+
+impl From<String> for PaperError {
+    fn from(message: String) -> Self {
+        Self::Input(message)
+    }
+}
+
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -113,7 +132,7 @@ pub fn train_eval(
     rows: &Rows,
     train: &[usize],
     test: &[usize],
-) -> Result<Evaluated, String> {
+) -> Result<Evaluated, PaperError> {
     let model = Model::train(params, &rows.subset(train))?;
     let held_out = rows.subset(test);
     let start = std::time::Instant::now();
@@ -211,7 +230,7 @@ fn dataset(
     cfg: &Config,
     kind: Kind,
     log: &dyn Fn(&str),
-) -> Result<(Dataset, Option<f64>), String> {
+) -> Result<(Dataset, Option<f64>), PaperError> {
     let hash = level.marker_set_hash();
     let spec = cfg.spec(kind);
     let t = std::time::Instant::now();
@@ -239,7 +258,8 @@ fn dataset(
                 spec.step(),
                 spec.headings,
                 spec.seed
-            ));
+            )
+            .into());
         }
         log(&format!(
             "dataset {kind:?}: read {} images from {}",
@@ -264,7 +284,7 @@ fn dataset(
 }
 
 /// Generates, trains, evaluates; `log` reports progress.
-pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Report, String> {
+pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Report, PaperError> {
     let hash = level.marker_set_hash();
     let mut report = Report::default();
     let mut summary = String::new();
@@ -317,8 +337,9 @@ const README_PARTS: &[&str] = &[
 ///
 /// Table 2's columns for models this run did not train are kept from the table2.csv already
 /// in `out`, so models can be run one at a time at full scale.
-pub fn write(report: &Report, out: &Path) -> Result<(), String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+pub fn write(report: &Report, out: &Path) -> Result<(), PaperError> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| PaperError::Write(format!("{}: {e}", out.display())))?;
     let mut files = report.files.clone();
     let earlier = out.join("table2.csv");
     if !report.table2_cols.is_empty() && earlier.exists() {
@@ -342,7 +363,7 @@ pub fn write(report: &Report, out: &Path) -> Result<(), String> {
     }
     for (name, text) in &files {
         crate::io::write_atomic(&out.join(name), text.as_bytes())
-            .map_err(|e| format!("{}: {e}", out.join(name).display()))?;
+            .map_err(|e| PaperError::Write(format!("{}: {e}", out.join(name).display())))?;
     }
     let mut readme = String::from(
         "# `rafsim paper` results\n\nEach table beside the paper's values; how and when each part was \
@@ -355,5 +376,5 @@ pub fn write(report: &Report, out: &Path) -> Result<(), String> {
         }
     }
     crate::io::write_atomic(&out.join("README.md"), readme.as_bytes())
-        .map_err(|e| format!("{}: {e}", out.join("README.md").display()))
+        .map_err(|e| PaperError::Write(format!("{}: {e}", out.join("README.md").display())))
 }

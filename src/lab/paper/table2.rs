@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{Config, Evaluated, Report, table, train_eval};
+use super::{Config, Evaluated, PaperError, Report, table, train_eval};
 use crate::ml::dataset::{Dataset, per_image, split};
 use crate::ml::model::{Approach, ModelKind, TrainParams};
 
@@ -66,7 +66,7 @@ pub(super) fn table2_files(cols: &[(String, Vec<f64>)], kept: &[String]) -> (Str
 }
 
 /// The columns of a Table 2 CSV written by [`table2_files`]: ours only, by name.
-pub(super) fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, String> {
+pub(super) fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, PaperError> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines
@@ -75,10 +75,7 @@ pub(super) fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, St
         .split(',')
         .collect();
     if header.first() != Some(&"metric") {
-        return Err(format!(
-            "{}:1: a Table 2 CSV starts with \"metric\"",
-            path.display()
-        ));
+        return Err(format!("{}:1: a Table 2 CSV starts with \"metric\"", path.display()).into());
     }
     let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
     let mut at = Vec::new();
@@ -87,7 +84,7 @@ pub(super) fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, St
             cols.push((h.to_string(), Vec::new()));
             at.push(i);
         } else if !h.ends_with(" (paper)") {
-            return Err(format!("{}:1: unknown column {h:?}", path.display()));
+            return Err(format!("{}:1: unknown column {h:?}", path.display()).into());
         }
     }
     for (r, want) in PAPER_T2.iter().map(|r| r.0).enumerate() {
@@ -101,7 +98,8 @@ pub(super) fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, St
                 "{}:{line_no}: expected row {want:?} with {} cells",
                 path.display(),
                 header.len()
-            ));
+            )
+            .into());
         }
         for ((name, values), &i) in cols.iter_mut().zip(&at) {
             let v = cells[i].parse::<f64>().map_err(|e| {
@@ -131,7 +129,7 @@ pub fn table2(
     hash: u64,
     seed: u64,
     models: &[ModelKind],
-) -> Result<Vec<Evaluated>, String> {
+) -> Result<Vec<Evaluated>, PaperError> {
     let rows = per_image(&a.images, &a.meta.layout);
     let (train, test) = split(rows.len(), seed);
     models
@@ -152,7 +150,7 @@ pub(super) fn section(
     cfg: &Config,
     log: &dyn Fn(&str),
     report: &mut Report,
-) -> Result<(), String> {
+) -> Result<(), PaperError> {
     log(&format!("table 2: training {:?} on A (85/15)", cfg.models));
     let t2 = table2(a, hash, cfg.seed, &cfg.models)?;
     for e in t2.iter().filter(|e| !e.note.is_empty()) {
@@ -234,11 +232,15 @@ mod tests {
         let text = std::fs::read_to_string(&path).unwrap();
         std::fs::write(&path, text.replacen(",0.5,", ",zero,", 1)).unwrap();
         let e = write(&report(vec![col("MLP", 0.25)]), dir.path()).unwrap_err();
-        assert!(e.contains("table2.csv:2: RF"), "{e}");
+        assert!(e.to_string().contains("table2.csv:2: RF"), "{e}");
         // Nothing was written over.
         assert!(std::fs::read_to_string(&path).unwrap().contains(",zero,"));
         std::fs::write(&path, "metric,XGB\n").unwrap();
         let e = write(&report(vec![col("MLP", 0.25)]), dir.path()).unwrap_err();
-        assert!(e.contains("table2.csv:1: unknown column \"XGB\""), "{e}");
+        assert!(
+            e.to_string()
+                .contains("table2.csv:1: unknown column \"XGB\""),
+            "{e}"
+        );
     }
 }

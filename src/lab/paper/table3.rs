@@ -2,7 +2,7 @@
 //! field's centre), beside the paper's.
 
 use super::table2::{PAPER_T2, row_value, table2};
-use super::{Config, Report, Scale, table};
+use super::{Config, PaperError, Report, Scale, table};
 use crate::level::LoadedLevel;
 use crate::ml::dataset::Kind;
 use crate::ml::model::ModelKind;
@@ -30,7 +30,7 @@ pub(super) fn section(
     cfg: &Config,
     log: &dyn Fn(&str),
     report: &mut Report,
-) -> Result<(), String> {
+) -> Result<(), PaperError> {
     let hash = level.marker_set_hash();
     log("table 3: RF on B1..B4");
     let mut t3_ours = Vec::new();

@@ -1,7 +1,7 @@
 //! Table 4: per marker on dataset D's floor markers, the analytic pose (known marker map) against
 //! the random forest on approach 2 trained on all of C, beside the paper's.
 
-use super::{Config, Report, table};
+use super::{Config, PaperError, Report, table};
 use crate::level::LoadedLevel;
 use crate::localization::{MarkerFix, MarkerMap};
 use crate::ml::dataset::{Dataset, per_marker, theta_deg};
@@ -17,7 +17,7 @@ pub(super) fn section(
     d: &Dataset,
     log: &dyn Fn(&str),
     report: &mut Report,
-) -> Result<(), String> {
+) -> Result<(), PaperError> {
     let hash = level.marker_set_hash();
     let floor: std::collections::HashSet<u32> =
         level.level.floor_markers.iter().map(|m| m.id).collect();

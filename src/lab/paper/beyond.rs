@@ -8,8 +8,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::{Config, PaperError, Report};
-use crate::level::LoadedLevel;
+use super::{PaperError, Part, Report, Run};
 use crate::localization::{Ekf, Localizer, MarkerMap, MlMarkers, MlPerMarker, TickInput, average};
 use crate::math::{Pose2, wrap_angle};
 use crate::ml::dataset::{Dataset, Image, per_image, per_marker, split, theta_deg};
@@ -69,15 +68,8 @@ fn along_route(loc: &mut dyn Localizer, d: &Dataset, seed: u64) -> [Metrics; 3] 
 }
 
 /// The "beyond the paper" part of the report.
-pub(super) fn section(
-    level: &LoadedLevel,
-    cfg: &Config,
-    a: &Dataset,
-    d: &Dataset,
-    log: &dyn Fn(&str),
-    report: &mut Report,
-) -> Result<(), PaperError> {
-    let hash = level.marker_set_hash();
+pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) -> Part {
+    let (level, hash, cfg, log) = (run.level, run.hash, run.cfg, run.log);
     log("honest protocol: approach 1 trained on A, tested on D; EKFs along D");
     let layout = &a.meta.layout;
     let on_a = per_image(&a.images, layout);

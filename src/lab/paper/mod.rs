@@ -283,9 +283,27 @@ fn dataset(
     Ok((d, Some(t.elapsed().as_secs_f64())))
 }
 
+/// What making one part of the report returns.
+type Part = Result<(), PaperError>;
+
+/// What every part of the report is made for: the level (and its marker set's hash), the
+/// configuration, and where progress goes.
+#[derive(Clone, Copy)]
+struct Run<'a> {
+    level: &'a LoadedLevel,
+    hash: u64,
+    cfg: &'a Config,
+    log: &'a dyn Fn(&str),
+}
+
 /// Generates, trains, evaluates; `log` reports progress.
 pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Report, PaperError> {
-    let hash = level.marker_set_hash();
+    let run = Run {
+        level,
+        hash: level.marker_set_hash(),
+        cfg,
+        log,
+    };
     let mut report = Report::default();
     let mut summary = String::new();
     let want = |s: Section| cfg.sections.contains(&s);
@@ -301,10 +319,10 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         None
     };
     if let (true, Some(a)) = (want(Section::Table2), &a) {
-        table2::section(a, hash, cfg, log, &mut report)?;
+        table2::section(&run, a, &mut report)?;
     }
     if want(Section::Table3) {
-        table3::section(level, cfg, log, &mut report)?;
+        table3::section(&run, &mut report)?;
     }
     let d = if want(Section::Table4) || want(Section::Beyond) {
         Some(dataset(level, cfg, Kind::D, log)?.0)
@@ -312,10 +330,10 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         None
     };
     if let (true, Some(a), Some(d)) = (want(Section::Table4), &a, &d) {
-        table4::section(level, cfg, a, d, log, &mut report)?;
+        table4::section(&run, a, d, &mut report)?;
     }
     if let (true, Some(a), Some(d)) = (want(Section::Beyond), &a, &d) {
-        beyond::section(level, cfg, a, d, log, &mut report)?;
+        beyond::section(&run, a, d, &mut report)?;
     }
     if !summary.is_empty() {
         report.files.push(("datasets.md".into(), summary));

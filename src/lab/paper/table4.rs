@@ -1,8 +1,7 @@
 //! Table 4: per marker on dataset D's floor markers, the analytic pose (known marker map) against
 //! the random forest on approach 2 trained on all of C, beside the paper's.
 
-use super::{Config, PaperError, Report, table};
-use crate::level::LoadedLevel;
+use super::{PaperError, Part, Report, Run, table};
 use crate::localization::{MarkerFix, MarkerMap};
 use crate::ml::dataset::{Dataset, per_marker, theta_deg};
 use crate::ml::features::approach2;
@@ -10,15 +9,8 @@ use crate::ml::metrics::{Metrics, metrics};
 use crate::ml::model::{Approach, Model, ModelKind, TrainParams};
 
 /// Table 4's part of the report.
-pub(super) fn section(
-    level: &LoadedLevel,
-    cfg: &Config,
-    a: &Dataset,
-    d: &Dataset,
-    log: &dyn Fn(&str),
-    report: &mut Report,
-) -> Result<(), PaperError> {
-    let hash = level.marker_set_hash();
+pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) -> Part {
+    let (level, hash, cfg, log) = (run.level, run.hash, run.cfg, run.log);
     let floor: std::collections::HashSet<u32> =
         level.level.floor_markers.iter().map(|m| m.id).collect();
     log("table 4: RF approach 2 on all of C (floor markers), analytic vs ML on D");

@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::{PaperError, Part, Report, Run};
+use super::{Part, Report, Run};
 use crate::localization::{Ekf, Localizer, MarkerMap, MlMarkers, MlPerMarker, TickInput, average};
 use crate::math::{Pose2, wrap_angle};
 use crate::ml::dataset::{Dataset, Image, per_image, per_marker, split, theta_deg};

@@ -1,7 +1,7 @@
 //! Table 4: per marker on dataset D's floor markers, the analytic pose (known marker map) against
 //! the random forest on approach 2 trained on all of C, beside the paper's.
 
-use super::{PaperError, Part, Report, Run, table};
+use super::{Part, Report, Run, table};
 use crate::localization::{MarkerFix, MarkerMap};
 use crate::ml::dataset::{Dataset, per_marker, theta_deg};
 use crate::ml::features::approach2;

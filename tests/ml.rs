@@ -4,7 +4,7 @@
 mod common;
 
 use rafsim::ml::dataset::{Dataset, Kind, Spec, generate};
-use rafsim::ml::features::{Layout, MarkerObs, approach2};
+use rafsim::ml::features::{Layout, MarkerPose, approach2};
 use rafsim::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
 
 #[test]
@@ -13,7 +13,7 @@ fn approach_1_matrix_is_49_by_7_in_id_order() {
     let layout = Layout::from_level(&l.level);
     assert_eq!(layout.ids.len(), 49);
     assert_eq!(layout.approach1_len(), 343);
-    let obs = [MarkerObs {
+    let obs = [MarkerPose {
         id: 13,
         rvec: [0.1, 0.2, 0.3],
         tvec: [1.0, 2.0, 3.0],
@@ -201,7 +201,7 @@ fn the_marker_map_recovers_the_robot_pose_from_true_marker_poses() {
         let t = rafsim::camera::truth::truth(&scene, &[], &l.camera, &pose);
         for m in &t.markers {
             let p = map
-                .robot_pose(&MarkerObs {
+                .robot_pose(&MarkerPose {
                     id: m.id,
                     rvec: m.rvec,
                     tvec: m.tvec,

@@ -30,7 +30,7 @@ use crate::camera::CameraConfig;
 use crate::level::LoadedLevel;
 use crate::math::{Pose2, matrix_from_rodrigues, rotation_fixed_zyx, wrap_angle, yaw_of};
 use crate::ml::dataset::theta_deg;
-use crate::ml::features::{Layout, MarkerObs, approach2};
+use crate::ml::features::{Layout, MarkerPose, approach2};
 use crate::ml::model::Model;
 
 /// A pose estimate with its uncertainty (x, y in m, θ in rad; covariance in the same units).
@@ -62,7 +62,7 @@ impl From<(f64, f64)> for Motion {
 pub struct TickInput<'a> {
     pub odometry: Motion,
     /// Markers seen in a frame taken this tick, if any.
-    pub markers: Option<&'a [MarkerObs]>,
+    pub markers: Option<&'a [MarkerPose]>,
 }
 
 /// A pose estimator fed each tick's [`TickInput`].
@@ -143,7 +143,7 @@ pub struct Measurement {
 
 /// Turns one frame's markers into robot pose measurements.
 pub trait Measurer: Send + Sync {
-    fn measure(&self, markers: &[MarkerObs]) -> Vec<Measurement>;
+    fn measure(&self, markers: &[MarkerPose]) -> Vec<Measurement>;
 }
 
 /// The robot pose implied by one marker seen, with what its noise depends on.
@@ -192,7 +192,7 @@ impl MarkerMap {
     }
 
     /// The robot pose implied by one marker, or `None` for an unknown id.
-    pub fn robot_pose(&self, o: &MarkerObs) -> Option<MarkerFix> {
+    pub fn robot_pose(&self, o: &MarkerPose) -> Option<MarkerFix> {
         let (c_m, r_wm) = self.markers.get(&o.id)?;
         let r_cm = matrix_from_rodrigues(DVec3::from(o.rvec));
         let t_cm = DVec3::from(o.tvec);
@@ -213,7 +213,7 @@ impl MarkerMap {
 }
 
 impl Measurer for MarkerMap {
-    fn measure(&self, markers: &[MarkerObs]) -> Vec<Measurement> {
+    fn measure(&self, markers: &[MarkerPose]) -> Vec<Measurement> {
         markers
             .iter()
             .filter(|o| !self.floor_only || self.floor_ids.contains(&o.id))
@@ -243,7 +243,7 @@ pub struct MlMarkers {
 }
 
 impl Measurer for MlMarkers {
-    fn measure(&self, markers: &[MarkerObs]) -> Vec<Measurement> {
+    fn measure(&self, markers: &[MarkerPose]) -> Vec<Measurement> {
         let feats: Vec<f64> = markers.iter().flat_map(approach2).collect();
         let Ok(pred) = self.model.predict(&feats) else {
             return Vec::new();
@@ -479,7 +479,7 @@ impl MlPerMarker {
     }
 
     /// The per-marker estimates of one frame.
-    pub fn per_marker(model: &Model, markers: &[MarkerObs]) -> Vec<Pose2> {
+    pub fn per_marker(model: &Model, markers: &[MarkerPose]) -> Vec<Pose2> {
         let feats: Vec<f64> = markers.iter().flat_map(approach2).collect();
         model
             .predict(&feats)

@@ -25,7 +25,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::features::{Layout, MarkerObs, approach2};
+use super::features::{Layout, MarkerPose, approach2};
 use crate::camera::render::{RenderOptions, Renderer};
 use crate::level::LoadedLevel;
 use crate::math::{Pose2, wrap_angle};
@@ -93,7 +93,7 @@ impl Spec {
 pub struct Image {
     pub index: u64,
     pub pose: Pose2,
-    pub markers: Vec<MarkerObs>,
+    pub markers: Vec<MarkerPose>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -236,7 +236,7 @@ pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync
                 (!obs.is_empty()).then(|| Image {
                     index,
                     pose,
-                    markers: obs.iter().map(MarkerObs::from).collect(),
+                    markers: obs.iter().map(MarkerPose::from).collect(),
                 })
             },
         )
@@ -379,7 +379,7 @@ impl Dataset {
                 .parse()
                 .map_err(|_| bad("marker id is not an integer"))?;
             let pose = Pose2::new(num(1)?, num(2)?, wrap_angle(num(3)?.to_radians()));
-            let m = MarkerObs {
+            let m = MarkerPose {
                 id,
                 rvec: [num(5)?, num(6)?, num(7)?],
                 tvec: [num(8)?, num(9)?, num(10)?],

@@ -4,15 +4,16 @@
 
 use serde::{Deserialize, Serialize};
 
-/// A marker's observation as datasets store it.
+/// A seen marker as datasets store it and the localizers read it: its id and its pose in the
+/// camera frame (OpenCV rvec, tvec); the rest of a [`crate::vision::Observation`] is left out.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct MarkerObs {
+pub struct MarkerPose {
     pub id: u32,
     pub rvec: [f64; 3],
     pub tvec: [f64; 3],
 }
 
-impl From<&crate::vision::Observation> for MarkerObs {
+impl From<&crate::vision::Observation> for MarkerPose {
     fn from(o: &crate::vision::Observation) -> Self {
         Self {
             id: o.id,
@@ -44,7 +45,7 @@ impl Layout {
     }
 
     /// Approach 1's flattened matrix for one image. Markers not in the layout are ignored.
-    pub fn approach1(&self, obs: &[MarkerObs]) -> Vec<f64> {
+    pub fn approach1(&self, obs: &[MarkerPose]) -> Vec<f64> {
         let mut v = vec![0.0; self.approach1_len()];
         for o in obs {
             if let Ok(row) = self.ids.binary_search(&o.id) {
@@ -59,7 +60,7 @@ impl Layout {
 }
 
 /// Approach 2's features of one marker: id, rvec, tvec.
-pub fn approach2(o: &MarkerObs) -> [f64; APPROACH2_LEN] {
+pub fn approach2(o: &MarkerPose) -> [f64; APPROACH2_LEN] {
     [
         f64::from(o.id),
         o.rvec[0],

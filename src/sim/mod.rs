@@ -17,7 +17,7 @@ use crate::field::{Field, part_boxes};
 use crate::level::LoadedLevel;
 use crate::localization::{Estimates, LocalizerSpec, Roster, TickInput};
 use crate::math::Pose2;
-use crate::ml::features::MarkerObs;
+use crate::ml::features::MarkerPose;
 use crate::physics::Physics;
 use crate::robot::odometry::{Encoders, Odometry};
 use crate::robot::route::Route;
@@ -308,7 +308,7 @@ pub fn perception_phase(
     field: &Field,
     frame: &CameraFrame,
 ) -> Option<Arc<FrameObservations>> {
-    perception.observe(frame, &field.level.camera)
+    perception.observe(&frame.frame, frame.tick, frame.time, &field.level.camera)
 }
 
 /// Localization: every localizer gets this tick's odometry and markers; only the reference the
@@ -323,8 +323,8 @@ pub fn localization_phase(
     if roster.is_empty() {
         return;
     }
-    let markers: Option<Vec<MarkerObs>> =
-        observed.map(|f| f.observations.iter().map(MarkerObs::from).collect());
+    let markers: Option<Vec<MarkerPose>> =
+        observed.map(|f| f.observations.iter().map(MarkerPose::from).collect());
     let input = TickInput {
         odometry: odo.last_increment.into(),
         markers: markers.as_deref(),
@@ -353,7 +353,7 @@ pub fn telemetry_phase(
         right_speed: robot.wheels.right,
     });
     if !estimates.0.is_empty() {
-        estimate_log.push(clock, estimates);
+        estimate_log.push(clock.tick, clock.time(), estimates);
     }
 }
 

@@ -9,7 +9,6 @@ use bevy::prelude::Resource;
 
 use crate::localization::{Estimates, PoseEstimate};
 use crate::math::Pose2;
-use crate::sim::Clock;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct TickRecord {
@@ -75,13 +74,14 @@ pub struct EstimateRecord {
 }
 
 impl EstimateLog {
-    pub fn push(&mut self, clock: &Clock, estimates: &Estimates) {
+    /// The estimates after tick `tick` (at `time` s).
+    pub fn push(&mut self, tick: u64, time: f64, estimates: &Estimates) {
         if self.names.is_empty() {
             self.names = estimates.0.iter().map(|e| e.name.clone()).collect();
         }
         self.records.push(EstimateRecord {
-            tick: clock.tick,
-            time: clock.time(),
+            tick,
+            time,
             estimates: estimates.0.iter().map(|e| e.estimate).collect(),
         });
     }

@@ -8,7 +8,7 @@ use bevy::prelude::{Message, Resource};
 
 use super::{Observation, Vision, frame_image};
 use crate::camera::CameraConfig;
-use crate::sim::CameraFrame;
+use crate::camera::render::Frame;
 
 /// The markers seen in one camera frame.
 #[derive(Debug, Clone)]
@@ -40,18 +40,21 @@ impl Perception {
         }
     }
 
-    /// The markers in `frame`, when the run has a detector and it succeeds.
+    /// The markers in `frame`, taken at `tick` (`time` s), when the run has a detector and it
+    /// succeeds.
     pub fn observe(
         &mut self,
-        frame: &CameraFrame,
+        frame: &Frame,
+        tick: u64,
+        time: f64,
         camera: &CameraConfig,
     ) -> Option<Arc<FrameObservations>> {
         let vision = self.vision.as_ref()?;
-        match vision.observe(&frame_image(&frame.frame), camera) {
+        match vision.observe(&frame_image(frame), camera) {
             Ok(observations) => {
                 let o = Arc::new(FrameObservations {
-                    tick: frame.tick,
-                    time: frame.time,
+                    tick,
+                    time,
                     observations,
                 });
                 self.latest = Some(o.clone());
@@ -59,7 +62,7 @@ impl Perception {
             }
             Err(e) => {
                 self.failures += 1;
-                bevy::log::error!("vision at tick {}: {e}", frame.tick);
+                bevy::log::error!("vision at tick {tick}: {e}");
                 None
             }
         }

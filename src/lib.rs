@@ -1,9 +1,12 @@
 //! rafsim: a simulator game and lab of the RobotAtFactory 4.0 competition on Bevy's ECS.
 //!
-//! Everything a system computes lives in a plain module callable without an `App`:
-//! [`level`] (the field as data), [`robot`] (drive, encoders, odometry, routes), [`physics`]
-//! (rapier3d), [`camera`] (model and CPU renderer), [`vision`] (ArUco dictionary), [`sim`] (one
-//! fixed tick, and `SimPlugin`), [`telemetry`]. See `docs/architecture.md`.
+//! Everything a system computes lives in a plain module callable without an `App`: [`level`] (the
+//! field as data), [`robot`] (drive, encoders, odometry, routes), [`physics`] (rapier3d),
+//! [`camera`] (model and CPU renderer), [`aruco`] (dictionaries), [`vision`] (the detector),
+//! [`field`] (a level assembled for those), [`ml`] (features, datasets, regressors),
+//! [`localization`], [`control`] (who drives), [`telemetry`]. [`sim`] is a run: its setup, one
+//! fixed tick, and `SimPlugin`. [`lab`] holds the experiments (the paper's tables, parity,
+//! benchmarks); nothing in the simulation uses it. See `docs/architecture.md`.
 
 pub mod aruco;
 pub mod camera;

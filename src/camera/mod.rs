@@ -1,6 +1,6 @@
 //! The robot's camera: pinhole intrinsics with Brown–Conrady distortion in OpenCV's order
 //! (k1, k2, p1, p2, k3), the mounting pose on the robot, presets, and config files (RON, and
-//! OpenCV's calibration YAML). The CPU renderer of the level lives in [`render`].
+//! OpenCV's calibration YAML). The CPU renderer of a [`scene`] lives in [`render`].
 //!
 //! Pixel convention is OpenCV's: the centre of the top-left pixel is (0, 0). Camera frame is
 //! OpenCV's: x right, y down, z forward.

@@ -11,8 +11,7 @@ use std::path::PathBuf;
 
 use crate::level::LoadedLevel;
 use crate::ml::MlError;
-use crate::ml::dataset::{Kind, Spec, generate};
-use crate::ml::dataset::{per_marker, split};
+use crate::ml::dataset::{Kind, Spec, generate, per_marker, split};
 use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
 
 pub fn cache_dir() -> PathBuf {

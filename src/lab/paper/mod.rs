@@ -11,6 +11,14 @@ mod table4;
 
 pub use table2::table2;
 
+use std::fmt::Write as _;
+use std::path::Path;
+
+use crate::level::LoadedLevel;
+use crate::ml::dataset::{Dataset, Kind, Rows, Spec, generate};
+use crate::ml::metrics::{Metrics, metrics};
+use crate::ml::model::{Model, ModelKind, Theta, TrainParams};
+
 /// Why `rafsim paper` could not make its report.
 #[derive(Debug, thiserror::Error)]
 pub enum PaperError {
@@ -29,14 +37,6 @@ impl From<String> for PaperError {
         Self::Input(message)
     }
 }
-
-use std::fmt::Write as _;
-use std::path::Path;
-
-use crate::level::LoadedLevel;
-use crate::ml::dataset::{Dataset, Kind, Rows, Spec, generate};
-use crate::ml::metrics::{Metrics, metrics};
-use crate::ml::model::{Model, ModelKind, Theta, TrainParams};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Scale {

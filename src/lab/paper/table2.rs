@@ -4,7 +4,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{Evaluated, PaperError, Report, Run, table, train_eval};
+use super::{Evaluated, PaperError, Part, Report, Run, table, train_eval};
 use crate::ml::dataset::{Dataset, per_image, split};
 use crate::ml::model::{Approach, ModelKind, TrainParams};
 
@@ -144,7 +144,7 @@ pub fn table2(
 }
 
 /// Table 2's part of the report.
-pub(super) fn section(run: &Run, a: &Dataset, report: &mut Report) -> Result<(), PaperError> {
+pub(super) fn section(run: &Run, a: &Dataset, report: &mut Report) -> Part {
     let Run { hash, cfg, log, .. } = *run;
     log(&format!("table 2: training {:?} on A (85/15)", cfg.models));
     let t2 = table2(a, hash, cfg.seed, &cfg.models)?;

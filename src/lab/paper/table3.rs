@@ -2,7 +2,7 @@
 //! field's centre), beside the paper's.
 
 use super::table2::{PAPER_T2, row_value, table2};
-use super::{PaperError, Report, Run, Scale, table};
+use super::{Part, Report, Run, Scale, table};
 use crate::ml::dataset::Kind;
 use crate::ml::model::ModelKind;
 
@@ -24,7 +24,7 @@ const PAPER_T3: [[f64; 13]; 4] = [
 ];
 
 /// Table 3's part of the report.
-pub(super) fn section(run: &Run, report: &mut Report) -> Result<(), PaperError> {
+pub(super) fn section(run: &Run, report: &mut Report) -> Part {
     let (level, hash, cfg, log) = (run.level, run.hash, run.cfg, run.log);
     log("table 3: RF on B1..B4");
     let mut t3_ours = Vec::new();

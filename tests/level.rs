@@ -202,3 +202,39 @@ fn cli_level_check_exits_2_with_the_location() {
     assert_eq!(missing.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("levels/nope.ron"));
 }
+
+#[test]
+fn a_route_start_that_is_not_finite_is_refused() {
+    let dir = common::tmp();
+    let path = dir.path().join("r.ron");
+    std::fs::write(
+        &path,
+        "Route(start: Some((x: 0.0, y: 0.0, theta_deg: inf)), steps: [Wait(secs: 1.0)])",
+    )
+    .unwrap();
+    let e = rafsim::robot::route::Route::load(&path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("r.ron:") && e.contains("start"), "{e}");
+}
+
+#[test]
+fn camera_file_errors_are_located_as_file_line_column_and_a_mount_must_be_finite() {
+    let dir = common::tmp();
+    let path = dir.path().join("cam.ron");
+    std::fs::write(&path, "(\n  width: 640,\n  height: 480,\n  fx: oops,\n)").unwrap();
+    let e = rafsim::camera::config_io::load(&path)
+        .unwrap_err()
+        .to_string();
+    let want = format!("{}:4:", path.display());
+    assert!(e.starts_with(&want), "{e}");
+    rafsim::camera::config_io::save(&rafsim::camera::CameraConfig::simtwo(), &path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let bad = text.replacen("height: 0.", "height: inf, //", 1);
+    assert_ne!(bad, text, "the mount height is in the file");
+    std::fs::write(&path, bad).unwrap();
+    let e = rafsim::camera::config_io::load(&path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("finite"), "{e}");
+}

@@ -35,11 +35,15 @@ pub fn load(path: &Path) -> Result<CameraConfig, CameraFileError> {
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     let cam = match ext {
         "yaml" | "yml" => from_opencv_yaml(&text).map_err(|m| err(path, m.0))?,
-        _ => ron::from_str::<CameraConfig>(&text).map_err(|e| {
-            err(
-                path,
-                format!("{}:{}: {}", e.span.start.line, e.span.start.col, e.code),
-            )
+        _ => ron::from_str::<CameraConfig>(&text).map_err(|e| CameraFileError {
+            // `file:line:column: message`, as editors and tools expect.
+            path: format!(
+                "{}:{}:{}",
+                path.display(),
+                e.span.start.line,
+                e.span.start.col
+            ),
+            message: e.code.to_string(),
         })?,
     };
     cam.validate().map_err(|m| err(path, m.0))?;
@@ -139,8 +143,45 @@ pub fn from_opencv_yaml(text: &str) -> Result<CameraConfig, Invalid> {
     };
     let k = matrix(doc, "camera_matrix", 9)?;
     let d = matrix(doc, "distortion_coefficients", 4)?;
+    if ![4, 5, 8, 12, 14].contains(&d.len()) {
+        return Err(format!(
+            "`distortion_coefficients` has {} values; OpenCV calibrations have 4, 5, 8, 12 or 14",
+            d.len()
+        )
+        .into());
+    }
+    if d.iter().skip(5).any(|&v| v != 0.0) {
+        return Err(format!(
+            "`distortion_coefficients` has {} values with non-zero terms past k3: the rational, \
+             thin-prism and tilt terms are not modelled (only k1, k2, p1, p2, k3)",
+            d.len()
+        )
+        .into());
+    }
+    const MOUNT: [&str; 6] = [
+        "mount_forward",
+        "mount_left",
+        "mount_height",
+        "mount_pitch_down_deg",
+        "mount_yaw_deg",
+        "mount_roll_deg",
+    ];
+    if let Some(map) = doc.as_hash() {
+        for key in map.keys().filter_map(Yaml::as_str) {
+            if key.starts_with("mount_") && !MOUNT.contains(&key) {
+                return Err(format!("unknown key `{key}` (known: {})", MOUNT.join(", ")).into());
+            }
+        }
+    }
     let defaults = CameraConfig::simtwo().mount;
-    let opt = |key: &str, default: f64| number(&doc[key]).unwrap_or(default);
+    // A mount key left out takes the SimTwo mount's value; one given must be a number.
+    let opt = |key: &str, default: f64| -> Result<f64, Invalid> {
+        let node = &doc[key];
+        if node.is_badvalue() {
+            return Ok(default);
+        }
+        number(node).ok_or_else(|| format!("`{key}` must be a number").into())
+    };
     Ok(CameraConfig {
         name: doc["camera_name"]
             .as_str()
@@ -154,12 +195,12 @@ pub fn from_opencv_yaml(text: &str) -> Result<CameraConfig, Invalid> {
         cy: k[5],
         distortion: [d[0], d[1], d[2], d[3], d.get(4).copied().unwrap_or(0.0)],
         mount: CameraMount {
-            forward: opt("mount_forward", defaults.forward),
-            left: opt("mount_left", defaults.left),
-            height: opt("mount_height", defaults.height),
-            pitch_down_deg: opt("mount_pitch_down_deg", defaults.pitch_down_deg),
-            yaw_deg: opt("mount_yaw_deg", defaults.yaw_deg),
-            roll_deg: opt("mount_roll_deg", defaults.roll_deg),
+            forward: opt("mount_forward", defaults.forward)?,
+            left: opt("mount_left", defaults.left)?,
+            height: opt("mount_height", defaults.height)?,
+            pitch_down_deg: opt("mount_pitch_down_deg", defaults.pitch_down_deg)?,
+            yaw_deg: opt("mount_yaw_deg", defaults.yaw_deg)?,
+            roll_deg: opt("mount_roll_deg", defaults.roll_deg)?,
         },
     })
 }
@@ -185,6 +226,30 @@ mod tests {
             (500.0, 510.0, 320.0, 240.0)
         );
         assert_eq!(cam.distortion, [0.1, -0.25, 0.001, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn unknown_or_unreadable_mount_keys_and_unmodelled_distortion_are_refused() {
+        let base = "image_width: 640\nimage_height: 480\ncamera_matrix:\n  data: [500, 0, 320, 0, 500, 240, 0, 0, 1]\ndistortion_coefficients:\n  data: [0.1, -0.2, 0, 0, 0.01]\n";
+        assert!(from_opencv_yaml(base).is_ok());
+        let e = from_opencv_yaml(&format!("{base}mount_hieght: 0.2\n")).unwrap_err();
+        assert!(e.0.contains("unknown key `mount_hieght`"), "{e}");
+        let e = from_opencv_yaml(&format!("{base}mount_yaw_deg: left\n")).unwrap_err();
+        assert!(e.0.contains("`mount_yaw_deg` must be a number"), "{e}");
+        let ok = from_opencv_yaml(&format!("{base}mount_height: 0.2\n")).unwrap();
+        assert_eq!(ok.mount.height, 0.2);
+        let eight = base.replace("0.01]", "0.01, 0.3, 0, 0]");
+        let e = from_opencv_yaml(&eight).unwrap_err();
+        assert!(e.0.contains("not modelled"), "{e}");
+        let zeros = base.replace("0.01]", "0.01, 0, 0, 0]");
+        assert_eq!(from_opencv_yaml(&zeros).unwrap().distortion[4], 0.01);
+        let six = base.replace("0.01]", "0.01, 0]");
+        assert!(
+            from_opencv_yaml(&six)
+                .unwrap_err()
+                .0
+                .contains("4, 5, 8, 12 or 14")
+        );
     }
 
     #[test]

@@ -133,6 +133,15 @@ impl CameraConfig {
             )
             .into());
         }
+        let m = &self.mount;
+        if ![m.forward, m.left, m.height, m.pitch_down_deg, m.yaw_deg]
+            .iter()
+            .all(|v| v.is_finite())
+        {
+            return Err(
+                "mount: forward, left, height, pitch_down_deg and yaw_deg must be finite".into(),
+            );
+        }
         if !(0.0..90.0).contains(&self.mount.pitch_down_deg.abs()) || self.mount.height <= 0.0 {
             return Err("mount: height must be positive and |pitch_down_deg| below 90".into());
         }

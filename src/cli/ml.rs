@@ -201,8 +201,24 @@ pub fn eval(a: EvalArgs) -> CliResult {
         2
     };
     let rows = rows(&ds, approach);
+    if model.header.n_features != rows.width {
+        return Err(CliError::input(format!(
+            "{}: the model takes rows of {} features; {} has rows of {}",
+            a.model.display(),
+            model.header.n_features,
+            a.data.display(),
+            rows.width
+        )));
+    }
     let start = std::time::Instant::now();
     let pred = model.predict(&rows.features).map_err(CliError::input)?;
+    if pred.len() != rows.len() {
+        return Err(CliError::failed(format!(
+            "{} predictions for {} rows",
+            pred.len(),
+            rows.len()
+        )));
+    }
     let per = start.elapsed().as_secs_f64() * 1e3 / pred.len().max(1) as f64;
     let col = |k: usize| {
         pred.iter()

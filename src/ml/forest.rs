@@ -157,6 +157,34 @@ impl Tree {
             .collect()
     }
 
+    /// Whether this tree is safe to walk on rows of `n_features`: at least one node, every
+    /// internal node's feature in range and its children after it (so every walk ends at a leaf).
+    pub fn check(&self, n_features: usize) -> Result<(), String> {
+        if self.nodes.is_empty() {
+            return Err("a tree without nodes".into());
+        }
+        for (k, n) in self.nodes.iter().enumerate() {
+            if n.feature == LEAF {
+                continue;
+            }
+            let left = n.left as usize;
+            if n.feature as usize >= n_features {
+                return Err(format!(
+                    "tree node {k} splits on feature {} of {n_features}",
+                    n.feature
+                ));
+            }
+            if left <= k || left + 1 >= self.nodes.len() {
+                return Err(format!(
+                    "tree node {k} has children {left} and {} (of {} nodes; they must follow it)",
+                    left + 1,
+                    self.nodes.len()
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn walk(&self, x: impl Fn(usize) -> f32) -> f64 {
         let mut k = 0usize;
         loop {
@@ -206,6 +234,18 @@ impl Forest {
 
     pub fn predict_one(&self, x: &[f64]) -> f64 {
         self.trees.iter().map(|t| t.predict_one(x)).sum::<f64>() / self.trees.len().max(1) as f64
+    }
+
+    /// Whether this forest is safe to use on rows of `n_features` ([`Tree::check`]).
+    pub fn check(&self, n_features: usize) -> Result<(), String> {
+        if self.n_features != n_features || self.trees.is_empty() {
+            return Err(format!(
+                "a forest of {} trees on {} features (the model takes {n_features})",
+                self.trees.len(),
+                self.n_features
+            ));
+        }
+        self.trees.iter().try_for_each(|t| t.check(n_features))
     }
 
     /// Predictions for many rows: blocks of rows in parallel, tree by tree within a block (a
@@ -570,7 +610,54 @@ impl<'a> Builder<'a> {
 }
 
 #[cfg(test)]
+impl Forest {
+    /// A forest whose one tree points back up to its root: what a buggy writer could save.
+    pub(crate) fn cyclic(n_features: usize) -> Self {
+        let split = |left| Node {
+            feature: 0,
+            left,
+            t: 0.5,
+        };
+        Forest {
+            n_features,
+            trees: vec![Tree {
+                nodes: vec![split(1), split(0), split(0)],
+            }],
+        }
+    }
+}
+
+#[cfg(test)]
 mod tests {
+
+    fn node(feature: u32, left: u32) -> Node {
+        Node {
+            feature,
+            left,
+            t: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_tree_that_could_not_be_walked_safely_is_refused() {
+        let leaf = node(LEAF, 0);
+        let good = Tree {
+            nodes: vec![node(1, 1), leaf, leaf],
+        };
+        assert!(good.check(2).is_ok());
+        assert!(good.check(1).unwrap_err().contains("feature 1 of 1"));
+        // A child pointing back up the tree would walk forever.
+        let cycle = Tree {
+            nodes: vec![node(0, 1), node(0, 0), leaf],
+        };
+        assert!(cycle.check(2).unwrap_err().contains("must follow it"));
+        let out = Tree {
+            nodes: vec![node(0, 5), leaf, leaf],
+        };
+        assert!(out.check(2).unwrap_err().contains("children 5 and 6"));
+        assert!(Tree { nodes: vec![] }.check(2).is_err());
+    }
+
     use super::*;
 
     fn grid(n: usize) -> (Vec<f64>, Vec<f64>) {

@@ -112,6 +112,38 @@ impl Knn {
             .collect()
     }
 
+    /// Whether this model is safe to use on rows of `n_features`: its sparse columns cover its
+    /// rows and values, every stored row index is a training row, and every target has a value
+    /// per training row.
+    pub fn check(&self, n_features: usize) -> Result<(), String> {
+        let n = self.norms.len();
+        let bad = |what: &str| Err(format!("bad KNN model: {what}"));
+        if self.n_features != n_features {
+            return bad(&format!(
+                "{} features (the model takes {n_features})",
+                self.n_features
+            ));
+        }
+        if self.k == 0 || n == 0 {
+            return bad(&format!("k = {} of {n} training rows", self.k));
+        }
+        if self.col_ptr.len() != n_features + 1
+            || self.col_ptr.first() != Some(&0)
+            || self.col_ptr.windows(2).any(|w| w[0] > w[1])
+            || self.col_ptr.last() != Some(&self.rows.len())
+            || self.rows.len() != self.vals.len()
+        {
+            return bad("its columns do not cover its stored values");
+        }
+        if self.rows.iter().any(|&r| r as usize >= n) {
+            return bad("a stored value of a row it does not have");
+        }
+        if self.ys.is_empty() || self.ys.iter().any(|y| y.len() != n) {
+            return bad("targets do not have one value per training row");
+        }
+        Ok(())
+    }
+
     /// The k nearest training rows of `q`, nearest first, as (‖b‖² − 2 a·b, row). `dot` is
     /// zeroed working space of one value per training row, zeroed again on return.
     fn neighbours(&self, q: &[f64], dot: &mut [f64]) -> Vec<(f64, u32)> {
@@ -144,6 +176,27 @@ impl Knn {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_model_with_indices_out_of_range_is_refused() {
+        let x = [1.0, 0.0, 0.0, 2.0, 3.0, 0.0];
+        let good = Knn::fit(&x, 2, &[vec![1.0, 2.0, 3.0]], 2).unwrap();
+        assert!(good.check(2).is_ok());
+        assert!(good.check(3).unwrap_err().contains("features"));
+        let mut bad = good.clone();
+        bad.rows[0] = 7;
+        assert!(bad.check(2).unwrap_err().contains("row it does not have"));
+        let mut bad = good.clone();
+        bad.col_ptr[1] = 99;
+        assert!(bad.check(2).unwrap_err().contains("columns"));
+        let mut bad = good.clone();
+        bad.ys[0].pop();
+        assert!(bad.check(2).unwrap_err().contains("targets"));
+        let mut bad = good;
+        bad.k = 0;
+        assert!(bad.check(2).is_err());
+    }
+
     use super::*;
 
     /// The plain definition: every distance, sorted, ties to the lower row.

@@ -17,7 +17,11 @@
 //! is its own task). A model file is
 //! `RAFSIM-MODEL\n`, a JSON header line (format version, approach, model, θ encoding, the level's
 //! marker-set hash, feature count, payload length and FNV-1a checksum), then the postcard payload.
-//! Another marker set, a truncated or corrupted file, or another version is a clear error.
+//! The checksum covers the header line (its own value blanked) and the payload, so a changed digit
+//! anywhere is found. Loading then checks every index and size the payload holds (tree children
+//! after their parent and in range, features in range, KNN rows and columns, MLP shapes): a model
+//! is either loaded whole and safe to use, or refused with a clear error (another marker set, a
+//! truncated, corrupted or unsafe file, another version).
 
 use std::path::Path;
 
@@ -101,13 +105,28 @@ pub struct Model {
 
 const MAGIC: &[u8] = b"RAFSIM-MODEL\n";
 /// 2: the forest and boosting trees are [`super::forest`]'s; 3: so is KNN ([`super::knn`]);
-/// 4: an MLP records its epochs.
-const FORMAT: u32 = 4;
+/// 4: an MLP records its epochs; 5: the checksum covers the header line too.
+const FORMAT: u32 = 5;
 
-fn fnv(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
-    })
+/// The checksum's value while it is computed: the header line is hashed with this in its place.
+const BLANK_CHECKSUM: &str = "0000000000000000";
+
+/// FNV-1a (64 bit) of the header line (its checksum blanked), a newline and the payload.
+fn checksum(header_line: &[u8], payload: &[u8]) -> u64 {
+    header_line
+        .iter()
+        .chain(b"\n")
+        .chain(payload)
+        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+        })
+}
+
+/// The header line with its checksum's value blanked, or `None` unless it is there once.
+fn blanked(line: &str, sum: &str) -> Option<String> {
+    let field = format!("\"checksum\":\"{sum}\"");
+    (line.matches(&field).count() == 1)
+        .then(|| line.replacen(&field, &format!("\"checksum\":\"{BLANK_CHECKSUM}\""), 1))
 }
 
 fn mean(y: &[f64]) -> f64 {
@@ -191,6 +210,25 @@ impl Regressor {
         match self {
             Regressor::Knn(k) => k.n_targets(),
             _ => 1,
+        }
+    }
+
+    /// Whether this regressor is safe to use on rows of `n_features` (indices and sizes in range,
+    /// trees acyclic): a model file is either whole and safe, or refused.
+    fn check(&self, n_features: usize) -> Result<(), MlError> {
+        match self {
+            Regressor::Mean(m) if !m.is_finite() => Err(format!("a mean of {m}").into()),
+            Regressor::Mean(_) => Ok(()),
+            Regressor::Rf(r) => Ok(r.check(n_features)?),
+            Regressor::Knn(k) => Ok(k.check(n_features)?),
+            Regressor::Mlp(m) => m.check(n_features),
+            Regressor::Gb(b) => {
+                if !(b.init.is_finite() && b.rate.is_finite()) {
+                    return Err(format!("boosting from {} at rate {}", b.init, b.rate).into());
+                }
+                b.trees.iter().try_for_each(|t| t.check(n_features))?;
+                Ok(())
+            }
         }
     }
 
@@ -348,6 +386,21 @@ impl Model {
             .flat_map(|r| r.predict(features, d))
             .collect();
         let n = features.len() / d;
+        if cols.len()
+            < if self.header.theta == Theta::Deg {
+                3
+            } else {
+                4
+            }
+            || cols.iter().any(|c| c.len() != n)
+        {
+            return Err(format!(
+                "the model gave {} columns of {:?} predictions for {n} rows",
+                cols.len(),
+                cols.iter().map(Vec::len).collect::<Vec<_>>()
+            )
+            .into());
+        }
         Ok((0..n)
             .map(|i| {
                 let theta = match self.header.theta {
@@ -388,13 +441,16 @@ impl Model {
             postcard::to_allocvec(&self.targets).map_err(|e| write_error(e.to_string()))?;
         let mut header = self.header.clone();
         header.payload_len = payload.len() as u64;
-        header.checksum = format!("{:016x}", fnv(&payload));
-        let mut bytes = MAGIC.to_vec();
-        bytes.extend(
-            serde_json::to_string(&header)
-                .map_err(|e| write_error(e.to_string()))?
-                .as_bytes(),
+        header.checksum = BLANK_CHECKSUM.into();
+        let line = serde_json::to_string(&header).map_err(|e| write_error(e.to_string()))?;
+        let sum = format!("{:016x}", checksum(line.as_bytes(), &payload));
+        let line = line.replacen(
+            &format!("\"checksum\":\"{BLANK_CHECKSUM}\""),
+            &format!("\"checksum\":\"{sum}\""),
+            1,
         );
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend(line.as_bytes());
         bytes.push(b'\n');
         bytes.extend(payload);
         crate::io::write_atomic(path, &bytes).map_err(|e| write_error(e.to_string()))
@@ -413,8 +469,8 @@ impl Model {
             .iter()
             .position(|&b| b == b'\n')
             .ok_or("truncated: the header line is incomplete")?;
-        let header: Header =
-            serde_json::from_slice(&rest[..nl]).map_err(|e| format!("bad header: {e}"))?;
+        let line = std::str::from_utf8(&rest[..nl]).map_err(|e| format!("bad header: {e}"))?;
+        let header: Header = serde_json::from_str(line).map_err(|e| format!("bad header: {e}"))?;
         if header.format != FORMAT {
             return Err(format!(
                 "model format {} is not supported (this build reads {FORMAT})",
@@ -431,10 +487,12 @@ impl Model {
             )
             .into());
         }
-        if (payload.len() as u64) != header.payload_len
-            || format!("{:016x}", fnv(payload)) != header.checksum
-        {
-            return Err("corrupted: the model data does not match its checksum".into());
+        let sum = blanked(line, &header.checksum)
+            .map(|l| format!("{:016x}", checksum(l.as_bytes(), payload)));
+        if (payload.len() as u64) != header.payload_len || sum.as_ref() != Some(&header.checksum) {
+            return Err(
+                "corrupted: the model file (header or data) does not match its checksum".into(),
+            );
         }
         if let Some(h) = expect_hash
             && format!("{h:016x}") != header.marker_set_hash
@@ -447,16 +505,81 @@ impl Model {
         }
         let targets: Vec<Regressor> =
             postcard::from_bytes(payload).map_err(|e| format!("bad model data: {e}"))?;
+        if header.n_features == 0 {
+            return Err("a model of 0 features".into());
+        }
         let expected = if header.theta == Theta::Deg { 3 } else { 4 };
         let found: usize = targets.iter().map(Regressor::outputs).sum();
         if found != expected {
             return Err(format!("expected {expected} targets, found {found}").into());
         }
         for r in &targets {
-            if let Regressor::Mlp(m) = r {
-                m.check(header.n_features)?;
-            }
+            r.check(header.n_features)?;
         }
         Ok(Model { header, targets })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> (Model, Rows) {
+        let rows = Rows {
+            features: (0..21).map(f64::from).collect(),
+            width: 7,
+            x: vec![0.1, 0.2, 0.3],
+            y: vec![0.0, 0.1, 0.2],
+            theta_deg: vec![10.0, 20.0, 30.0],
+        };
+        let params = TrainParams::new(ModelKind::Baseline, Approach::PerMarker);
+        (Model::train(&params, &rows).unwrap(), rows)
+    }
+
+    #[test]
+    fn a_change_to_the_header_line_breaks_the_checksum() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.model");
+        let (m, rows) = tiny();
+        m.save(&path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let back = Model::from_bytes(&bytes, None).unwrap();
+        assert_eq!(
+            back.predict(&rows.features).unwrap(),
+            m.predict(&rows.features).unwrap()
+        );
+        let text = String::from_utf8_lossy(&bytes).into_owned();
+        for (from, to) in [
+            ("\"n_features\":7", "\"n_features\":1"),
+            ("\"train_rows\":3", "\"train_rows\":4"),
+            ("\"theta\":\"Deg\"", "\"theta\":\"Sincos\""),
+        ] {
+            assert!(text.contains(from), "{from}");
+            let changed = text.replacen(from, to, 1);
+            let e = Model::from_bytes(changed.as_bytes(), None).unwrap_err();
+            assert!(e.to_string().contains("corrupted"), "{from}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_tree_pointing_back_up_is_refused_even_with_a_good_checksum() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cyclic.model");
+        let (mut m, _) = tiny();
+        m.targets[0] = Regressor::Rf(Forest::cyclic(7));
+        // `save` writes a correct checksum: the file is whole, its contents are not safe.
+        m.save(&path).unwrap();
+        let e = Model::load(&path, None).unwrap_err().to_string();
+        assert!(
+            e.contains("cyclic.model") && e.contains("tree node 1"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn rows_of_another_width_are_not_predicted() {
+        let (m, _) = tiny();
+        assert!(m.predict(&[0.0; 10]).is_err());
+        assert!(m.predict(&[0.0; 14]).unwrap().len() == 2);
     }
 }

@@ -56,6 +56,11 @@ impl Route {
         if !(self.max_turn_deg > 0.0 && self.max_turn_deg.is_finite()) {
             return Err("max_turn_deg must be a positive number".into());
         }
+        if let Some(s) = self.start
+            && ![s.x, s.y, s.theta_deg].iter().all(|v| v.is_finite())
+        {
+            return Err("start: x, y and theta_deg must be finite numbers".into());
+        }
         for (i, s) in self.steps.iter().enumerate() {
             let nums: &[f64] = match s {
                 RouteStep::Wheels { left, right, secs } => &[*left, *right, *secs],

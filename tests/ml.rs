@@ -261,3 +261,48 @@ fn localizers_run_side_by_side_and_the_analytic_ekf_beats_odometry() {
     assert!(ekf < 0.03, "analytic EKF mean position error {ekf} m");
     assert!(ekf < odo / 2.0, "EKF {ekf} m vs odometry {odo} m");
 }
+
+#[test]
+fn a_dataset_folder_is_used_whole_or_refused_with_its_place() {
+    let l = common::official();
+    let dir = common::tmp();
+    let ds = generate(&l, &tiny(Kind::A), &|_| {});
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    ds.save(&a).unwrap();
+    assert_eq!(Dataset::load(&a).unwrap().images.len(), ds.images.len());
+    let obs = a.join("observations.csv");
+    let text = std::fs::read_to_string(&obs).unwrap();
+
+    // One value that is not finite: refused, naming the file and line.
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let mut cells: Vec<String> = lines[3].split(',').map(String::from).collect();
+    cells[6] = "inf".into();
+    lines[3] = cells.join(",");
+    std::fs::write(&obs, lines.join("\n") + "\n").unwrap();
+    let e = Dataset::load(&a).unwrap_err().to_string();
+    assert!(
+        e.contains("observations.csv") && e.contains("field 7 `inf` is not a finite number"),
+        "{e}"
+    );
+
+    // Another run's observations beside this meta (a save cut short between the files).
+    let other = generate(
+        &l,
+        &Spec {
+            grid: 0.25,
+            ..tiny(Kind::A)
+        },
+        &|_| {},
+    );
+    other.save(&b).unwrap();
+    std::fs::copy(b.join("observations.csv"), &obs).unwrap();
+    let e = Dataset::load(&a).unwrap_err().to_string();
+    assert!(e.contains("not the observations"), "{e}");
+
+    // A temporary an interrupted save left behind is cleaned by the next save.
+    let stale = a.join(".meta.json.12345.tmp");
+    std::fs::write(&stale, "half").unwrap();
+    ds.save(&a).unwrap();
+    assert!(!stale.exists());
+    assert_eq!(Dataset::load(&a).unwrap().images.len(), ds.images.len());
+}

@@ -115,6 +115,18 @@ pub struct Meta {
     pub rejected_images: u64,
     pub observations: u64,
     pub layout: Layout,
+    /// FNV-1a of `observations.csv` as saved with this meta (written last): a folder whose
+    /// observations are not the ones this meta was written with is refused. Absent in datasets
+    /// saved before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observations_fnv: Option<String>,
+}
+
+fn fnv_hex(text: &str) -> String {
+    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{h:016x}")
 }
 
 #[derive(Debug, Clone)]
@@ -257,6 +269,7 @@ pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync
         images: images.len() as u64,
         rejected_images: (mine.len() - images.len()) as u64,
         observations: images.iter().map(|i| i.markers.len() as u64).sum(),
+        observations_fnv: None,
         layout: Layout::from_level(&level.level),
     };
     Dataset { meta, images }
@@ -326,20 +339,31 @@ impl Dataset {
         s
     }
 
-    /// Writes the dataset folder (each file atomically).
+    /// Writes the dataset folder: each file atomically, `meta.json` last with the count and hash
+    /// of the observations, so a folder left half-written (a crash, a full disk) is refused on
+    /// load instead of read as a mix. Temporaries an interrupted save left behind are removed.
     pub fn save(&self, dir: &Path) -> std::io::Result<()> {
         std::fs::create_dir_all(dir)?;
-        crate::io::write_atomic(
-            &dir.join("observations.csv"),
-            self.observations_csv().as_bytes(),
-        )?;
+        for entry in std::fs::read_dir(dir)?.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let ours = ["observations.csv", "images.csv", "meta.json"]
+                .iter()
+                .any(|f| name.starts_with(&format!(".{f}.")));
+            if ours && name.ends_with(".tmp") {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+        let observations = self.observations_csv();
+        crate::io::write_atomic(&dir.join("observations.csv"), observations.as_bytes())?;
         if matches!(
             self.meta.kind,
             Kind::A | Kind::B1 | Kind::B2 | Kind::B3 | Kind::B4
         ) {
             crate::io::write_atomic(&dir.join("images.csv"), self.images_csv().as_bytes())?;
         }
-        let meta = serde_json::to_string_pretty(&self.meta).map_err(std::io::Error::other)?;
+        let mut meta = self.meta.clone();
+        meta.observations_fnv = Some(fnv_hex(&observations));
+        let meta = serde_json::to_string_pretty(&meta).map_err(std::io::Error::other)?;
         crate::io::write_atomic(&dir.join("meta.json"), meta.as_bytes())
     }
 
@@ -353,6 +377,17 @@ impl Dataset {
         let obs_path = dir.join("observations.csv");
         let text = std::fs::read_to_string(&obs_path)
             .map_err(|e| format!("{}: {e}", obs_path.display()))?;
+        if let Some(want) = &meta.observations_fnv
+            && *want != fnv_hex(&text)
+        {
+            return Err(format!(
+                "{}: not the observations {} was written with (another run's, or cut short): \
+                 generate the dataset again",
+                obs_path.display(),
+                meta_path.display()
+            )
+            .into());
+        }
         let mut lines = text.lines();
         if lines.next() != Some(OBS_HEADER) {
             return Err(format!(
@@ -370,7 +405,15 @@ impl Dataset {
             }
             let num = |i: usize| {
                 f[i].parse::<f64>()
-                    .map_err(|_| bad(&format!("field {} `{}` is not a number", i + 1, f[i])))
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| {
+                        bad(&format!(
+                            "field {} `{}` is not a finite number",
+                            i + 1,
+                            f[i]
+                        ))
+                    })
             };
             let index: u64 = f[0]
                 .parse()
@@ -393,6 +436,19 @@ impl Dataset {
                 })
                 .markers
                 .push(m);
+        }
+        let rows: u64 = by_image.values().map(|i| i.markers.len() as u64).sum();
+        if rows != meta.observations || by_image.len() as u64 != meta.images {
+            return Err(format!(
+                "{}: {rows} observations of {} images, but {} says {} of {}: generate the \
+                 dataset again",
+                obs_path.display(),
+                by_image.len(),
+                meta_path.display(),
+                meta.observations,
+                meta.images
+            )
+            .into());
         }
         Ok(Dataset {
             meta,

@@ -1,6 +1,6 @@
 //! `rafsim detect`: markers and poses in an image (a rendered frame or a photograph).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
@@ -33,29 +33,6 @@ struct Out<'a> {
     markers: &'a [crate::vision::Observation],
 }
 
-/// Loads an image as 8-bit grey, refusing what cannot be used.
-pub fn load_gray(path: &Path) -> Result<image::GrayImage, CliError> {
-    let img = image::ImageReader::open(path)
-        .map_err(|e| CliError::input(format!("{}: cannot read: {e}", path.display())))?
-        .with_guessed_format()
-        .map_err(|e| CliError::input(format!("{}: cannot read: {e}", path.display())))?
-        .decode()
-        .map_err(|e| CliError::input(format!("{}: not a readable image: {e}", path.display())))?;
-    if img.width() < 16 || img.height() < 16 {
-        return Err(CliError::input(format!(
-            "{}: image is {}x{}, too small to hold a marker",
-            path.display(),
-            img.width(),
-            img.height()
-        )));
-    }
-    // Grey, colour, with or without alpha, 8 or 16 bit or float: all converted to 8-bit grey.
-    match img {
-        image::DynamicImage::ImageLuma8(g) => Ok(g),
-        other => Ok(other.to_luma8()),
-    }
-}
-
 pub fn run(a: Args) -> CliResult {
     let level = a.level.as_ref().map(|p| load_level(p)).transpose()?;
     let mut cam = match (&a.camera, &level) {
@@ -63,7 +40,7 @@ pub fn run(a: Args) -> CliResult {
         (None, Some(l)) => l.camera.clone(),
         (None, None) => CameraConfig::simtwo(),
     };
-    let img = load_gray(&a.image)?;
+    let img = crate::vision::load_gray(&a.image).map_err(CliError::input)?;
     if (img.width(), img.height()) != (cam.width, cam.height) {
         if a.camera.is_some() || level.is_some() {
             return Err(CliError::input(format!(

@@ -88,6 +88,48 @@ pub enum VisionError {
     OpenCv(String),
 }
 
+/// An image file that cannot be used, and why.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct ImageFileError {
+    pub path: String,
+    pub message: String,
+}
+
+impl ImageFileError {
+    fn new(path: &std::path::Path, message: String) -> Self {
+        Self {
+            path: path.display().to_string(),
+            message,
+        }
+    }
+}
+
+/// Loads an image as 8-bit grey, refusing what cannot be used.
+pub fn load_gray(path: &std::path::Path) -> Result<GrayImage, ImageFileError> {
+    let img = image::ImageReader::open(path)
+        .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
+        .with_guessed_format()
+        .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
+        .decode()
+        .map_err(|e| ImageFileError::new(path, format!("not a readable image: {e}")))?;
+    if img.width() < 16 || img.height() < 16 {
+        return Err(ImageFileError::new(
+            path,
+            format!(
+                "image is {}x{}, too small to hold a marker",
+                img.width(),
+                img.height()
+            ),
+        ));
+    }
+    // Grey, colour, with or without alpha, 8 or 16 bit or float: all converted to 8-bit grey.
+    match img {
+        image::DynamicImage::ImageLuma8(g) => Ok(g),
+        other => Ok(other.to_luma8()),
+    }
+}
+
 /// Detector + pose, configured once.
 #[derive(Debug, Clone)]
 pub struct Vision {

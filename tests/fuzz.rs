@@ -92,6 +92,8 @@ fn mutate(input: &[u8], rng: &mut ChaCha8Rng) -> Vec<u8> {
 
 #[derive(Debug, Default)]
 struct Counts {
+    /// Mutants equal to the valid input (e.g. a digit replaced by itself): not tried.
+    unchanged: usize,
     accepted: usize,
     refused: usize,
     panics: Vec<String>,
@@ -116,6 +118,10 @@ fn fuzz(
         // Panics are caught and counted (their messages still print: each is a bug).
         for k in 0..MUTANTS {
             let m = mutate(&valid, &mut rng);
+            if m == valid {
+                c.unchanged += 1;
+                continue;
+            }
             match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| try_one(&m))) {
                 Ok(Ok(())) => c.accepted += 1,
                 Ok(Err(e)) => {
@@ -140,7 +146,8 @@ fn fuzz(
         .recv_timeout(TIME_BOUND)
         .unwrap_or_else(|_| panic!("{kind}: {MUTANTS} mutants did not finish in {TIME_BOUND:?}"));
     println!(
-        "fuzz {kind:<12} mutants {MUTANTS}  accepted {:>4}  refused with a message {:>4}  panics {}  hangs 0",
+        "fuzz {kind:<12} mutants {MUTANTS}  unchanged {:>3}  accepted {:>4}  refused with a message {:>4}  panics {}  hangs 0",
+        c.unchanged,
         c.accepted,
         c.refused,
         c.panics.len()

@@ -273,19 +273,33 @@ fn a_dataset_folder_is_used_whole_or_refused_with_its_place() {
     let obs = a.join("observations.csv");
     let text = std::fs::read_to_string(&obs).unwrap();
 
-    // One value that is not finite: refused, naming the file and line.
+    // One value that is not finite. The meta's hash of the observations catches any change...
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
     let mut cells: Vec<String> = lines[3].split(',').map(String::from).collect();
     cells[6] = "inf".into();
     lines[3] = cells.join(",");
     std::fs::write(&obs, lines.join("\n") + "\n").unwrap();
     let e = Dataset::load(&a).unwrap_err().to_string();
+    assert!(e.contains("not the observations"), "{e}");
+    // ... and without it (a folder saved before the hash existed) the value is located.
+    let meta_path = a.join("meta.json");
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&meta_path).unwrap()).unwrap();
     assert!(
-        e.contains("observations.csv") && e.contains("field 7 `inf` is not a finite number"),
+        meta.as_object_mut()
+            .unwrap()
+            .remove("observations_fnv")
+            .is_some()
+    );
+    std::fs::write(&meta_path, serde_json::to_string(&meta).unwrap()).unwrap();
+    let e = Dataset::load(&a).unwrap_err().to_string();
+    assert!(
+        e.contains("observations.csv:4:") && e.contains("field 7 `inf` is not a finite number"),
         "{e}"
     );
 
-    // Another run's observations beside this meta (a save cut short between the files).
+    // Another run's observations beside this meta (a save cut short between the files): their
+    // counts are not the meta's.
     let other = generate(
         &l,
         &Spec {
@@ -297,7 +311,7 @@ fn a_dataset_folder_is_used_whole_or_refused_with_its_place() {
     other.save(&b).unwrap();
     std::fs::copy(b.join("observations.csv"), &obs).unwrap();
     let e = Dataset::load(&a).unwrap_err().to_string();
-    assert!(e.contains("not the observations"), "{e}");
+    assert!(e.contains("but") && e.contains("meta.json says"), "{e}");
 
     // A temporary an interrupted save left behind is cleaned by the next save.
     let stale = a.join(".meta.json.12345.tmp");

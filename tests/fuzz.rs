@@ -235,26 +235,32 @@ fn mutated_pngs_decode_and_detect_or_are_refused() {
     });
 }
 
-#[test]
-fn mutated_model_files_load_or_are_refused() {
-    use rafsim::ml::dataset::{Kind, Spec, generate, per_image};
-    use rafsim::ml::model::{Approach, Model, ModelKind, TrainParams};
-    let level = common::official();
+/// A small dataset A of the official field (30 cm grid, 4 headings).
+fn small_dataset(level: &rafsim::level::LoadedLevel) -> rafsim::ml::dataset::Dataset {
+    use rafsim::ml::dataset::{Kind, Spec, generate};
     let mut spec = Spec::new(Kind::A);
     spec.grid = 0.3;
     spec.headings = 4;
-    let layout = rafsim::ml::features::Layout::from_level(&level.level);
-    let rows = per_image(&generate(&level, &spec, &|_| {}).images, &layout);
+    generate(level, &spec, &|_| {})
+}
+
+#[test]
+fn mutated_model_files_load_or_are_refused() {
+    use rafsim::ml::dataset::per_image;
+    use rafsim::ml::model::{Approach, Model, ModelKind, TrainParams};
+    let level = common::official();
+    let ds = small_dataset(&level);
+    let rows = per_image(&ds.images, &ds.meta.layout);
     let dir = common::tmp();
     for (kind, model, seed) in [
         ("model rf", ModelKind::Rf, 6),
         ("model knn", ModelKind::Knn, 7),
     ] {
         let path = dir.path().join("m.model");
-        Model::train(&TrainParams::new(model, Approach::PerImage), &rows)
-            .unwrap()
-            .save(&path)
-            .unwrap();
+        let mut m = Model::train(&TrainParams::new(model, Approach::PerImage), &rows).unwrap();
+        // The one thing in a model file that differs between runs; fixed, so are the mutants.
+        m.header.train_seconds = 0.0;
+        m.save(&path).unwrap();
         let row = rows.features[..rows.width].to_vec();
         fuzz(kind, read(&path), seed, move |b| {
             let m = Model::from_bytes(b, None).map_err(|e| e.to_string())?;
@@ -266,13 +272,9 @@ fn mutated_model_files_load_or_are_refused() {
 
 #[test]
 fn mutated_dataset_folders_load_or_are_refused() {
-    use rafsim::ml::dataset::{Dataset, Kind, Spec, generate, per_image};
-    let level = common::official();
-    let mut spec = Spec::new(Kind::A);
-    spec.grid = 0.3;
-    spec.headings = 4;
+    use rafsim::ml::dataset::{Dataset, per_image};
     let dir = common::tmp();
-    generate(&level, &spec, &|_| {}).save(dir.path()).unwrap();
+    small_dataset(&common::official()).save(dir.path()).unwrap();
     // Without the observations' hash, so that mutants of the CSV reach its parser.
     let mut meta: serde_json::Value =
         serde_json::from_slice(&read(&dir.path().join("meta.json"))).unwrap();

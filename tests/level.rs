@@ -238,3 +238,26 @@ fn camera_file_errors_are_located_as_file_line_column_and_a_mount_must_be_finite
         .to_string();
     assert!(e.contains("finite"), "{e}");
 }
+
+#[test]
+fn a_route_value_error_points_at_its_step() {
+    let dir = common::tmp();
+    let path = dir.path().join("r.ron");
+    std::fs::write(
+        &path,
+        "Route(\n  steps: [\n    Wait(secs: 1.0),\n    Wait(secs: -2.0),\n  ],\n  max_speed: 0.3,\n)",
+    )
+    .unwrap();
+    let e = rafsim::robot::route::Route::load(&path)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("r.ron:4:5: step 2: secs must not be negative"),
+        "{e}"
+    );
+    std::fs::write(&path, "Route(\n  steps: [],\n  max_speed: -1.0,\n)").unwrap();
+    let e = rafsim::robot::route::Route::load(&path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("r.ron:3:3: max_speed"), "{e}");
+}

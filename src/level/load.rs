@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 
-use super::locate::{Pos, field_and_elements};
 use super::{ConfigRef, Level};
 use crate::aruco::Dictionary;
 use crate::camera::CameraConfig;
+use crate::io::locate::{Pos, field_and_elements};
 use crate::io::{FileError as LevelError, Located};
 use crate::math::rotation_fixed_zyx;
 use crate::robot::RobotConfig;

@@ -5,7 +5,6 @@
 //! file format and its checks; the renderer, physics and referee read a loaded [`Level`].
 
 mod load;
-mod locate;
 
 pub use crate::io::{FileError as LevelError, Located};
 pub use crate::math::PoseDeg as StartPose;

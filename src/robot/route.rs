@@ -4,6 +4,13 @@
 //! it does not know where it is, so odometry error shows up as path error.
 
 use crate::io::Invalid;
+use crate::io::locate::field_and_elements;
+
+/// Where in a route file a problem is.
+enum Place {
+    Field(&'static str),
+    Step(usize),
+}
 use serde::{Deserialize, Serialize};
 
 use super::{DriveCommand, RobotConfig, WheelState};
@@ -49,17 +56,33 @@ pub enum RouteStep {
 }
 
 impl Route {
+    /// Checks the numbers make a route that can be driven.
     pub fn validate(&self) -> Result<(), Invalid> {
+        self.check().map_err(|(_, e)| e)
+    }
+
+    /// [`Route::validate`], saying which part of the file is wrong.
+    fn check(&self) -> Result<(), (Place, Invalid)> {
+        let at = |place: Place, message: &str| Err((place, Invalid::from(message)));
         if !(self.max_speed > 0.0 && self.max_speed.is_finite()) {
-            return Err("max_speed must be a positive number".into());
+            return at(
+                Place::Field("max_speed"),
+                "max_speed must be a positive number",
+            );
         }
         if !(self.max_turn_deg > 0.0 && self.max_turn_deg.is_finite()) {
-            return Err("max_turn_deg must be a positive number".into());
+            return at(
+                Place::Field("max_turn_deg"),
+                "max_turn_deg must be a positive number",
+            );
         }
         if let Some(s) = self.start
             && ![s.x, s.y, s.theta_deg].iter().all(|v| v.is_finite())
         {
-            return Err("start: x, y and theta_deg must be finite numbers".into());
+            return at(
+                Place::Field("start"),
+                "start: x, y and theta_deg must be finite numbers",
+            );
         }
         for (i, s) in self.steps.iter().enumerate() {
             let nums: &[f64] = match s {
@@ -70,14 +93,20 @@ impl Route {
                 RouteStep::Turn { theta_deg } => &[*theta_deg],
             };
             if nums.iter().any(|v| !v.is_finite()) {
-                return Err(format!("step {} has a number that is not finite", i + 1).into());
+                return at(
+                    Place::Step(i),
+                    &format!("step {} has a number that is not finite", i + 1),
+                );
             }
             if let RouteStep::Wheels { secs, .. }
             | RouteStep::Twist { secs, .. }
             | RouteStep::Wait { secs } = s
                 && *secs < 0.0
             {
-                return Err(format!("step {}: secs must not be negative", i + 1).into());
+                return at(
+                    Place::Step(i),
+                    &format!("step {}: secs must not be negative", i + 1),
+                );
             }
         }
         Ok(())
@@ -88,9 +117,16 @@ impl Route {
         let text = std::fs::read_to_string(path).map_err(|e| crate::io::FileError::io(path, &e))?;
         let route: Route =
             ron::from_str(&text).map_err(|e| crate::io::FileError::parse(path, &e))?;
-        route
-            .validate()
-            .map_err(|m| crate::io::FileError::invalid(path, 1, 1, m.0))?;
+        if let Err((place, e)) = route.check() {
+            let (line, col) = match place {
+                Place::Field(f) => field_and_elements(&text, f).map(|(p, _)| p),
+                Place::Step(i) => {
+                    field_and_elements(&text, "steps").and_then(|(_, e)| e.get(i).copied())
+                }
+            }
+            .unwrap_or((1, 1));
+            return Err(crate::io::FileError::invalid(path, line, col, e.0));
+        }
         Ok(route)
     }
 }

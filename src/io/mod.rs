@@ -6,6 +6,14 @@ pub mod locate;
 use std::io::Write;
 use std::path::Path;
 
+/// FNV-1a, 64 bit, of `bytes`: a hash that is the same on every platform and release (std's is
+/// not), for the checksums and content hashes written into files.
+pub fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u64 {
+    bytes.into_iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 /// A value that breaks a rule, said in words; whoever read it says where (file, line, column).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{0}")]

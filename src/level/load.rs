@@ -52,10 +52,7 @@ impl LoadedLevel {
                 m.size
             );
         }
-        // FNV-1a, 64 bit: stable across platforms and releases (std's hasher is not).
-        text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-        })
+        crate::io::fnv1a(text.bytes())
     }
 }
 

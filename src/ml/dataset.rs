@@ -123,10 +123,7 @@ pub struct Meta {
 }
 
 fn fnv_hex(text: &str) -> String {
-    let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    });
-    format!("{h:016x}")
+    format!("{:016x}", crate::io::fnv1a(text.bytes()))
 }
 
 #[derive(Debug, Clone)]

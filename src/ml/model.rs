@@ -113,13 +113,7 @@ const BLANK_CHECKSUM: &str = "0000000000000000";
 
 /// FNV-1a (64 bit) of the header line (its checksum blanked), a newline and the payload.
 fn checksum(header_line: &[u8], payload: &[u8]) -> u64 {
-    header_line
-        .iter()
-        .chain(b"\n")
-        .chain(payload)
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
-        })
+    crate::io::fnv1a(header_line.iter().chain(b"\n").chain(payload).copied())
 }
 
 /// The header line with its checksum's value blanked, or `None` unless it is there once.

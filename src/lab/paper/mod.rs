@@ -278,7 +278,8 @@ fn dataset(
         t.elapsed().as_secs_f64()
     ));
     if let Some(dir) = &dir {
-        d.save(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        d.save(dir)
+            .map_err(|e| PaperError::Write(format!("{}: {e}", dir.display())))?;
     }
     Ok((d, Some(t.elapsed().as_secs_f64())))
 }

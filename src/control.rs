@@ -13,6 +13,8 @@ use std::sync::Arc;
 use bevy::prelude::Resource;
 use serde::{Deserialize, Serialize};
 
+use crate::game::factory::FactoryDesk;
+use crate::level::LoadedLevel;
 use crate::localization::Estimates;
 use crate::math::Pose2;
 use crate::robot::route::{Route, RouteFollower};
@@ -31,6 +33,10 @@ pub struct ControlInput<'a> {
     pub estimates: &'a Estimates,
     /// The latest command from outside the run (keyboard, external program, test).
     pub teleop: DriveCommand,
+    /// Whether the magnet holds a part (the real magnet's current sense).
+    pub holding: bool,
+    /// The factory server, in a match.
+    pub factory: Option<&'a FactoryDesk<'a>>,
 }
 
 /// Decides the wheel command of each tick.
@@ -39,6 +45,14 @@ pub trait Controller: Send + Sync {
     /// Whether it has nothing left to do (a route done, a replay played out). Teleop never is.
     fn finished(&self) -> bool {
         false
+    }
+    /// What it is doing now, in a few words (for the window and reports).
+    fn status(&self) -> String {
+        String::new()
+    }
+    /// What it has done, one line per decision.
+    fn journal(&self) -> &[String] {
+        &[]
     }
 }
 
@@ -53,15 +67,23 @@ pub enum ControllerSetup {
     Route(Route),
     /// The commands of a recorded run, tick by tick.
     Replay(Arc<CommandLog>),
+    /// A controller made by someone else (the autopilot), fresh for each run.
+    Custom(Arc<dyn MakeController>),
+}
+
+/// Makes a fresh controller for a run on a level.
+pub trait MakeController: std::fmt::Debug + Send + Sync {
+    fn make(&self, level: &Arc<LoadedLevel>) -> Box<dyn Controller>;
 }
 
 impl ControllerSetup {
     /// A fresh controller for a new run.
-    pub fn build(&self) -> Box<dyn Controller> {
+    pub fn build(&self, level: &Arc<LoadedLevel>) -> Box<dyn Controller> {
         match self {
             Self::Teleop => Box::new(TeleopController),
             Self::Route(r) => Box::new(RouteFollower::new(r.clone())),
             Self::Replay(log) => Box::new(Replay::new(log.clone())),
+            Self::Custom(m) => m.make(level),
         }
     }
 
@@ -69,7 +91,7 @@ impl ControllerSetup {
     pub fn start(&self) -> Option<Pose2> {
         match self {
             Self::Route(r) => r.start.map(Pose2::from),
-            Self::Teleop | Self::Replay(_) => None,
+            Self::Teleop | Self::Replay(_) | Self::Custom(_) => None,
         }
     }
 }

@@ -13,6 +13,7 @@ pub mod camera;
 pub mod cli;
 pub mod control;
 pub mod field;
+pub mod game;
 pub mod io;
 pub mod lab;
 pub mod level;

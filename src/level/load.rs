@@ -26,6 +26,16 @@ pub struct LoadedLevel {
 }
 
 impl LoadedLevel {
+    /// Whether the robot's body rectangle at `pose` lies wholly inside `area`.
+    pub fn robot_in_area(&self, pose: &crate::math::Pose2, area: &super::Area) -> bool {
+        let r = &self.robot;
+        let (hl, hw) = (r.body[0] / 2.0, r.body[1] / 2.0);
+        [(hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)]
+            .map(|(x, y)| pose.transform_point(glam::DVec2::new(x + r.body_offset, y)))
+            .iter()
+            .all(|c| area.contains(c.x, c.y))
+    }
+
     /// A stable hash of the marker set (ids, poses, sizes), for models trained on this field.
     pub fn marker_set_hash(&self) -> u64 {
         let mut text = String::new();

@@ -203,6 +203,48 @@ pub enum ConfigRef<T> {
     Inline(T),
 }
 
+impl Level {
+    /// The unit direction (x, y) from a slot into the aisle a robot serves it from: away from the
+    /// nearest wall, along the axis it faces. Slots with no wall open towards −y.
+    pub fn slot_opening(&self, slot: &PartSlot) -> (f64, f64) {
+        let (cx, cy) = slot.centre;
+        let nearest = self
+            .solids
+            .iter()
+            .filter(|s| s.kind == SolidKind::Wall)
+            .map(|s| {
+                let px = cx.clamp(s.min.0, s.max.0);
+                let py = cy.clamp(s.min.1, s.max.1);
+                (cx - px, cy - py)
+            })
+            .min_by(|a, b| a.0.hypot(a.1).total_cmp(&b.0.hypot(b.1)));
+        match nearest {
+            Some((dx, dy)) if dx.abs() > dy.abs() => (dx.signum(), 0.0),
+            Some((_, dy)) if dy != 0.0 => (0.0, dy.signum()),
+            _ => (0.0, -1.0),
+        }
+    }
+
+    /// The yaw that turns a part's plate (its local −y face) towards the slot's opening.
+    pub fn slot_yaw(&self, slot: &PartSlot) -> f64 {
+        let (ox, oy) = self.slot_opening(slot);
+        oy.atan2(ox) + std::f64::consts::FRAC_PI_2
+    }
+
+    /// The slot called `name`.
+    pub fn slot(&self, name: &str) -> Option<&PartSlot> {
+        self.slots.iter().find(|s| s.name == name)
+    }
+}
+
+impl PartSlot {
+    /// Whether the floor point lies in the slot's footprint grown by `margin` on every side.
+    pub fn contains(&self, x: f64, y: f64, margin: f64) -> bool {
+        (x - self.centre.0).abs() <= self.footprint.0 / 2.0 + margin
+            && (y - self.centre.1).abs() <= self.footprint.1 / 2.0 + margin
+    }
+}
+
 impl Solid {
     /// Whether the point lies strictly inside the box (shrunk by `margin`).
     pub fn contains(&self, p: (f64, f64, f64), margin: f64) -> bool {

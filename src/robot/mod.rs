@@ -34,6 +34,8 @@ pub struct RobotConfig {
     /// Encoder counts per wheel revolution.
     pub encoder_ppr: u32,
     pub odometry: OdometryNoise,
+    /// The electromagnet on the body's front face.
+    pub magnet: MagnetConfig,
 }
 
 impl Default for RobotConfig {
@@ -50,6 +52,7 @@ impl Default for RobotConfig {
             mass: 1.0,
             encoder_ppr: 360,
             odometry: OdometryNoise::default(),
+            magnet: MagnetConfig::default(),
         }
     }
 }
@@ -86,6 +89,59 @@ impl RobotConfig {
         if !(self.odometry.slip_sigma >= 0.0 && self.odometry.slip_sigma < 0.5) {
             return Err("odometry slip_sigma must be in [0, 0.5)".into());
         }
+        self.magnet.validate()
+    }
+
+    /// How far the front face (where the magnet sits) is ahead of the wheel axle (m).
+    pub fn front(&self) -> f64 {
+        self.body_offset + self.body[0] / 2.0
+    }
+}
+
+/// The front electromagnet: what it can grab. The SimTwo AGV has a solenoid at the front
+/// (field spec §7); the rules' parts carry a 20 × 80 mm steel plate on one face (§4). The reach
+/// and angle are ours: a small solenoid pulls a plate only from a few millimetres away, nearly
+/// square on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MagnetConfig {
+    /// Largest gap between the magnet face and the plate that still grabs (m).
+    pub reach: f64,
+    /// Largest angle between the robot's heading and the plate's inward normal (deg).
+    pub max_angle_deg: f64,
+    /// Largest sideways offset of the magnet from the plate's centre (m): half the 80 mm plate
+    /// less a margin.
+    pub max_offset: f64,
+    /// How far a held part is lifted off the floor (m), so it slides on nothing while carried.
+    pub lift: f64,
+}
+
+impl Default for MagnetConfig {
+    fn default() -> Self {
+        Self {
+            reach: 0.005,
+            max_angle_deg: 10.0,
+            max_offset: 0.03,
+            lift: 0.002,
+        }
+    }
+}
+
+impl MagnetConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let ok = |v: f64, hi: f64| v.is_finite() && v >= 0.0 && v <= hi;
+        if !ok(self.reach, 0.05) {
+            return Err("magnet reach must be in [0, 0.05] m".into());
+        }
+        if !ok(self.max_angle_deg, 45.0) {
+            return Err("magnet max_angle_deg must be in [0, 45]".into());
+        }
+        if !ok(self.max_offset, 0.1) {
+            return Err("magnet max_offset must be in [0, 0.1] m".into());
+        }
+        if !ok(self.lift, 0.02) {
+            return Err("magnet lift must be in [0, 0.02] m".into());
+        }
         Ok(())
     }
 }
@@ -111,11 +167,14 @@ impl Default for OdometryNoise {
     }
 }
 
-/// What the controller asks of the wheels: rim speeds (m/s), before limits.
+/// What the controller asks of the robot: wheel rim speeds (m/s, before limits) and the
+/// electromagnet (on/off, like the real robot's).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct DriveCommand {
     pub left: f64,
     pub right: f64,
+    #[serde(default)]
+    pub magnet: bool,
 }
 
 impl DriveCommand {
@@ -124,12 +183,19 @@ impl DriveCommand {
         Self {
             left: v - omega * track / 2.0,
             right: v + omega * track / 2.0,
+            magnet: false,
         }
+    }
+
+    /// The same wheels with the magnet on or off.
+    pub fn with_magnet(self, magnet: bool) -> Self {
+        Self { magnet, ..self }
     }
 
     pub const STOP: Self = Self {
         left: 0.0,
         right: 0.0,
+        magnet: false,
     };
 }
 
@@ -175,6 +241,7 @@ mod tests {
             DriveCommand {
                 left: 5.0,
                 right: -5.0,
+                magnet: false,
             },
             &cfg,
             0.01,
@@ -185,6 +252,7 @@ mod tests {
                 DriveCommand {
                     left: 5.0,
                     right: -5.0,
+                    magnet: false,
                 },
                 &cfg,
                 0.01,
@@ -195,6 +263,7 @@ mod tests {
             DriveCommand {
                 left: f64::NAN,
                 right: 0.0,
+                magnet: false,
             },
             &cfg,
             0.01,

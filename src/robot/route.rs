@@ -186,9 +186,12 @@ impl RouteFollower {
             };
             let timed = |secs: f64| (secs / dt).round() as u64;
             let cmd = match step {
-                RouteStep::Wheels { left, right, secs } => {
-                    (self.step_ticks < timed(secs)).then_some(DriveCommand { left, right })
-                }
+                RouteStep::Wheels { left, right, secs } => (self.step_ticks < timed(secs))
+                    .then_some(DriveCommand {
+                        left,
+                        right,
+                        magnet: false,
+                    }),
                 RouteStep::Twist { v, omega_deg, secs } => (self.step_ticks < timed(secs))
                     .then(|| DriveCommand::from_twist(v, omega_deg.to_radians(), cfg.track)),
                 RouteStep::Wait { secs } => {

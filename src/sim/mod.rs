@@ -1,6 +1,6 @@
 //! A run of the simulation: what it is made from ([`RunSetup`]), its state, and one tick as plain
-//! phase functions over that state, in a fixed order: input → drive → physics → sensors →
-//! perception → localization → telemetry. [`Sim`] runs a whole tick without an `App`;
+//! phase functions over that state, in a fixed order: input → drive → physics → referee →
+//! sensors → perception → localization → telemetry. [`Sim`] runs a whole tick without an `App`;
 //! [`plugin::SimPlugin`] runs the same functions as Bevy systems in `FixedUpdate` and rebuilds the
 //! run's state whenever its `RunSetup` changes. Either way a run is a pure function of its setup.
 
@@ -14,7 +14,10 @@ use serde::{Deserialize, Serialize};
 use crate::camera::render::{Frame, RenderOptions, Renderer};
 use crate::control::{CommandLog, ControlInput, Controller, ControllerSetup, Teleop};
 use crate::field::{Field, part_boxes};
-use crate::level::LoadedLevel;
+use crate::game::GameSetup;
+use crate::game::factory::FactoryDesk;
+use crate::game::referee::{Finish, Referee};
+use crate::level::{LoadedLevel, PartKind, PartSpawn, SlotKind};
 use crate::localization::{Estimates, LocalizerSpec, Roster, TickInput};
 use crate::math::Pose2;
 use crate::ml::features::MarkerPose;
@@ -55,6 +58,8 @@ impl Default for SimConfig {
 pub enum Stream {
     Odometry = 1,
     PixelNoise = 2,
+    /// The referee's draws (the parts' order over the incoming slots).
+    Referee = 3,
 }
 
 impl SimConfig {
@@ -87,6 +92,8 @@ pub struct RunSetup {
     pub localizers: Vec<LocalizerSpec>,
     /// The run ends after this many ticks even if the controller is not finished.
     pub max_ticks: Option<u64>,
+    /// A match: the referee, the rules and the round's parts (instead of the level's parts).
+    pub game: Option<GameSetup>,
 }
 
 impl RunSetup {
@@ -101,7 +108,42 @@ impl RunSetup {
             vision: None,
             localizers: Vec::new(),
             max_ticks: None,
+            game: None,
         }
+    }
+
+    /// A match of `game` on this run.
+    pub fn with_game(mut self, game: GameSetup) -> Self {
+        self.game = Some(game);
+        self
+    }
+
+    /// The parts a run starts with: the level's, or the match's mix in an order over the
+    /// incoming slots drawn from the run's seed (a Fisher–Yates shuffle on the referee's
+    /// stream), as a referee would lay them out.
+    pub fn part_spawns(&self) -> Vec<PartSpawn> {
+        let Some(game) = &self.game else {
+            return self.level.level.parts.clone();
+        };
+        use rand::{RngExt, SeedableRng};
+        let mut kinds: Vec<PartKind> = game.mix.clone();
+        let mut rng =
+            rand_chacha::ChaCha8Rng::seed_from_u64(self.config.stream_seed(Stream::Referee));
+        for i in (1..kinds.len()).rev() {
+            let j = rng.random_range(0..=i);
+            kinds.swap(i, j);
+        }
+        self.level
+            .level
+            .slots
+            .iter()
+            .filter(|s| s.kind == SlotKind::Incoming)
+            .zip(kinds)
+            .map(|(s, kind)| PartSpawn {
+                slot: s.name.clone(),
+                kind,
+            })
+            .collect()
     }
 
     pub fn with_config(mut self, config: SimConfig) -> Self {
@@ -158,6 +200,8 @@ pub struct Robot {
     pub command: DriveCommand,
     pub wheels: WheelState,
     pub encoders: Encoders,
+    /// Whether the magnet holds a part (its current sense).
+    pub holding: bool,
 }
 
 /// The run's controller.
@@ -171,6 +215,10 @@ pub enum RunEnd {
     ControllerDone,
     /// [`RunSetup::max_ticks`] reached.
     TickLimit,
+    /// The match is complete: every part at the end of its chain.
+    MatchComplete,
+    /// The match's time limit passed.
+    TimeLimit,
 }
 
 /// Whether the run has ended, checked after each tick.
@@ -228,7 +276,9 @@ impl CameraSensor {
 // ---- The phases of one tick. Each is called by exactly one system of `SimPlugin`, and by
 // `Sim::step` in the same order. ----
 
-/// Input: the controller decides this tick's command; it is recorded.
+/// Input: the controller decides this tick's command (asking the factory server in a match);
+/// it is recorded.
+#[allow(clippy::too_many_arguments)]
 pub fn input_phase(
     driver: &mut Driver,
     teleop: &Teleop,
@@ -237,26 +287,49 @@ pub fn input_phase(
     estimates: &Estimates,
     clock: &Clock,
     log: &mut CommandLog,
+    referee: Option<&mut Referee>,
 ) {
-    let input = ControlInput {
-        tick: clock.tick,
-        dt: clock.dt(),
-        odometry: odo.pose,
-        wheels: robot.wheels,
-        robot: &robot.config,
-        estimates,
-        teleop: teleop.0,
+    let answered = {
+        let desk = referee.as_deref().map(|r| FactoryDesk::new(r, clock.tick));
+        let input = ControlInput {
+            tick: clock.tick,
+            dt: clock.dt(),
+            odometry: odo.pose,
+            wheels: robot.wheels,
+            robot: &robot.config,
+            estimates,
+            teleop: teleop.0,
+            holding: robot.holding,
+            factory: desk.as_ref(),
+        };
+        robot.command = driver.0.command(&input);
+        desk.is_some_and(|d| d.answered())
     };
-    robot.command = driver.0.command(&input);
+    if answered && let Some(r) = referee {
+        r.answered(clock.tick);
+    }
     log.commands.push(robot.command);
 }
 
-/// Drive: the motors follow the command within their limits; the body gets their twist.
+/// Drive: the motors follow the command within their limits; the body gets their twist; the
+/// magnet grabs or lets go.
 pub fn drive_phase(robot: &mut Robot, physics: &mut Physics, dt: f64) {
     let cfg = robot.config.clone();
     robot.wheels.step(robot.command, &cfg, dt);
     let (v, omega) = robot.wheels.twist(cfg.track);
     physics.drive_robot(v, omega);
+    robot.holding = if robot.command.magnet {
+        physics.magnet_grab(&cfg)
+    } else {
+        physics.magnet_release();
+        false
+    };
+}
+
+/// Referee: placements, scores, machines and the clock, after the physics step.
+pub fn referee_phase(referee: &mut Referee, physics: &mut Physics, robot: &Robot, clock: &Clock) {
+    let moving = robot.wheels.left.abs() > 1e-9 || robot.wheels.right.abs() > 1e-9;
+    referee.update(clock.tick, physics, moving);
 }
 
 /// Physics: one rapier step; the clock advances.
@@ -364,9 +437,15 @@ pub fn status_phase(
     robot: &Robot,
     clock: &Clock,
     max_ticks: Option<u64>,
+    referee: Option<&Referee>,
 ) {
     let at_rest = robot.wheels.left.abs() < 1e-9 && robot.wheels.right.abs() < 1e-9;
-    status.ended = if driver.0.finished() && at_rest {
+    status.ended = if let Some((finish, _)) = referee.and_then(|r| r.finish) {
+        Some(match finish {
+            Finish::Complete => RunEnd::MatchComplete,
+            Finish::TimeLimit => RunEnd::TimeLimit,
+        })
+    } else if driver.0.finished() && at_rest {
         Some(RunEnd::ControllerDone)
     } else if max_ticks.is_some_and(|m| clock.tick >= m) {
         Some(RunEnd::TickLimit)
@@ -393,6 +472,8 @@ pub struct Sim {
     pub commands: CommandLog,
     pub estimate_log: EstimateLog,
     pub status: RunStatus,
+    /// The referee of a match.
+    pub referee: Option<Referee>,
 }
 
 impl Sim {
@@ -401,6 +482,18 @@ impl Sim {
         let level = setup.level.clone();
         let config = &setup.config;
         let start = setup.start_pose();
+        let spawns = setup.part_spawns();
+        let referee = setup.game.as_ref().map(|g| {
+            let mix: Vec<PartKind> = spawns.iter().map(|p| p.kind).collect();
+            Referee::new(
+                &level.level,
+                g.rules.clone(),
+                &mix,
+                config.tick_hz,
+                level.robot_in_area(&start, &level.level.start_area),
+                g.clock_start,
+            )
+        });
         Self {
             clock: Clock {
                 tick: 0,
@@ -411,11 +504,12 @@ impl Sim {
                 command: DriveCommand::STOP,
                 wheels: WheelState::default(),
                 encoders: Encoders::default(),
+                holding: false,
             },
             odometry: Odometry::new(start, config.stream_seed(Stream::Odometry)),
-            driver: Driver(setup.controller.build()),
+            driver: Driver(setup.controller.build(&level)),
             teleop: Teleop::default(),
-            physics: Physics::new(&level, start, config.dt()),
+            physics: Physics::with_parts(&level, start, config.dt(), &spawns),
             camera: CameraSensor::new(&level, config),
             perception: Perception::new(setup.vision.map(|b| {
                 Vision::new(
@@ -430,6 +524,7 @@ impl Sim {
             commands: CommandLog::default(),
             estimate_log: EstimateLog::default(),
             status: RunStatus::default(),
+            referee,
             field: Field::new(level),
             setup: setup.clone(),
         }
@@ -446,9 +541,13 @@ impl Sim {
             &self.estimates,
             &self.clock,
             &mut self.commands,
+            self.referee.as_mut(),
         );
         drive_phase(&mut self.robot, &mut self.physics, dt);
         physics_phase(&mut self.physics, &mut self.clock);
+        if let Some(r) = &mut self.referee {
+            referee_phase(r, &mut self.physics, &self.robot, &self.clock);
+        }
         let frame = sensor_phase(
             &mut self.robot,
             &mut self.odometry,
@@ -482,6 +581,7 @@ impl Sim {
             &self.robot,
             &self.clock,
             self.setup.max_ticks,
+            self.referee.as_ref(),
         );
         frame
     }

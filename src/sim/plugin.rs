@@ -19,11 +19,12 @@ use bevy::time::TimeUpdateStrategy;
 
 use super::{
     CameraSensor, Clock, Driver, FrameCaptured, Robot, RunSetup, RunStatus, Sim, drive_phase,
-    input_phase, localization_phase, perception_phase, physics_phase, sensor_phase, status_phase,
-    telemetry_phase,
+    input_phase, localization_phase, perception_phase, physics_phase, referee_phase, sensor_phase,
+    status_phase, telemetry_phase,
 };
 use crate::control::{CommandLog, Teleop};
 use crate::field::Field;
+use crate::game::referee::Referee;
 use crate::localization::{Estimates, Roster};
 use crate::physics::Physics;
 use crate::robot::odometry::Odometry;
@@ -36,6 +37,8 @@ pub enum SimSet {
     Input,
     Drive,
     Physics,
+    /// The match's referee (placements, machines, clock) and the factory server's socket.
+    Referee,
     Sensors,
     /// Camera frames → observations.
     Perception,
@@ -79,6 +82,7 @@ impl Plugin for SimPlugin {
                     SimSet::Input,
                     SimSet::Drive,
                     SimSet::Physics,
+                    SimSet::Referee,
                     SimSet::Sensors,
                     SimSet::Perception,
                     SimSet::Localization,
@@ -93,6 +97,7 @@ impl Plugin for SimPlugin {
                     input_system.in_set(SimSet::Input),
                     drive_system.in_set(SimSet::Drive),
                     physics_system.in_set(SimSet::Physics),
+                    referee_system.in_set(SimSet::Referee),
                     sensor_system.in_set(SimSet::Sensors),
                     perception_system.in_set(SimSet::Perception),
                     localization_system.in_set(SimSet::Localization),
@@ -101,6 +106,14 @@ impl Plugin for SimPlugin {
                         .in_set(SimSet::Telemetry),
                 ),
             );
+        #[cfg(not(target_arch = "wasm32"))]
+        app.add_systems(
+            FixedUpdate,
+            serve_factory_udp
+                .run_if(resource_exists::<crate::game::udp::UdpFactory>)
+                .after(referee_system)
+                .in_set(SimSet::Referee),
+        );
         app.edit_schedule(FixedUpdate, |schedule| {
             schedule
                 .set_executor(SingleThreadedExecutor::new())
@@ -145,6 +158,12 @@ fn start_run(world: &mut World) {
     world.insert_resource(sim.commands);
     world.insert_resource(sim.estimate_log);
     world.insert_resource(sim.status);
+    match sim.referee {
+        Some(r) => world.insert_resource(r),
+        None => {
+            world.remove_resource::<Referee>();
+        }
+    }
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -156,6 +175,7 @@ fn input_system(
     estimates: Res<Estimates>,
     clock: Res<Clock>,
     mut log: ResMut<CommandLog>,
+    mut referee: Option<ResMut<Referee>>,
 ) {
     input_phase(
         &mut driver,
@@ -165,6 +185,7 @@ fn input_system(
         &estimates,
         &clock,
         &mut log,
+        referee.as_deref_mut(),
     );
 }
 
@@ -174,6 +195,28 @@ fn drive_system(mut robot: ResMut<Robot>, mut physics: ResMut<Physics>, clock: R
 
 fn physics_system(mut physics: ResMut<Physics>, mut clock: ResMut<Clock>) {
     physics_phase(&mut physics, &mut clock);
+}
+
+fn referee_system(
+    referee: Option<ResMut<Referee>>,
+    mut physics: ResMut<Physics>,
+    robot: Res<Robot>,
+    clock: Res<Clock>,
+) {
+    if let Some(mut r) = referee {
+        referee_phase(&mut r, &mut physics, &robot, &clock);
+    }
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn serve_factory_udp(
+    mut udp: ResMut<crate::game::udp::UdpFactory>,
+    referee: Option<ResMut<Referee>>,
+    clock: Res<Clock>,
+) {
+    if let Some(mut r) = referee {
+        udp.serve(&mut r, clock.tick);
+    }
 }
 
 fn sensor_system(
@@ -241,9 +284,17 @@ fn status_system(
     robot: Res<Robot>,
     clock: Res<Clock>,
     setup: Res<RunSetup>,
+    referee: Option<Res<Referee>>,
     mut next: ResMut<NextState<RunState>>,
 ) {
-    status_phase(&mut status, &driver, &robot, &clock, setup.max_ticks);
+    status_phase(
+        &mut status,
+        &driver,
+        &robot,
+        &clock,
+        setup.max_ticks,
+        referee.as_deref(),
+    );
     if status.ended.is_some() {
         next.set(RunState::Ended);
     }

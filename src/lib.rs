@@ -11,6 +11,7 @@
 pub mod aruco;
 pub mod camera;
 pub mod cli;
+pub mod contest;
 pub mod control;
 pub mod field;
 pub mod game;

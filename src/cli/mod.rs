@@ -5,6 +5,7 @@
 mod bench;
 mod detect;
 mod drive;
+mod game;
 mod level;
 mod ml;
 mod render;
@@ -75,6 +76,11 @@ pub enum Command {
     Detect(detect::Args),
     /// Drive a scripted route headless; write per-tick true and odometry poses as CSV.
     Drive(drive::Args),
+    /// Play a match headless from a scenario file: summary, JSON report, exit 0 when every
+    /// expectation holds, 1 when one fails, 2 on bad input.
+    Match(game::MatchArgs),
+    /// Play a recorded match back (`match --record`): the same report, byte for byte.
+    Replay(game::ReplayArgs),
     /// Level files: check.
     #[command(subcommand)]
     Level(level::LevelCommand),
@@ -97,6 +103,8 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Render(a) => render::run(a),
         Command::Detect(a) => detect::run(a),
         Command::Drive(a) => drive::run(a),
+        Command::Match(a) => game::run_match(a),
+        Command::Replay(a) => game::run_replay(a),
         Command::Level(c) => level::run(c),
         Command::Bench(c) => bench::run(c),
         Command::Dataset(a) => ml::dataset(a),

@@ -322,6 +322,15 @@ impl Autopilot {
 
     fn step(&mut self, input: &ControlInput) -> DriveCommand {
         let track = input.robot.track;
+        if self.phase == Phase::WaitGo {
+            // The robot "should not move until it receives the parts colors information".
+            if self.read_board(input) {
+                self.log
+                    .push(format!("tick {}: the factory answers", input.tick));
+                self.phase = Phase::Decide;
+            }
+            return DriveCommand::STOP;
+        }
         let Some(est) = input.estimates.get(&self.setup.localizer) else {
             // No estimate yet: look around for markers.
             return DriveCommand::from_twist(0.0, 1.0, track);
@@ -335,14 +344,7 @@ impl Autopilot {
         let lost = sigma > 0.08 || !sigma.is_finite();
         let confidence = (0.02 / sigma.max(1e-9)).clamp(0.3, 1.0);
         match self.phase.clone() {
-            Phase::WaitGo => {
-                if self.read_board(input) {
-                    self.log
-                        .push(format!("tick {}: the factory answers", input.tick));
-                    self.phase = Phase::Decide;
-                }
-                DriveCommand::STOP
-            }
+            Phase::WaitGo => DriveCommand::STOP,
             Phase::Decide => {
                 self.read_board(input);
                 if self.job.is_some() {

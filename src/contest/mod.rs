@@ -1,0 +1,469 @@
+//! A match: a scenario's attempts in its slot, run through the same `SimPlugin` app as every
+//! other run (one app, restarted for each attempt by a new `RunSetup`), judged by the referee,
+//! reported ([`report`]), recorded and replayed ([`Record`]).
+
+pub mod report;
+pub mod scenario;
+
+use std::sync::Arc;
+
+use bevy::app::App;
+use serde::{Deserialize, Serialize};
+
+use crate::control::{CommandLog, ControllerSetup};
+use crate::game::GameSetup;
+use crate::game::autopilot::AutopilotSetup;
+use crate::game::referee::Referee;
+use crate::level::SlotKind;
+use crate::localization::{Estimates, LocalizerSpec, position_error};
+use crate::math::{Pose2, wrap_angle};
+use crate::ml::MlError;
+use crate::physics::Physics;
+use crate::sim::{CameraSensor, Clock, RunSetup, RunStatus, SimConfig};
+use crate::vision::Backend;
+use report::{
+    AttemptReport, ErrorSums, Expectation, MatchReport, PartFinal, Penalty, ScenarioInfo,
+};
+use scenario::{Overrides, Prepared};
+
+/// Ticks an attempt may take beyond its time limit before it is cut (the robot never asks the
+/// server, so the clock never starts).
+const SLACK_S: f64 = 60.0;
+
+/// How a match is run; nothing here changes its results.
+pub struct Options<'a> {
+    /// Real-time factor: `Some(1.0)` paces the match at real time; `None` runs flat out.
+    pub speed: Option<f64>,
+    /// Called every few hundred ticks with (attempt, simulated seconds, score).
+    pub progress: &'a dyn Fn(u32, f64, u32),
+    /// Keep every localizer's trajectory (for TUM files).
+    pub trajectories: bool,
+    /// Play these recorded attempts back instead of the autopilot.
+    pub replay: Option<&'a Record>,
+    /// Told when the default ML model has to be trained.
+    pub log: &'a dyn Fn(&str),
+}
+
+/// One localizer's (or the truth's) poses over an attempt: (time, pose).
+pub type Trajectory = (String, Vec<(f64, Pose2)>);
+
+/// What a match gives: the report, and per attempt its commands and trajectories.
+pub struct Outcome {
+    pub report: MatchReport,
+    pub record: Record,
+    pub trajectories: Vec<Vec<Trajectory>>,
+}
+
+/// A recorded match: the scenario (text and path), the overrides, and per attempt its seed,
+/// clock start and every tick's command. `rafsim replay` turns it back into the same report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    pub format: String,
+    pub version: u32,
+    pub scenario_path: String,
+    pub scenario_text: String,
+    pub overrides: Overrides,
+    pub attempts: Vec<RecordedAttempt>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordedAttempt {
+    pub seed: u64,
+    pub clock_start: Option<u64>,
+    pub commands: CommandLog,
+}
+
+pub const RECORD_FORMAT: &str = "rafsim-replay";
+
+/// The localizers of a run as specs; ML ones on the default model (trained at first use).
+pub fn localizer_specs(prep: &Prepared, log: &dyn Fn(&str)) -> Result<Vec<LocalizerSpec>, MlError> {
+    let names = prep.scenario.localizers();
+    let needs_model = names.iter().any(|n| n.starts_with("ml"));
+    let model = if needs_model {
+        Some(Arc::new(crate::localization::default_model::ml2_model(
+            &prep.level,
+            log,
+        )?))
+    } else {
+        None
+    };
+    Ok(names
+        .iter()
+        .filter_map(|n| {
+            Some(match n.as_str() {
+                "truth" => LocalizerSpec::Truth,
+                "odometry" => LocalizerSpec::Odometry,
+                "analytic-ekf" => LocalizerSpec::AnalyticEkf,
+                "ml2" => LocalizerSpec::MlPerMarker(model.clone()?),
+                "ml2-ekf" => LocalizerSpec::MlEkf(model.clone()?),
+                _ => return None,
+            })
+        })
+        .collect())
+}
+
+/// The setup of attempt `k` of a prepared scenario.
+pub fn attempt_setup(
+    prep: &Prepared,
+    specs: &[LocalizerSpec],
+    k: u32,
+    time_limit: f64,
+    replay: Option<&RecordedAttempt>,
+) -> RunSetup {
+    let s = &prep.scenario;
+    let seed = replay.map_or(s.seed.wrapping_add(u64::from(k)), |r| r.seed);
+    let mut render = crate::camera::render::RenderOptions::default();
+    render.gain = s.camera_noise.gain;
+    render.blur_sigma = s.camera_noise.blur_sigma;
+    render.noise_sigma = s.camera_noise.noise_sigma;
+    let config = SimConfig {
+        seed,
+        camera_hz: s.camera_hz,
+        render,
+        ..SimConfig::default()
+    };
+    let mut rules = s.rules.clone();
+    rules.time_limit = time_limit;
+    let game = GameSetup {
+        round: s.round,
+        rules,
+        mix: prep.mix.clone(),
+        clock_start: replay.and_then(|r| r.clock_start),
+    };
+    let mut setup = RunSetup::new(prep.level.clone())
+        .with_config(config)
+        .with_game(game);
+    setup.localizers = specs.to_vec();
+    let needs_camera = specs
+        .iter()
+        .any(|l| !matches!(l, LocalizerSpec::Truth | LocalizerSpec::Odometry));
+    setup.vision = needs_camera.then_some(Backend::Rust);
+    setup.controller = match replay {
+        Some(r) => ControllerSetup::Replay(Arc::new(r.commands.clone())),
+        None => ControllerSetup::Custom(Arc::new(AutopilotSetup {
+            localizer: s.driver.clone(),
+            cruise: s.autopilot.cruise,
+            dock_speed: s.autopilot.dock_speed,
+            ..AutopilotSetup::default()
+        })),
+    };
+    let hz = f64::from(setup.config.tick_hz);
+    setup.max_ticks = Some(((time_limit + s.rules.start_delay + SLACK_S) * hz).ceil() as u64);
+    setup
+}
+
+/// Runs every attempt of the scenario in `app` (a headless app or the window's) and judges.
+pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {
+    let s = &prep.scenario;
+    let slot = s.rules.time_limit;
+    let mut slot_used = 0.0;
+    let mut attempts = Vec::new();
+    let mut recorded = Vec::new();
+    let mut trajectories = Vec::new();
+    let count = opts.replay.map_or(s.attempts, |r| r.attempts.len() as u32);
+    for k in 0..count {
+        let left = slot - slot_used;
+        if left <= 0.0 {
+            break;
+        }
+        let replay = opts.replay.and_then(|r| r.attempts.get(k as usize));
+        let setup = attempt_setup(prep, specs, k, left, replay);
+        let (report, rec, traj) = run_attempt(app, setup, k, opts);
+        // Rounds 2 and 3: the next attempt starts at least `attempt_gap` after this one.
+        let gap = if s.round >= 2 {
+            s.rules.attempt_gap
+        } else {
+            0.0
+        };
+        slot_used += report.run_time.max(gap);
+        recorded.push(rec);
+        trajectories.push(traj);
+        let complete = report.score == report.max_score;
+        attempts.push(report);
+        if complete && opts.replay.is_none() {
+            break; // nothing left to improve but time, and the autopilot is deterministic
+        }
+    }
+    let best = report::best_attempt(&attempts);
+    let b = &attempts[best];
+    let mut expectations = Vec::new();
+    if let Some(min) = s.expect.min_score {
+        expectations.push(Expectation {
+            what: format!("score >= {min}"),
+            value: f64::from(b.score),
+            held: b.score >= min,
+        });
+    }
+    if let Some(max) = s.expect.max_run_time {
+        expectations.push(Expectation {
+            what: format!("run time <= {max} s"),
+            value: b.total_time,
+            held: b.score > 0 && b.total_time <= max,
+        });
+    }
+    for (name, max) in &s.expect.max_mean_position_error {
+        let value = b
+            .localizers
+            .iter()
+            .find(|l| &l.name == name)
+            .map_or(f64::INFINITY, |l| l.mean_position_error_m);
+        expectations.push(Expectation {
+            what: format!("{name} mean position error <= {max} m"),
+            value,
+            held: value <= *max,
+        });
+    }
+    let report = MatchReport {
+        format: "rafsim-match-report",
+        version: 1,
+        scenario: ScenarioInfo {
+            name: s.name.clone(),
+            file: prep.path.display().to_string(),
+            level: prep.level.level.name.clone(),
+            round: s.round,
+            mix: prep.mix.clone(),
+            seed: s.seed,
+            driver: s.driver.clone(),
+            localizers: s.localizers(),
+            camera: prep.level.camera.name.clone(),
+            camera_hz: s.camera_hz,
+            time_limit: s.rules.time_limit,
+            processing_delay: s.rules.processing_delay,
+        },
+        best_attempt: best,
+        score: b.score,
+        max_score: b.max_score,
+        total_time: b.total_time,
+        parts_in_outgoing: b.parts_in_outgoing,
+        passed: expectations.iter().all(|e| e.held),
+        expectations,
+        attempts,
+    };
+    Outcome {
+        report,
+        record: Record {
+            format: RECORD_FORMAT.into(),
+            version: 1,
+            scenario_path: prep.path.display().to_string(),
+            scenario_text: prep.text.clone(),
+            overrides: prep.overrides.clone(),
+            attempts: recorded,
+        },
+        trajectories,
+    }
+}
+
+fn run_attempt(
+    app: &mut App,
+    setup: RunSetup,
+    k: u32,
+    opts: &Options,
+) -> (AttemptReport, RecordedAttempt, Vec<Trajectory>) {
+    let seed = setup.config.seed;
+    let dt = setup.config.dt();
+    // A new setup restarts the run; the update that does so also runs its first tick.
+    app.world_mut().insert_resource(setup);
+    let mut sums: Vec<ErrorSums> = Vec::new();
+    let mut traj: Vec<Trajectory> = Vec::new();
+    let mut incoming = String::new();
+    let started = std::time::Instant::now();
+    loop {
+        app.update();
+        let w = app.world();
+        let clock = *w.resource::<Clock>();
+        let truth = w.resource::<Physics>().robot_pose();
+        let estimates = w.resource::<Estimates>();
+        let frame = w
+            .resource::<CameraSensor>()
+            .latest
+            .as_ref()
+            .is_some_and(|f| f.tick == clock.tick);
+        if sums.is_empty() {
+            sums = estimates
+                .0
+                .iter()
+                .filter(|e| e.name != "truth")
+                .map(|e| ErrorSums::new(&e.name))
+                .collect();
+            if opts.trajectories {
+                traj = std::iter::once("truth".to_string())
+                    .chain(sums.iter().map(|s| s.name.clone()))
+                    .map(|n| (n, Vec::new()))
+                    .collect();
+            }
+        }
+        for (sum, e) in sums
+            .iter_mut()
+            .zip(estimates.0.iter().filter(|e| e.name != "truth"))
+        {
+            if let Some(p) = e.estimate {
+                sum.add(
+                    position_error(&p.pose, &truth),
+                    wrap_angle(p.pose.theta - truth.theta).to_degrees(),
+                );
+                if frame {
+                    sum.frame(p.fix);
+                }
+            } else if frame {
+                sum.frame(false);
+            }
+        }
+        if opts.trajectories {
+            let t = clock.time();
+            traj[0].1.push((t, truth));
+            for (tr, e) in traj[1..]
+                .iter_mut()
+                .zip(estimates.0.iter().filter(|e| e.name != "truth"))
+            {
+                if let Some(p) = e.estimate {
+                    tr.1.push((t, p.pose));
+                }
+            }
+        }
+        let referee = w.resource::<Referee>();
+        if incoming.is_empty() {
+            incoming = referee.letters(&[SlotKind::Incoming]);
+        }
+        if clock.tick % 200 == 0 {
+            (opts.progress)(k, clock.time(), referee.score);
+        }
+        if let Some(speed) = opts.speed {
+            let due = std::time::Duration::from_secs_f64(clock.tick as f64 * dt / speed);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+        if w.resource::<RunStatus>().ended.is_some() {
+            break;
+        }
+    }
+    let w = app.world();
+    let clock = *w.resource::<Clock>();
+    let referee = w.resource::<Referee>();
+    let physics = w.resource::<Physics>();
+    let status = *w.resource::<RunStatus>();
+    let penalties: Vec<Penalty> = referee
+        .penalties(physics)
+        .into_iter()
+        .map(|(what, seconds)| Penalty { what, seconds })
+        .collect();
+    let run_time = referee.run_time(clock.tick);
+    let total_time = run_time + penalties.iter().map(|p| p.seconds).sum::<f64>();
+    let poses = physics.part_poses();
+    let slots = referee.slots();
+    let parts: Vec<PartFinal> = referee
+        .parts
+        .iter()
+        .zip(&poses)
+        .enumerate()
+        .map(|(i, (r, p))| PartFinal {
+            part: i,
+            initial: r.initial,
+            kind: r.kind,
+            scored: r.scored,
+            x: p.centre.x,
+            y: p.centre.y,
+            z: p.centre.z,
+            yaw_deg: crate::math::yaw_of(&p.rotation).to_degrees(),
+            tilt_deg: p.rotation.z_axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
+            slot: slots
+                .iter()
+                .find(|s| s.contains(p.centre.x, p.centre.y, referee.rules.placement_tolerance))
+                .map(|s| s.name.clone()),
+            held: physics.held() == Some(i),
+        })
+        .collect();
+    let robot = physics.robot_pose();
+    let mut state = format!(
+        "{:x} {:x} {:x} {}",
+        robot.x.to_bits(),
+        robot.y.to_bits(),
+        robot.theta.to_bits(),
+        referee.score
+    );
+    for (p, pose) in referee.parts.iter().zip(&poses) {
+        state += &format!(
+            " {:?} {:x} {:x} {:x}",
+            p.kind,
+            pose.centre.x.to_bits(),
+            pose.centre.y.to_bits(),
+            pose.centre.z.to_bits()
+        );
+    }
+    let report = AttemptReport {
+        attempt: k,
+        seed,
+        incoming,
+        score: referee.score,
+        max_score: referee.max_score,
+        run_time,
+        penalties,
+        total_time,
+        parts_in_outgoing: referee.parts_in_outgoing(),
+        end: status.ended.map_or("none".into(), |e| format!("{e:?}")),
+        ticks: clock.tick,
+        clock_start_tick: referee.clock_start,
+        false_start: referee.false_start,
+        started_inside_start_area: referee.started_inside,
+        events: referee.events.clone(),
+        parts,
+        localizers: sums.iter().map(ErrorSums::finish).collect(),
+        final_state_hash: format!("{:016x}", crate::io::fnv1a(state.bytes())),
+    };
+    let rec = RecordedAttempt {
+        seed,
+        clock_start: referee.clock_start,
+        commands: w.resource::<CommandLog>().clone(),
+    };
+    (report, rec, traj)
+}
+
+/// TUM trajectory text: `timestamp tx ty tz qx qy qz qw` per line (evo's format).
+pub fn tum(poses: &[(f64, Pose2)]) -> String {
+    let mut s = String::with_capacity(poses.len() * 64);
+    for (t, p) in poses {
+        let (sz, cz) = (p.theta / 2.0).sin_cos();
+        s += &format!(
+            "{t:.6} {:.6} {:.6} 0.000000 0.000000 0.000000 {sz:.9} {cz:.9}\n",
+            p.x, p.y
+        );
+    }
+    s
+}
+
+/// Reads a record, checking its format and its scenario.
+pub fn read_record(path: &std::path::Path) -> Result<Record, crate::io::FileError> {
+    let text = std::fs::read_to_string(path).map_err(|e| crate::io::FileError::io(path, &e))?;
+    let rec: Record = serde_json::from_str(&text).map_err(|e| {
+        crate::io::FileError::invalid(path, e.line().max(1), e.column().max(1), e.to_string())
+    })?;
+    if rec.format != RECORD_FORMAT || rec.version != 1 {
+        return Err(crate::io::FileError::invalid(
+            path,
+            1,
+            1,
+            format!(
+                "not a rafsim replay of version 1 (format `{}`, version {})",
+                rec.format, rec.version
+            ),
+        ));
+    }
+    if rec.attempts.is_empty() {
+        return Err(crate::io::FileError::invalid(
+            path,
+            1,
+            1,
+            "the replay has no attempts",
+        ));
+    }
+    Ok(rec)
+}
+
+/// Loads a match from a record: the scenario from its own text, as recorded.
+pub fn prepare_replay(rec: &Record) -> Result<Prepared, crate::io::FileError> {
+    scenario::prepare(
+        &rec.scenario_text,
+        std::path::Path::new(&rec.scenario_path),
+        &rec.overrides,
+    )
+}

@@ -1,0 +1,362 @@
+//! Scenario files (`levels/scenarios/*.ron`): a match as data — the level, the round and its
+//! parts, the seed, which localizer drives the autopilot and which run beside it, odometry and
+//! camera noise, the camera, the rules, how many attempts in the slot, and what must hold.
+//! Parsed with `deny_unknown_fields`; every value checked, each problem located at its field
+//! (`file:line:column`), like levels.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use crate::camera::CameraConfig;
+use crate::game::rules::{self, Rules};
+use crate::io::FileError;
+use crate::io::locate::field_and_elements;
+use crate::level::{LoadedLevel, PartKind};
+use crate::robot::OdometryNoise;
+
+/// The localizers a scenario may name.
+pub const LOCALIZERS: &[&str] = &["truth", "odometry", "analytic-ekf", "ml2", "ml2-ekf"];
+
+/// A scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    /// The level file, relative to the scenario file.
+    pub level: String,
+    /// 1, 2 or 3.
+    #[serde(default = "default_round")]
+    pub round: u8,
+    /// The parts' types (at most one per incoming slot); the round's usual mix when absent.
+    #[serde(default)]
+    pub parts: Option<Vec<PartKind>>,
+    #[serde(default)]
+    pub seed: u64,
+    /// The localizer whose estimate the autopilot steers on.
+    pub driver: String,
+    /// Localizers run beside it and reported (the driver is always among them).
+    #[serde(default)]
+    pub compare: Vec<String>,
+    /// The robot's odometry noise, instead of its preset's.
+    #[serde(default)]
+    pub odometry: Option<OdometryNoise>,
+    /// A camera preset name or a camera file (RON or OpenCV YAML, relative to the scenario),
+    /// instead of the level's camera.
+    #[serde(default)]
+    pub camera: Option<String>,
+    /// Camera frames per second.
+    #[serde(default = "default_camera_hz")]
+    pub camera_hz: u32,
+    #[serde(default)]
+    pub camera_noise: CameraNoise,
+    #[serde(default)]
+    pub rules: Rules,
+    /// Attempts in the slot (the best counts).
+    #[serde(default = "default_attempts")]
+    pub attempts: u32,
+    #[serde(default)]
+    pub autopilot: Tuning,
+    #[serde(default)]
+    pub expect: Expect,
+}
+
+fn default_round() -> u8 {
+    1
+}
+fn default_camera_hz() -> u32 {
+    30
+}
+fn default_attempts() -> u32 {
+    1
+}
+
+/// The camera's picture quality (see `RenderOptions`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraNoise {
+    pub gain: f32,
+    pub blur_sigma: f32,
+    /// Gaussian pixel noise (grey levels), seeded from the run's seed.
+    pub noise_sigma: f32,
+}
+
+impl Default for CameraNoise {
+    fn default() -> Self {
+        Self {
+            gain: 1.0,
+            blur_sigma: 0.0,
+            noise_sigma: 0.0,
+        }
+    }
+}
+
+/// How the autopilot drives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Tuning {
+    /// Cruise speed (m/s).
+    pub cruise: f64,
+    /// Docking speed (m/s).
+    pub dock_speed: f64,
+}
+
+impl Default for Tuning {
+    fn default() -> Self {
+        let d = crate::game::autopilot::AutopilotSetup::default();
+        Self {
+            cruise: d.cruise,
+            dock_speed: d.dock_speed,
+        }
+    }
+}
+
+/// What must hold for the scenario to pass (of the best attempt).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Expect {
+    pub min_score: Option<u32>,
+    /// Seconds, penalties included.
+    pub max_run_time: Option<f64>,
+    /// Per localizer: the largest mean position error (m) over the attempt.
+    pub max_mean_position_error: BTreeMap<String, f64>,
+}
+
+/// Changes from the command line.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Overrides {
+    pub seed: Option<u64>,
+    pub round: Option<u8>,
+    pub localizer: Option<String>,
+    pub time_limit: Option<f64>,
+}
+
+/// A scenario ready to run: overrides applied, its level (with the scenario's camera and
+/// odometry) loaded.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub scenario: Scenario,
+    pub path: PathBuf,
+    /// The scenario file's text (a record keeps it).
+    pub text: String,
+    pub overrides: Overrides,
+    pub level: Arc<LoadedLevel>,
+    /// The parts' types, in the order the referee lays them out before the draw.
+    pub mix: Vec<PartKind>,
+}
+
+impl Scenario {
+    /// Every localizer of the run, the driver first... in a fixed order: truth first when
+    /// present, then as listed, the driver added if missing.
+    pub fn localizers(&self) -> Vec<String> {
+        let mut out: Vec<String> = Vec::new();
+        for name in std::iter::once(&self.driver).chain(&self.compare) {
+            if !out.contains(name) {
+                out.push(name.clone());
+            }
+        }
+        out.sort_by_key(|n| LOCALIZERS.iter().position(|k| k == n));
+        out
+    }
+
+    /// The first problem with the values, with the field it is in.
+    fn check(&self) -> Result<(), (&'static str, String)> {
+        if rules::round_mix(self.round).is_none() {
+            return Err((
+                "round",
+                format!("round must be 1, 2 or 3, got {}", self.round),
+            ));
+        }
+        if let Some(parts) = &self.parts {
+            if parts.is_empty() || parts.len() > 4 {
+                return Err((
+                    "parts",
+                    format!("parts: 1 to 4 (one per incoming slot), got {}", parts.len()),
+                ));
+            }
+        }
+        for (field, name) in std::iter::once(("driver", &self.driver))
+            .chain(self.compare.iter().map(|n| ("compare", n)))
+        {
+            if !LOCALIZERS.contains(&name.as_str()) {
+                return Err((
+                    field,
+                    format!(
+                        "unknown localizer `{name}` (known: {})",
+                        LOCALIZERS.join(", ")
+                    ),
+                ));
+            }
+        }
+        if let Some(o) = &self.odometry {
+            let probe = crate::robot::RobotConfig {
+                odometry: o.clone(),
+                ..Default::default()
+            };
+            if !(o.left_scale.is_finite()
+                && o.right_scale.is_finite()
+                && (0.5..=1.5).contains(&o.left_scale)
+                && (0.5..=1.5).contains(&o.right_scale))
+            {
+                return Err(("odometry", "wheel scales must be in [0.5, 1.5]".into()));
+            }
+            probe.validate().map_err(|e| ("odometry", e.0))?;
+        }
+        if self.camera_hz > 120 {
+            return Err(("camera_hz", "camera_hz must be at most 120".into()));
+        }
+        if self.camera_hz == 0
+            && self
+                .localizers()
+                .iter()
+                .any(|n| n != "truth" && n != "odometry")
+        {
+            return Err((
+                "camera_hz",
+                "the camera localizers need camera_hz above 0".into(),
+            ));
+        }
+        let n = &self.camera_noise;
+        for (v, hi, what) in [
+            (n.gain, 4.0, "gain"),
+            (n.blur_sigma, 5.0, "blur_sigma"),
+            (n.noise_sigma, 50.0, "noise_sigma"),
+        ] {
+            if !(v.is_finite() && v >= 0.0 && v <= hi) {
+                return Err((
+                    "camera_noise",
+                    format!("{what} must be in [0, {hi}], got {v}"),
+                ));
+            }
+        }
+        self.rules.validate().map_err(|e| ("rules", e.0))?;
+        if !(1..=20).contains(&self.attempts) {
+            return Err(("attempts", "attempts must be 1 to 20".into()));
+        }
+        let t = &self.autopilot;
+        if !(t.cruise.is_finite() && t.cruise > 0.0 && t.cruise <= 2.0) {
+            return Err(("autopilot", "cruise must be in (0, 2] m/s".into()));
+        }
+        if !(t.dock_speed.is_finite() && t.dock_speed > 0.0 && t.dock_speed <= t.cruise) {
+            return Err(("autopilot", "dock_speed must be in (0, cruise]".into()));
+        }
+        if let Some(t) = self.expect.max_run_time
+            && !(t.is_finite() && t > 0.0)
+        {
+            return Err(("expect", "max_run_time must be positive".into()));
+        }
+        for (name, e) in &self.expect.max_mean_position_error {
+            if !self.localizers().contains(name) {
+                return Err((
+                    "expect",
+                    format!("max_mean_position_error names `{name}`, which does not run"),
+                ));
+            }
+            if !(e.is_finite() && *e > 0.0) {
+                return Err((
+                    "expect",
+                    format!("max_mean_position_error of {name} must be positive"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Reads, checks and prepares a scenario file.
+pub fn load(path: &Path, overrides: &Overrides) -> Result<Prepared, FileError> {
+    let text = std::fs::read_to_string(path).map_err(|e| FileError::io(path, &e))?;
+    prepare(&text, path, overrides)
+}
+
+/// [`load`] on text already read (`path` names it and anchors the level's path).
+pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepared, FileError> {
+    let mut s: Scenario = ron::from_str(text).map_err(|e| FileError::parse(path, &e))?;
+    let at = |field: &str| field_and_elements(text, field).map_or((1, 1), |(p, _)| p);
+    s.check()
+        .map_err(|(field, m)| FileError::invalid(path, at(field).0, at(field).1, m))?;
+    // Overrides are checked as the command line's.
+    let cli = |m: String| FileError {
+        path: "command line".into(),
+        problems: vec![crate::io::Located {
+            line: 1,
+            col: 1,
+            message: m,
+        }],
+    };
+    if let Some(seed) = overrides.seed {
+        s.seed = seed;
+    }
+    if let Some(r) = overrides.round {
+        if rules::round_mix(r).is_none() {
+            return Err(cli(format!("--round must be 1, 2 or 3, got {r}")));
+        }
+        if r != s.round {
+            s.parts = None; // the round's own mix
+        }
+        s.round = r;
+    }
+    if let Some(l) = &overrides.localizer {
+        if !LOCALIZERS.contains(&l.as_str()) {
+            return Err(cli(format!(
+                "--localizer: unknown `{l}` (known: {})",
+                LOCALIZERS.join(", ")
+            )));
+        }
+        s.driver = l.clone();
+    }
+    if let Some(t) = overrides.time_limit {
+        if !(t.is_finite() && t > 0.0 && t <= 3600.0) {
+            return Err(cli(format!("--time-limit must be in (0, 3600] s, got {t}")));
+        }
+        s.rules.time_limit = t;
+    }
+    s.check().map_err(|(_, m)| cli(m))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let level_path = base.join(&s.level);
+    let mut level = crate::level::load(&level_path).map_err(|mut e| {
+        // Say which scenario field led there.
+        let (l, c) = at("level");
+        e.problems.insert(
+            0,
+            crate::io::Located {
+                line: l,
+                col: c,
+                message: format!("in the level {}:", level_path.display()),
+            },
+        );
+        e.path = path.display().to_string();
+        e
+    })?;
+    if let Some(cam) = &s.camera {
+        level.camera = match CameraConfig::preset(cam) {
+            Some(c) => c,
+            None => crate::camera::config_io::load(&base.join(cam)).map_err(|e| {
+                let (l, c) = at("camera");
+                FileError::invalid(path, l, c, format!("camera: {e}"))
+            })?,
+        };
+        level.camera.validate().map_err(|e| {
+            let (l, c) = at("camera");
+            FileError::invalid(path, l, c, format!("camera: {e}"))
+        })?;
+    }
+    if let Some(o) = &s.odometry {
+        level.robot.odometry = o.clone();
+    }
+    let mix = s
+        .parts
+        .clone()
+        .or_else(|| rules::round_mix(s.round))
+        .unwrap_or_default();
+    Ok(Prepared {
+        scenario: s,
+        path: path.to_path_buf(),
+        text: text.to_string(),
+        overrides: overrides.clone(),
+        level: Arc::new(level),
+        mix,
+    })
+}

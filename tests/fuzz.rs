@@ -299,3 +299,87 @@ fn mutated_dataset_folders_load_or_are_refused() {
         });
     }
 }
+
+#[test]
+fn mutated_scenarios_load_or_are_refused() {
+    let level = common::official_path().display().to_string();
+    let valid =
+        std::fs::read_to_string(common::root().join("levels/scenarios/round3_analytic.ron"))
+            .unwrap()
+            .replace("../robotatfactory4.ron", &level);
+    fuzz("scenario", valid.into_bytes(), 8, |b| {
+        let (_d, p) = file_with("scenario.ron", b);
+        let prep =
+            rafsim::contest::scenario::load(&p, &Default::default()).map_err(|e| e.to_string())?;
+        // An accepted scenario makes a run that starts.
+        let setup = rafsim::contest::attempt_setup(&prep, &[], 0, 1.0, None);
+        let mut sim = rafsim::Sim::new(&setup);
+        sim.step();
+        Ok(())
+    });
+}
+
+#[test]
+fn mutated_match_records_load_or_are_refused() {
+    let level = common::official_path().display().to_string();
+    let text = std::fs::read_to_string(common::root().join("levels/scenarios/round1_truth.ron"))
+        .unwrap()
+        .replace("../robotatfactory4.ron", &level);
+    let commands = (0..20)
+        .map(|k| rafsim::robot::DriveCommand {
+            left: 0.01 * k as f64,
+            right: -0.02,
+            magnet: k % 2 == 0,
+        })
+        .collect();
+    let rec = rafsim::contest::Record {
+        format: rafsim::contest::RECORD_FORMAT.into(),
+        version: 1,
+        scenario_path: "scenario.ron".into(),
+        scenario_text: text,
+        overrides: Default::default(),
+        attempts: vec![rafsim::contest::RecordedAttempt {
+            seed: 3,
+            clock_start: Some(50),
+            commands: rafsim::control::CommandLog { commands },
+        }],
+    };
+    let valid = serde_json::to_vec_pretty(&rec).unwrap();
+    fuzz("record", valid, 9, |b| {
+        let (_d, p) = file_with("run.replay", b);
+        let rec = rafsim::contest::read_record(&p).map_err(|e| e.to_string())?;
+        rafsim::contest::prepare_replay(&rec).map_err(|e| e.to_string())?;
+        Ok(())
+    });
+}
+
+#[test]
+fn mutated_factory_datagrams_get_an_answer_or_none() {
+    use rafsim::game::factory::{Request, answer};
+    let level = common::official();
+    let mix = rafsim::game::rules::round_mix(3).unwrap();
+    let referee = rafsim::game::referee::Referee::new(
+        &level.level,
+        Default::default(),
+        &mix,
+        100,
+        true,
+        None,
+    );
+    for (i, valid) in [&b"IWP"[..], b"CTL\r\n", b"PING"].into_iter().enumerate() {
+        let referee = referee.clone();
+        fuzz(
+            "datagram",
+            valid.to_vec(),
+            10 + i as u64,
+            move |b| match Request::parse(b) {
+                Some(r) => {
+                    let (text, _) = answer(&referee, 1000, r);
+                    assert!(!text.is_empty() && text.is_ascii());
+                    Ok(())
+                }
+                None => Err("no answer".into()),
+            },
+        );
+    }
+}

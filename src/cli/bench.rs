@@ -37,6 +37,16 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 90)]
         per_condition: usize,
     },
+    /// Headless match speed: simulated seconds per wall second of a scenario's first attempt
+    /// with every localizer on, beside the same run with the camera off; where the time goes.
+    Match {
+        #[arg(long, default_value = "levels/scenarios/round3_analytic.ron")]
+        scenario: PathBuf,
+        /// Simulated seconds to run (the robot stands once the round is done; the camera,
+        /// detector and localizers keep working).
+        #[arg(long, default_value_t = 120.0)]
+        secs: f64,
+    },
     /// Render time per frame: median over poses across the field, one core.
     Render {
         #[arg(long, default_value = "levels/robotatfactory4.ron")]
@@ -65,6 +75,17 @@ pub fn run(c: BenchCommand) -> CliResult {
         } => {
             let l = load_level(&level)?;
             println!("{}", crate::lab::bench::vision_report(&l, per_condition)?);
+            Ok(())
+        }
+        BenchCommand::Match { scenario, secs } => {
+            if !(secs.is_finite() && secs > 0.0 && secs <= 3600.0) {
+                return Err(super::CliError::input("--secs must be in (0, 3600]"));
+            }
+            let prep = crate::contest::scenario::load(&scenario, &Default::default())
+                .map_err(super::CliError::input)?;
+            let report = crate::lab::bench::match_speed(&prep, secs, &|s| eprintln!("{s}"))
+                .map_err(|e| super::CliError::failed(e.to_string()))?;
+            println!("{report}");
             Ok(())
         }
         BenchCommand::Render {

@@ -314,6 +314,35 @@ impl Autopilot {
         }
     }
 
+    /// Lost: turn on the spot towards the nearest marker far enough ahead for the camera to see
+    /// (by the estimate, which is still roughly right), then hold still for the frames to fix
+    /// it; keep turning if none does.
+    fn look_for_markers(&self, pose: &crate::math::Pose2, input: &ControlInput) -> DriveCommand {
+        let lv = &self.level.level;
+        let here = DVec2::new(pose.x, pose.y);
+        let floor = lv
+            .floor_markers
+            .iter()
+            .map(|m| DVec2::new(m.centre.0, m.centre.1));
+        let wall = lv
+            .wall_markers
+            .iter()
+            .map(|m| DVec2::new(m.centre.0, m.centre.1));
+        let target = floor
+            .chain(wall)
+            .filter(|m| (*m - here).length() > 0.25)
+            .min_by(|a, b| (*a - here).length().total_cmp(&(*b - here).length()));
+        let Some(t) = target else {
+            return DriveCommand::from_twist(0.0, 1.0, input.robot.track);
+        };
+        let err = wrap_angle((t - here).to_angle() - pose.theta);
+        if err.abs() < 0.15 {
+            // Facing it: a slow sweep so the next frames see it from a few angles.
+            return DriveCommand::from_twist(0.0, 0.3, input.robot.track);
+        }
+        self.turn_command(err, input)
+    }
+
     fn turn_command(&self, err: f64, input: &ControlInput) -> DriveCommand {
         let omega =
             (8.0 * err + 0.4 * err.signum()).clamp(-self.setup.max_turn, self.setup.max_turn);
@@ -332,7 +361,7 @@ impl Autopilot {
             return DriveCommand::STOP;
         }
         let Some(est) = input.estimates.get(&self.setup.localizer) else {
-            // No estimate yet: look around for markers.
+            // No estimate yet: turn on the spot until markers give one.
             return DriveCommand::from_twist(0.0, 1.0, track);
         };
         let pose = est.pose;
@@ -384,7 +413,7 @@ impl Autopilot {
             }
             Phase::Travel { path, heading } => {
                 if lost {
-                    return DriveCommand::from_twist(0.0, 1.5, track);
+                    return self.look_for_markers(&pose, input);
                 }
                 let goal = *path.last().unwrap_or(&here);
                 let to_goal = goal - here;

@@ -454,6 +454,63 @@ pub fn status_phase(
     };
 }
 
+/// Wall-clock seconds spent in each phase of [`Sim::step`], when profiling (benchmarks only: no
+/// phase reads it). Not kept in the browser build, which has no clock to read.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PhaseTimes {
+    pub input: f64,
+    pub drive: f64,
+    pub physics: f64,
+    pub referee: f64,
+    /// Encoders, odometry and rendering the camera's frames.
+    pub sensors: f64,
+    pub perception: f64,
+    pub localization: f64,
+    /// Telemetry and the end check.
+    pub telemetry: f64,
+}
+
+impl PhaseTimes {
+    /// (name, seconds) of every phase, in tick order.
+    pub fn phases(&self) -> [(&'static str, f64); 8] {
+        [
+            ("input", self.input),
+            ("drive", self.drive),
+            ("physics", self.physics),
+            ("referee", self.referee),
+            ("sensors (render)", self.sensors),
+            ("perception", self.perception),
+            ("localization", self.localization),
+            ("telemetry", self.telemetry),
+        ]
+    }
+
+    pub fn total(&self) -> f64 {
+        self.phases().iter().map(|p| p.1).sum()
+    }
+}
+
+/// Stopwatch between phases (nothing on wasm32).
+struct Lap(#[cfg(not(target_arch = "wasm32"))] Option<std::time::Instant>);
+
+impl Lap {
+    fn new(_on: bool) -> Self {
+        Self(
+            #[cfg(not(target_arch = "wasm32"))]
+            _on.then(std::time::Instant::now),
+        )
+    }
+
+    fn lap(&mut self, _into: Option<&mut f64>) {
+        #[cfg(not(target_arch = "wasm32"))]
+        if let (Some(t), Some(into)) = (&mut self.0, _into) {
+            let now = std::time::Instant::now();
+            *into += (now - *t).as_secs_f64();
+            *t = now;
+        }
+    }
+}
+
 /// A whole run without an `App`: the same state and phases as [`plugin::SimPlugin`].
 pub struct Sim {
     pub setup: RunSetup,
@@ -474,6 +531,8 @@ pub struct Sim {
     pub status: RunStatus,
     /// The referee of a match.
     pub referee: Option<Referee>,
+    /// Time per phase, when `Some` (set it to profile).
+    pub profile: Option<PhaseTimes>,
 }
 
 impl Sim {
@@ -525,6 +584,7 @@ impl Sim {
             estimate_log: EstimateLog::default(),
             status: RunStatus::default(),
             referee,
+            profile: None,
             field: Field::new(level),
             setup: setup.clone(),
         }
@@ -533,6 +593,7 @@ impl Sim {
     /// One whole tick; returns the camera frame taken in it, if any.
     pub fn step(&mut self) -> Option<Arc<CameraFrame>> {
         let dt = self.clock.dt();
+        let mut lap = Lap::new(self.profile.is_some());
         input_phase(
             &mut self.driver,
             &self.teleop,
@@ -543,11 +604,15 @@ impl Sim {
             &mut self.commands,
             self.referee.as_mut(),
         );
+        lap.lap(self.profile.as_mut().map(|p| &mut p.input));
         drive_phase(&mut self.robot, &mut self.physics, dt);
+        lap.lap(self.profile.as_mut().map(|p| &mut p.drive));
         physics_phase(&mut self.physics, &mut self.clock);
+        lap.lap(self.profile.as_mut().map(|p| &mut p.physics));
         if let Some(r) = &mut self.referee {
             referee_phase(r, &mut self.physics, &self.robot, &self.clock);
         }
+        lap.lap(self.profile.as_mut().map(|p| &mut p.referee));
         let frame = sensor_phase(
             &mut self.robot,
             &mut self.odometry,
@@ -556,9 +621,11 @@ impl Sim {
             &self.field,
             &self.clock,
         );
+        lap.lap(self.profile.as_mut().map(|p| &mut p.sensors));
         let observed = frame
             .as_ref()
             .and_then(|f| perception_phase(&mut self.perception, &self.field, f));
+        lap.lap(self.profile.as_mut().map(|p| &mut p.perception));
         localization_phase(
             &mut self.roster,
             &mut self.estimates,
@@ -566,6 +633,7 @@ impl Sim {
             &self.physics,
             observed.as_deref(),
         );
+        lap.lap(self.profile.as_mut().map(|p| &mut p.localization));
         telemetry_phase(
             &mut self.telemetry,
             &mut self.estimate_log,
@@ -583,7 +651,13 @@ impl Sim {
             self.setup.max_ticks,
             self.referee.as_ref(),
         );
+        lap.lap(self.profile.as_mut().map(|p| &mut p.telemetry));
         frame
+    }
+
+    /// Frames the camera has taken so far.
+    pub fn camera_frames(&self) -> u64 {
+        self.camera.frames_taken
     }
 
     /// Whether the run has ended (its controller done and the robot at rest, or its tick limit).

@@ -1,0 +1,543 @@
+//! The competition: the magnet, the referee's rules, the factory server on a real socket, the
+//! autopilot playing whole rounds, scenarios, reports, records and replays. About 6 minutes on 2
+//! cores; runs in the default test run only (the match uses the Rust detector, so nothing here
+//! changes under `--features opencv`).
+#![cfg(not(feature = "opencv"))]
+
+mod common;
+
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use rafsim::contest::scenario::{self, Overrides};
+use rafsim::contest::{self, Options, Outcome};
+use rafsim::control::Teleop;
+use rafsim::game::GameSetup;
+use rafsim::game::referee::Referee;
+use rafsim::game::rules::Rules;
+use rafsim::level::{PartKind, PartSpawn};
+use rafsim::math::Pose2;
+use rafsim::physics::Physics;
+use rafsim::robot::DriveCommand;
+use rafsim::sim::{RunSetup, Sim};
+
+fn scenario_path(name: &str) -> PathBuf {
+    common::root().join("levels/scenarios").join(name)
+}
+
+fn play_with(path: &Path, overrides: &Overrides, record: Option<&contest::Record>) -> Outcome {
+    let prep = match record {
+        Some(r) => contest::prepare_replay(r).expect("the record's scenario loads"),
+        None => scenario::load(path, overrides).expect("the scenario loads"),
+    };
+    let specs = contest::localizer_specs(&prep, &|_| {}).expect("models");
+    let first = contest::attempt_setup(
+        &prep,
+        &specs,
+        0,
+        prep.scenario.rules.time_limit,
+        record.and_then(|r| r.attempts.first()),
+    );
+    let mut app = rafsim::headless_app(first);
+    contest::run(
+        &mut app,
+        &prep,
+        &specs,
+        &Options {
+            speed: None,
+            progress: &|_, _, _| {},
+            trajectories: false,
+            replay: record,
+            log: &|_| {},
+        },
+    )
+}
+
+fn play(name: &str, overrides: Overrides) -> Outcome {
+    play_with(&scenario_path(name), &overrides, None)
+}
+
+fn assert_max_score(o: &Outcome, what: &str) {
+    let r = &o.report;
+    assert_eq!(
+        (r.score, r.parts_in_outgoing),
+        (r.max_score, 4),
+        "{what}: {:#?}",
+        r.attempts[r.best_attempt].events
+    );
+    assert!(
+        r.total_time < r.scenario.time_limit,
+        "{what}: {}",
+        r.total_time
+    );
+}
+
+// ---- the autopilot plays whole rounds ----
+
+#[test]
+fn every_round_reaches_its_maximum_under_ground_truth_for_several_seeds() {
+    for round in 1..=3u8 {
+        for seed in 1..=6 {
+            let o = play(
+                &format!("round{round}_truth.ron"),
+                Overrides {
+                    seed: Some(seed),
+                    ..Overrides::default()
+                },
+            );
+            assert_max_score(&o, &format!("round {round} seed {seed}"));
+            assert_eq!(o.report.max_score, [4, 6, 8][round as usize - 1]);
+        }
+    }
+}
+
+#[test]
+fn every_round_reaches_its_maximum_under_the_analytic_ekf_for_other_seeds() {
+    // The shipped scenarios (seed 1) run in `every_shipped_scenario_passes`.
+    for round in 1..=3u8 {
+        for seed in [2, 3] {
+            let o = play(
+                &format!("round{round}_analytic.ron"),
+                Overrides {
+                    seed: Some(seed),
+                    ..Overrides::default()
+                },
+            );
+            assert_max_score(&o, &format!("round {round} seed {seed}"));
+            let ekf = &o.report.attempts[0].localizers;
+            let ekf = ekf.iter().find(|l| l.name == "analytic-ekf").unwrap();
+            assert!(ekf.mean_position_error_m < 0.02, "{ekf:?}");
+        }
+    }
+}
+
+#[test]
+fn every_shipped_scenario_passes() {
+    let dir = common::root().join("levels/scenarios");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".ron"))
+        .collect();
+    names.sort();
+    assert!(names.len() >= 9, "{names:?}");
+    for name in names {
+        let o = play(&name, Overrides::default());
+        let failed: Vec<_> = o.report.expectations.iter().filter(|e| !e.held).collect();
+        assert!(o.report.passed, "{name}: {failed:?}");
+        assert!(!o.report.expectations.is_empty(), "{name} expects nothing");
+    }
+}
+
+#[test]
+fn reports_are_identical_across_runs_and_a_replay_reproduces_them() {
+    // Twelve seconds of round 1 on the analytic EKF: camera, detector, EKF, magnet, referee.
+    let over = Overrides {
+        time_limit: Some(12.0),
+        ..Overrides::default()
+    };
+    let a = play("round1_analytic.ron", over.clone());
+    let b = play("round1_analytic.ron", over.clone());
+    assert_eq!(a.report.to_json(), b.report.to_json());
+    assert!(a.report.score >= 1, "it scores within 12 s");
+    // Through the file format, as `rafsim replay` reads it.
+    let text = serde_json::to_string(&a.record).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.replay");
+    std::fs::write(&path, text).unwrap();
+    let rec = contest::read_record(&path).unwrap();
+    let replayed = play_with(Path::new(""), &Overrides::default(), Some(&rec));
+    assert_eq!(replayed.report.to_json(), a.report.to_json());
+    // A different seed is a different match.
+    let c = play(
+        "round1_analytic.ron",
+        Overrides {
+            seed: Some(9),
+            ..over
+        },
+    );
+    assert_ne!(
+        c.report.attempts[0].final_state_hash,
+        a.report.attempts[0].final_state_hash
+    );
+}
+
+#[test]
+fn the_cli_report_is_byte_identical_with_one_or_two_threads_and_replays() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |n: &str| dir.path().join(n).display().to_string();
+    let scenario = "levels/scenarios/round2_truth.ron";
+    for threads in ["1", "2"] {
+        let o = std::process::Command::new(common::bin())
+            .args([
+                "match",
+                scenario,
+                "--report",
+                &out(&format!("r{threads}.json")),
+            ])
+            .args([
+                "--record",
+                &out("run.replay"),
+                "--trajectories",
+                &out("tum"),
+            ])
+            .env("RAYON_NUM_THREADS", threads)
+            .current_dir(common::root())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let r1 = std::fs::read(out("r1.json")).unwrap();
+    assert_eq!(r1, std::fs::read(out("r2.json")).unwrap());
+    let o = common::run(&[
+        "replay",
+        &out("run.replay"),
+        "--report",
+        &out("replay.json"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(r1, std::fs::read(out("replay.json")).unwrap());
+    // One TUM file per localizer and one for the truth; evo reads `t x y z qx qy qz qw`.
+    let truth = std::fs::read_to_string(dir.path().join("tum/truth.tum")).unwrap();
+    let odo = std::fs::read_to_string(dir.path().join("tum/odometry.tum")).unwrap();
+    assert!(truth.lines().count() > 1000 && odo.lines().count() > 1000);
+    assert!(truth.lines().all(|l| l.split(' ').count() == 8));
+    let summary = String::from_utf8_lossy(&o.stdout);
+    assert!(summary.contains("score 6/6"), "{summary}");
+}
+
+#[test]
+fn expectations_that_fail_exit_1_and_bad_scenarios_exit_2_located() {
+    // Three seconds cannot score: exit 1, the summary says which expectation failed.
+    let o = common::run(&[
+        "match",
+        "levels/scenarios/round1_truth.ron",
+        "--time-limit",
+        "3",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("FAIL score >= 4"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("expectations failed"));
+    let dir = tempfile::tempdir().unwrap();
+    // The level by its absolute path, so the scenario can live in a temporary folder.
+    let level = common::official_path().display().to_string();
+    let text = std::fs::read_to_string(scenario_path("round3_analytic.ron"))
+        .unwrap()
+        .replace("../robotatfactory4.ron", &level);
+    for (from, to, want) in [
+        ("round: 3,", "round: 4,", ":6:5: round must be 1, 2 or 3"),
+        (
+            "driver: \"analytic-ekf\"",
+            "driver: \"lidar\"",
+            ":8:5: unknown localizer `lidar`",
+        ),
+        (
+            "time_limit: 120.0",
+            "time_limit: -1.0",
+            ":11:5: time_limit must be in",
+        ),
+        ("seed: 1,", "seed: 1, colour: 2,", ":7:"),
+        (
+            "\"analytic-ekf\": 0.02",
+            "\"ml2\": 0.02",
+            ":16:5: max_mean_position_error names `ml2`",
+        ),
+        ("robotatfactory4.ron", "nowhere.ron", ":5:5: in the level"),
+    ] {
+        assert!(text.contains(from), "{from}");
+        let path = dir.path().join("bad.ron");
+        std::fs::write(&path, text.replace(from, to)).unwrap();
+        let o = common::run(&["match", path.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{to}: {err}");
+        assert!(err.contains(want), "{to}: {err}");
+    }
+    let o = common::run(&["replay", "levels/robotatfactory4.ron"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = common::run(&["match", "levels/scenarios/round1_truth.ron", "--round", "5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--round must be 1, 2 or 3"));
+}
+
+// ---- the factory server on a real socket ----
+
+fn ask(client: &UdpSocket, app: &mut bevy::app::App, request: &[u8]) -> Option<String> {
+    client.send(request).unwrap();
+    std::thread::sleep(Duration::from_millis(5));
+    app.update();
+    let mut buf = [0u8; 64];
+    match client.recv(&mut buf) {
+        Ok(n) => Some(String::from_utf8_lossy(&buf[..n]).into_owned()),
+        Err(_) => None,
+    }
+}
+
+#[test]
+fn the_factory_server_speaks_the_rules_protocol_on_udp() {
+    let level = common::official_arc();
+    let mut game = GameSetup::round(3).unwrap();
+    game.rules.start_delay = 1.0;
+    let setup = RunSetup::new(level).with_game(game);
+    let server = rafsim::game::udp::UdpFactory::bind("127.0.0.1:0".parse().unwrap()).unwrap();
+    let addr = server.local_addr().unwrap();
+    let mut app = rafsim::headless_app_with(setup, |app| {
+        app.insert_resource(server);
+    });
+    let client = UdpSocket::bind("127.0.0.1:0").unwrap();
+    client.connect(addr).unwrap();
+    client
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    // Before the referee's go: STOP to everything.
+    for r in [&b"IWP"[..], b"OWP", b"MAP", b"MBP", b"PING", b"CTL"] {
+        assert_eq!(ask(&client, &mut app, r).as_deref(), Some("STOP"));
+    }
+    assert_eq!(app.world().resource::<Referee>().clock_start, None);
+    // Garbage: no answer, nothing changes.
+    client
+        .set_read_timeout(Some(Duration::from_millis(30)))
+        .unwrap();
+    for junk in [
+        &b""[..],
+        b"iwp",
+        b"IWP?",
+        b"\xff\x00\x13",
+        &[b'I'; 2000][..],
+    ] {
+        assert_eq!(ask(&client, &mut app, junk), None, "{junk:?}");
+    }
+    for _ in 0..120 {
+        app.update(); // past the go (1 s)
+    }
+    client
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let iwp = ask(&client, &mut app, b"IWP").unwrap();
+    let mut sorted: Vec<char> = iwp.chars().collect();
+    sorted.sort();
+    assert_eq!(sorted, ['B', 'G', 'G', 'R'], "{iwp}");
+    let start = app.world().resource::<Referee>().clock_start;
+    assert!(start.is_some(), "the first real answer starts the clock");
+    assert_eq!(ask(&client, &mut app, b"OWP\n").as_deref(), Some("XXXX"));
+    assert_eq!(ask(&client, &mut app, b"MAP").as_deref(), Some("XXXX"));
+    assert_eq!(ask(&client, &mut app, b"MBP\r\n").as_deref(), Some("XXXX"));
+    assert_eq!(ask(&client, &mut app, b"PING").as_deref(), Some("PONG"));
+    assert_eq!(ask(&client, &mut app, b"CTL").as_deref(), Some("T599"));
+    // A flood neither crashes the server nor stops it answering.
+    client
+        .set_read_timeout(Some(Duration::from_millis(5)))
+        .unwrap();
+    for k in 0..10_000u32 {
+        let _ = client.send(if k % 3 == 0 { b"PING" } else { b"\x00garbage" });
+    }
+    for _ in 0..100 {
+        app.update();
+    }
+    while client.recv(&mut [0u8; 16]).is_ok() {}
+    client
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    assert_eq!(
+        ask(&client, &mut app, b"IWP").as_deref(),
+        Some(iwp.as_str())
+    );
+    assert_eq!(app.world().resource::<Referee>().clock_start, start);
+}
+
+// ---- the magnet ----
+
+fn sim_with_parts(parts: &[(&str, PartKind)], start: Pose2) -> Sim {
+    let mut level = common::official();
+    level.level.parts = parts
+        .iter()
+        .map(|(slot, kind)| PartSpawn {
+            slot: slot.to_string(),
+            kind: *kind,
+        })
+        .collect();
+    let mut setup = RunSetup::new(Arc::new(level)).with_start(start);
+    setup.config.camera_hz = 0;
+    Sim::new(&setup)
+}
+
+fn drive(sim: &mut Sim, v: f64, magnet: bool, ticks: u32) {
+    let track = sim.robot.config.track;
+    sim.teleop = Teleop(DriveCommand::from_twist(v, 0.0, track).with_magnet(magnet));
+    for _ in 0..ticks {
+        sim.step();
+    }
+}
+
+#[test]
+fn the_magnet_grabs_a_part_square_on_carries_it_and_lets_it_go() {
+    // Facing IW2's part from 12 cm out (its plate at y = 0.505, the robot's front 7 cm ahead).
+    let mut sim = sim_with_parts(
+        &[("IW2", PartKind::Blue)],
+        Pose2::new(-0.545, 0.315, 1.5708),
+    );
+    drive(&mut sim, 0.1, false, 200);
+    assert!(!sim.robot.holding, "off, it holds nothing");
+    drive(&mut sim, 0.0, true, 5);
+    assert!(sim.robot.holding, "on, touching the plate, it holds");
+    drive(&mut sim, -0.2, true, 100);
+    let p = sim.physics.part_pose(0).unwrap();
+    let r = sim.physics.robot_pose();
+    assert!(sim.robot.holding);
+    assert!(
+        (p.centre.y - (r.y + 0.1)).abs() < 0.01,
+        "carried ahead: {p:?} {r:?}"
+    );
+    assert!(p.centre.z > 0.0325, "lifted off the floor: {}", p.centre.z);
+    // Off: it stays where it is and lands.
+    drive(&mut sim, 0.0, false, 5);
+    drive(&mut sim, -0.2, false, 50);
+    let q = sim.physics.part_pose(0).unwrap();
+    assert!(!sim.robot.holding);
+    assert!((q.centre.y - p.centre.y).abs() < 0.005, "{q:?} vs {p:?}");
+    assert!(
+        (q.centre.z - 0.0325).abs() < 0.002,
+        "on the floor: {}",
+        q.centre.z
+    );
+}
+
+#[test]
+fn the_magnet_misses_a_part_at_an_angle_and_a_carried_part_stops_at_a_wall() {
+    // 30° off square: the plate is not facing the magnet.
+    let mut sim = sim_with_parts(&[("IW2", PartKind::Blue)], Pose2::new(-0.545, 0.33, 1.0472));
+    drive(&mut sim, 0.1, true, 300);
+    assert!(!sim.robot.holding, "a part 30° off square is not grabbed");
+    // Square on, grab, turn around... simpler: carry it forward into the warehouse wall.
+    let mut sim = sim_with_parts(&[("OW2", PartKind::Blue)], Pose2::new(0.395, -0.3, -1.5708));
+    drive(&mut sim, 0.1, true, 200);
+    assert!(sim.robot.holding);
+    drive(&mut sim, 0.3, true, 200);
+    let p = sim.physics.part_pose(0).unwrap();
+    // The wall's face is at y = -0.565; the part (60 mm deep) cannot pass it.
+    assert!(p.centre.y > -0.565 + 0.03 - 0.004, "{p:?}");
+}
+
+// ---- the referee's rules ----
+
+/// A referee and a world with `mix` in IW1.. and no robot in the way.
+fn referee(mix: &[PartKind], delay: f64) -> (Referee, Physics, u64) {
+    let level = common::official();
+    let spawns: Vec<PartSpawn> = mix
+        .iter()
+        .zip(["IW1", "IW2", "IW3", "IW4"])
+        .map(|(k, s)| PartSpawn {
+            slot: s.into(),
+            kind: *k,
+        })
+        .collect();
+    let physics = Physics::with_parts(&level, Pose2::new(-0.695, -0.355, 0.0), 0.01, &spawns);
+    let rules = Rules {
+        processing_delay: delay,
+        start_delay: 0.0,
+        ..Rules::default()
+    };
+    let r = Referee::new(&level.level, rules, mix, 100, true, None);
+    (r, physics, 0)
+}
+
+fn settle(r: &mut Referee, p: &mut Physics, tick: &mut u64, ticks: u64) {
+    for _ in 0..ticks {
+        p.step();
+        *tick += 1;
+        r.update(*tick, p, false);
+    }
+}
+
+/// Puts part `i` into `slot` as the robot would leave it (upright, at rest).
+fn put(p: &mut Physics, r: &Referee, i: usize, slot: &str) {
+    let level = common::official();
+    let s = level.level.slot(slot).unwrap();
+    p.place_part(
+        i,
+        s.centre.0,
+        s.centre.1,
+        level.level.slot_yaw(s),
+        r.parts[i].kind,
+    );
+}
+
+#[test]
+fn a_blue_part_scores_once() {
+    let (mut r, mut p, mut t) = referee(&[PartKind::Blue, PartKind::Blue], 0.0);
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(r.score, 0, "the incoming warehouse scores nothing");
+    put(&mut p, &r, 0, "OW1");
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(r.score, 1);
+    put(&mut p, &r, 0, "OW3");
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(r.score, 1, "the second placement of a Blue scores nothing");
+    assert_eq!(r.events.len(), 2);
+    assert_eq!(r.events[1].points, 0);
+    assert!(r.finish.is_none());
+    put(&mut p, &r, 1, "OW2");
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(r.score, 2);
+    assert!(
+        r.finish.is_some(),
+        "all parts Blue in the outgoing warehouse: complete"
+    );
+}
+
+#[test]
+fn a_red_part_through_machine_a_then_b_scores_three_times() {
+    let (mut r, mut p, mut t) = referee(&[PartKind::Red], 2.0);
+    put(&mut p, &r, 0, "MB1");
+    settle(&mut r, &mut p, &mut t, 300);
+    assert_eq!(r.score, 0, "Red into machine B: wrong machine");
+    assert_eq!(r.parts[0].kind, PartKind::Red, "not processed");
+    put(&mut p, &r, 0, "MA3");
+    settle(&mut r, &mut p, &mut t, 100);
+    assert_eq!((r.score, r.parts[0].kind), (1, PartKind::Red), "processing");
+    settle(&mut r, &mut p, &mut t, 150);
+    assert_eq!(r.parts[0].kind, PartKind::Green, "machine A made it Green");
+    let c = p.part_pose(0).unwrap().centre;
+    assert!(
+        (c.x + 0.3075).abs() < 0.005 && (c.y + 0.15).abs() < 0.005,
+        "in MA4: {c}"
+    );
+    assert_eq!(r.score, 1, "an output is not a destination");
+    put(&mut p, &r, 0, "MB3");
+    settle(&mut r, &mut p, &mut t, 250);
+    assert_eq!((r.score, r.parts[0].kind), (2, PartKind::Blue));
+    put(&mut p, &r, 0, "OW4");
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(r.score, 3);
+    assert_eq!(r.score, r.max_score);
+}
+
+#[test]
+fn a_part_left_on_a_divider_or_taken_out_early_does_not_count() {
+    let (mut r, mut p, mut t) = referee(&[PartKind::Blue, PartKind::Green], 1.0);
+    // Dropped half on the divider between OW1 and OW2 (x 0.31..0.33, 65 mm high).
+    p.place_part(0, 0.335, -0.53, 0.0, PartKind::Blue);
+    if let Some(b) = p.world.bodies.get_mut(p.parts[0].handle) {
+        let mut pose = *b.position();
+        pose.translation.z = 0.065 + 0.0325 + 0.002;
+        b.set_position(pose, true);
+    }
+    settle(&mut r, &mut p, &mut t, 300);
+    let pose = p.part_pose(0).unwrap();
+    assert_eq!(r.score, 0, "on a divider: {pose:?}");
+    assert!(pose.rotation.z_axis.z < 0.99, "it tipped: {pose:?}");
+    assert!(r.events.is_empty(), "{:?}", r.events);
+    // A Green into machine B, taken out before the machine is done: scored once, not processed.
+    put(&mut p, &r, 1, "MB1");
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(r.score, 1);
+    p.place_part(1, 0.0, 0.2, 0.0, PartKind::Green);
+    settle(&mut r, &mut p, &mut t, 200);
+    assert_eq!(r.parts[1].kind, PartKind::Green, "taken out: not processed");
+    put(&mut p, &r, 1, "MB1");
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(r.score, 1, "a Green scores in machine B once");
+    settle(&mut r, &mut p, &mut t, 150);
+    assert_eq!(r.parts[1].kind, PartKind::Blue, "but is processed again");
+}

@@ -337,6 +337,10 @@ fn mutated_match_records_load_or_are_refused() {
         version: 1,
         scenario_path: "scenario.ron".into(),
         scenario_text: text,
+        level_fnv: format!(
+            "{:016x}",
+            rafsim::io::fnv1a(std::fs::read(common::official_path()).unwrap())
+        ),
         overrides: Default::default(),
         attempts: vec![rafsim::contest::RecordedAttempt {
             seed: 3,

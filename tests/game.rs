@@ -191,6 +191,20 @@ fn the_cli_report_is_byte_identical_with_one_or_two_threads_and_replays() {
     }
     let r1 = std::fs::read(out("r1.json")).unwrap();
     assert_eq!(r1, std::fs::read(out("r2.json")).unwrap());
+    // Paced (25 times real time: about 2 s here) with the factory server open: the same match.
+    let o = common::run(&[
+        "match",
+        scenario,
+        "--speed",
+        "25",
+        "--factory-udp",
+        "0",
+        "--report",
+        &out("paced.json"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("factory server on udp://127.0.0.1:"));
+    assert_eq!(r1, std::fs::read(out("paced.json")).unwrap());
     let o = common::run(&[
         "replay",
         &out("run.replay"),
@@ -206,6 +220,13 @@ fn the_cli_report_is_byte_identical_with_one_or_two_threads_and_replays() {
     assert!(truth.lines().all(|l| l.split(' ').count() == 8));
     let summary = String::from_utf8_lossy(&o.stdout);
     assert!(summary.contains("score 6/6"), "{summary}");
+    // A record whose level changed since is refused, not replayed into another match.
+    let text = std::fs::read_to_string(out("run.replay")).unwrap();
+    let fnv = text.split("\"level_fnv\":\"").nth(1).unwrap()[..16].to_string();
+    std::fs::write(out("stale.replay"), text.replace(&fnv, "0123456789abcdef")).unwrap();
+    let o = common::run(&["replay", &out("stale.replay")]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the level changed"));
 }
 
 #[test]
@@ -375,7 +396,7 @@ fn the_magnet_grabs_a_part_square_on_carries_it_and_lets_it_go() {
     // Facing IW2's part from 12 cm out (its plate at y = 0.505, the robot's front 7 cm ahead).
     let mut sim = sim_with_parts(
         &[("IW2", PartKind::Blue)],
-        Pose2::new(-0.545, 0.315, 1.5708),
+        Pose2::new(-0.545, 0.315, std::f64::consts::FRAC_PI_2),
     );
     drive(&mut sim, 0.1, false, 200);
     assert!(!sim.robot.holding, "off, it holds nothing");
@@ -406,11 +427,17 @@ fn the_magnet_grabs_a_part_square_on_carries_it_and_lets_it_go() {
 #[test]
 fn the_magnet_misses_a_part_at_an_angle_and_a_carried_part_stops_at_a_wall() {
     // 30° off square: the plate is not facing the magnet.
-    let mut sim = sim_with_parts(&[("IW2", PartKind::Blue)], Pose2::new(-0.545, 0.33, 1.0472));
+    let mut sim = sim_with_parts(
+        &[("IW2", PartKind::Blue)],
+        Pose2::new(-0.545, 0.33, std::f64::consts::FRAC_PI_3),
+    );
     drive(&mut sim, 0.1, true, 300);
     assert!(!sim.robot.holding, "a part 30° off square is not grabbed");
     // Square on, grab, turn around... simpler: carry it forward into the warehouse wall.
-    let mut sim = sim_with_parts(&[("OW2", PartKind::Blue)], Pose2::new(0.395, -0.3, -1.5708));
+    let mut sim = sim_with_parts(
+        &[("OW2", PartKind::Blue)],
+        Pose2::new(0.395, -0.3, -std::f64::consts::FRAC_PI_2),
+    );
     drive(&mut sim, 0.1, true, 200);
     assert!(sim.robot.holding);
     drive(&mut sim, 0.3, true, 200);

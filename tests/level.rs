@@ -261,3 +261,22 @@ fn a_route_value_error_points_at_its_step() {
         .to_string();
     assert!(e.contains("r.ron:3:3: max_speed"), "{e}");
 }
+
+#[test]
+fn work_is_bounded_a_huge_floor_or_too_many_solids_is_refused() {
+    let text = common::official_text().replace("size: (1.682, 1.189)", "size: (500.0, 1.189)");
+    let e = err_of(&text);
+    let (line, _) = position(&text, "floor: (", 0);
+    assert_eq!(e.problems[0].line, line, "{e}");
+    assert!(e.to_string().contains("at most 20 m a side"), "{e}");
+    let solid = "        (name: \"extra\", kind: Obstacle, min: (0.5, 0.5, 0.0), max: (0.51, 0.51, 0.01)),\n";
+    let text = common::official_text().replace(
+        "    solids: [\n",
+        &format!("    solids: [\n{}", solid.repeat(2001)),
+    );
+    let e = err_of(&text);
+    assert!(
+        e.to_string().contains("solids: at most 2000, got 2028"),
+        "{e}"
+    );
+}

@@ -47,6 +47,17 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 120.0)]
         secs: f64,
     },
+    /// Soak: the scenario's match played `runs` times in one app (each a restart), with the
+    /// process's resident memory after each; memory must stay flat.
+    Soak {
+        #[arg(long, default_value = "levels/scenarios/round1_analytic.ron")]
+        scenario: PathBuf,
+        #[arg(long, default_value_t = 20)]
+        runs: u32,
+        /// Each run's time limit (s).
+        #[arg(long, default_value_t = 5.0)]
+        secs: f64,
+    },
     /// Render time per frame: median over poses across the field, one core.
     Render {
         #[arg(long, default_value = "levels/robotatfactory4.ron")]
@@ -84,6 +95,22 @@ pub fn run(c: BenchCommand) -> CliResult {
             let prep = crate::contest::scenario::load(&scenario, &Default::default())
                 .map_err(super::CliError::input)?;
             let report = crate::lab::bench::match_speed(&prep, secs, &|s| eprintln!("{s}"))
+                .map_err(|e| super::CliError::failed(e.to_string()))?;
+            println!("{report}");
+            Ok(())
+        }
+        BenchCommand::Soak {
+            scenario,
+            runs,
+            secs,
+        } => {
+            let over = crate::contest::scenario::Overrides {
+                time_limit: Some(secs),
+                ..Default::default()
+            };
+            let prep =
+                crate::contest::scenario::load(&scenario, &over).map_err(super::CliError::input)?;
+            let report = crate::lab::bench::soak(&prep, runs, &|s| eprintln!("{s}"))
                 .map_err(|e| super::CliError::failed(e.to_string()))?;
             println!("{report}");
             Ok(())

@@ -62,8 +62,16 @@ pub struct Record {
     pub version: u32,
     pub scenario_path: String,
     pub scenario_text: String,
+    /// FNV-1a (hex) of the level file's bytes: a replay refuses a level changed since.
+    pub level_fnv: String,
     pub overrides: Overrides,
     pub attempts: Vec<RecordedAttempt>,
+}
+
+/// FNV-1a (hex) of a prepared scenario's level file, as it is on disk now.
+pub fn level_fnv(prep: &Prepared) -> String {
+    let bytes = std::fs::read(&prep.level.path).unwrap_or_default();
+    format!("{:016x}", crate::io::fnv1a(bytes))
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -112,10 +120,12 @@ pub fn attempt_setup(
 ) -> RunSetup {
     let s = &prep.scenario;
     let seed = replay.map_or(s.seed.wrapping_add(u64::from(k)), |r| r.seed);
-    let mut render = crate::camera::render::RenderOptions::default();
-    render.gain = s.camera_noise.gain;
-    render.blur_sigma = s.camera_noise.blur_sigma;
-    render.noise_sigma = s.camera_noise.noise_sigma;
+    let render = crate::camera::render::RenderOptions {
+        gain: s.camera_noise.gain,
+        blur_sigma: s.camera_noise.blur_sigma,
+        noise_sigma: s.camera_noise.noise_sigma,
+        ..Default::default()
+    };
     let config = SimConfig {
         seed,
         camera_hz: s.camera_hz,
@@ -246,6 +256,7 @@ pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Optio
             version: 1,
             scenario_path: prep.path.display().to_string(),
             scenario_text: prep.text.clone(),
+            level_fnv: level_fnv(prep),
             overrides: prep.overrides.clone(),
             attempts: recorded,
         },
@@ -324,7 +335,7 @@ fn run_attempt(
         if incoming.is_empty() {
             incoming = referee.letters(&[SlotKind::Incoming]);
         }
-        if clock.tick % 200 == 0 {
+        if clock.tick.is_multiple_of(200) {
             (opts.progress)(k, clock.time(), referee.score);
         }
         if let Some(speed) = opts.speed {
@@ -461,9 +472,23 @@ pub fn read_record(path: &std::path::Path) -> Result<Record, crate::io::FileErro
 
 /// Loads a match from a record: the scenario from its own text, as recorded.
 pub fn prepare_replay(rec: &Record) -> Result<Prepared, crate::io::FileError> {
-    scenario::prepare(
+    let prep = scenario::prepare(
         &rec.scenario_text,
         std::path::Path::new(&rec.scenario_path),
         &rec.overrides,
-    )
+    )?;
+    if level_fnv(&prep) != rec.level_fnv {
+        return Err(crate::io::FileError::invalid(
+            &prep.level.path,
+            1,
+            1,
+            format!(
+                "the level changed since the record was made (FNV-1a {} then, {} now): \
+                 the replay would not be the recorded match",
+                rec.level_fnv,
+                level_fnv(&prep)
+            ),
+        ));
+    }
+    Ok(prep)
 }

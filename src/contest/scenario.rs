@@ -169,13 +169,13 @@ impl Scenario {
                 format!("round must be 1, 2 or 3, got {}", self.round),
             ));
         }
-        if let Some(parts) = &self.parts {
-            if parts.is_empty() || parts.len() > 4 {
-                return Err((
-                    "parts",
-                    format!("parts: 1 to 4 (one per incoming slot), got {}", parts.len()),
-                ));
-            }
+        if let Some(parts) = &self.parts
+            && (parts.is_empty() || parts.len() > 4)
+        {
+            return Err((
+                "parts",
+                format!("parts: 1 to 4 (one per incoming slot), got {}", parts.len()),
+            ));
         }
         for (field, name) in std::iter::once(("driver", &self.driver))
             .chain(self.compare.iter().map(|n| ("compare", n)))
@@ -305,7 +305,11 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
                 LOCALIZERS.join(", ")
             )));
         }
-        s.driver = l.clone();
+        // The scenario's own driver keeps running beside the new one.
+        let old = std::mem::replace(&mut s.driver, l.clone());
+        if !s.compare.contains(&old) {
+            s.compare.push(old);
+        }
     }
     if let Some(t) = overrides.time_limit {
         if !(t.is_finite() && t > 0.0 && t <= 3600.0) {

@@ -73,8 +73,16 @@ enum Phase {
     Decide,
     /// Waiting for a machine, then deciding again.
     Wait { until: u64 },
-    /// Following a path to a docking point, then turning square.
-    Travel { path: Vec<DVec2>, heading: f64 },
+    /// Following a path to a docking point, then turning square; `best` is the least distance
+    /// left so far and `since` when it was reached (stuck for two seconds: back off, replan).
+    Travel {
+        path: Vec<DVec2>,
+        heading: f64,
+        best: f64,
+        since: u64,
+    },
+    /// Backing off from whatever stopped it, then planning again.
+    Unstick { until: u64 },
     /// Creeping into the slot; `best` is the least distance left so far, `since` the tick it
     /// was reached (no progress for a while: the robot pushes against something).
     Dock { start: DVec2, best: f64, since: u64 },
@@ -106,6 +114,8 @@ pub struct Autopilot {
     magnet: bool,
     /// The slot of the latest dock, which a back-out leaves.
     last_slot: Option<usize>,
+    /// The tick being decided.
+    now: u64,
     /// What it did, in order (for the report and for debugging).
     pub log: Vec<String>,
 }
@@ -133,6 +143,7 @@ impl Autopilot {
             skipped: Vec::new(),
             magnet: false,
             last_slot: None,
+            now: 0,
             log: Vec::new(),
         }
     }
@@ -275,7 +286,10 @@ impl Autopilot {
                 (c - h, c + h)
             })
             .collect();
-        Grid::new(lv, radius, CELL, &parts)
+        // 1 cm cells on the official field; coarser on a large one, so a plan stays bounded
+        // (at most about 400 cells a side).
+        let side = lv.floor.size.0.max(lv.floor.size.1);
+        Grid::new(lv, radius, CELL.max(side / 400.0), &parts)
     }
 
     fn target_slot(&self) -> Option<usize> {
@@ -299,6 +313,8 @@ impl Autopilot {
                 self.phase = Phase::Travel {
                     path,
                     heading: dock.heading,
+                    best: f64::INFINITY,
+                    since: self.now,
                 }
             }
             None => {
@@ -351,6 +367,7 @@ impl Autopilot {
 
     fn step(&mut self, input: &ControlInput) -> DriveCommand {
         let track = input.robot.track;
+        self.now = input.tick;
         if self.phase == Phase::WaitGo {
             // The robot "should not move until it receives the parts colors information".
             if self.read_board(input) {
@@ -411,12 +428,33 @@ impl Autopilot {
                 }
                 DriveCommand::STOP
             }
-            Phase::Travel { path, heading } => {
+            Phase::Travel {
+                path,
+                heading,
+                best,
+                since,
+            } => {
                 if lost {
                     return self.look_for_markers(&pose, input);
                 }
                 let goal = *path.last().unwrap_or(&here);
                 let to_goal = goal - here;
+                let remaining = path_remaining(&path, here) + to_goal.length().min(0.01);
+                if remaining < best - 0.005 {
+                    self.phase = Phase::Travel {
+                        path: path.clone(),
+                        heading,
+                        best: remaining,
+                        since: input.tick,
+                    };
+                } else if input.tick > since + 200 && to_goal.length() >= 0.01 {
+                    self.log
+                        .push(format!("tick {}: stuck, backing off", input.tick));
+                    self.phase = Phase::Unstick {
+                        until: input.tick + 60,
+                    };
+                    return DriveCommand::STOP;
+                }
                 if to_goal.length() < 0.01 {
                     let err = wrap_angle(heading - pose.theta);
                     if err.abs() < 0.03 && input.wheels.left.abs() + input.wheels.right.abs() < 0.1
@@ -445,7 +483,6 @@ impl Autopilot {
                 if alpha.abs() > 0.7 {
                     return self.turn_command(alpha, input);
                 }
-                let remaining = path_remaining(&path, here);
                 // Brake to stop at the goal: v² = 2 a s with a gentle a.
                 let v = (self.setup.cruise * confidence).min((2.0 * 0.8 * remaining).sqrt() + 0.02)
                     * alpha.cos();
@@ -545,6 +582,13 @@ impl Autopilot {
                 let heading_err = wrap_angle(dock.heading - pose.theta);
                 DriveCommand::from_twist(-0.25, 3.0 * heading_err, track)
             }
+            Phase::Unstick { until } => {
+                if input.tick >= until {
+                    self.phase = Phase::Decide;
+                    return DriveCommand::STOP;
+                }
+                DriveCommand::from_twist(-0.15, 0.0, track)
+            }
             Phase::Done => DriveCommand::STOP,
         }
     }
@@ -615,6 +659,7 @@ impl Controller for Autopilot {
             Phase::Decide => "deciding",
             Phase::Wait { .. } => "waiting for a machine",
             Phase::Travel { .. } => "travelling",
+            Phase::Unstick { .. } => "backing off",
             Phase::Dock { .. } => "docking",
             Phase::Backout => "backing out",
             Phase::Done => "done",

@@ -67,7 +67,7 @@ impl Grid {
     fn cell_of(&self, p: DVec2) -> Option<(usize, usize)> {
         let q = (p - self.origin) / self.cell;
         (q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < self.cols && (q.y as usize) < self.rows)
-            .then(|| (q.x as usize, q.y as usize))
+            .then_some((q.x as usize, q.y as usize))
     }
 
     /// Whether a point is free.

@@ -181,13 +181,13 @@ impl Referee {
         }
         let held = physics.held();
         let poses = physics.part_poses();
-        for i in 0..self.parts.len().min(poses.len()) {
+        for (i, pose) in poses.iter().enumerate().take(self.parts.len()) {
             let inside = (held != Some(i))
-                .then(|| self.footprint_slot(physics, i, &poses[i].centre, &poses[i].rotation))
+                .then(|| self.footprint_slot(physics, i, &pose.centre, &pose.rotation))
                 .flatten();
             let (speed, spin) = physics.part_speed(i);
             let at_rest = speed < self.rules.rest_speed && spin < 0.05;
-            let upright = poses[i].rotation.z_axis.z >= self.rules.max_tilt_deg.to_radians().cos();
+            let upright = pose.rotation.z_axis.z >= self.rules.max_tilt_deg.to_radians().cos();
             let placed = inside.filter(|_| at_rest && upright);
             let rec = &mut self.parts[i];
             if rec.placed_in.is_some() && inside != rec.placed_in {

@@ -294,3 +294,59 @@ pub fn match_speed(
     }
     Ok(out)
 }
+
+/// Resident memory of this process (MiB), where the OS says (Linux).
+fn rss_mib() -> Option<f64> {
+    let statm = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: f64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096.0 / (1024.0 * 1024.0))
+}
+
+/// `rafsim bench soak`: the same match `runs` times in one app, restarted by a new setup each
+/// time (the window's restart path), resident memory after each; every report must be the same.
+pub fn soak(
+    prep: &crate::contest::scenario::Prepared,
+    runs: u32,
+    log: &dyn Fn(&str),
+) -> Result<String, crate::ml::MlError> {
+    use crate::contest::{Options, attempt_setup, localizer_specs, run};
+    let specs = localizer_specs(prep, log)?;
+    let first = attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
+    let mut app = crate::headless_app(first);
+    let mut out = format!(
+        "soak: {} ({} s per run), {runs} runs in one app\n  run   wall s   RSS MiB   report\n",
+        prep.scenario.name, prep.scenario.rules.time_limit
+    );
+    let mut first_json: Option<String> = None;
+    let mut rss = Vec::new();
+    for k in 0..runs {
+        let t = Instant::now();
+        let o = run(
+            &mut app,
+            prep,
+            &specs,
+            &Options {
+                speed: None,
+                progress: &|_, _, _| {},
+                trajectories: false,
+                replay: None,
+                log,
+            },
+        );
+        let json = o.report.to_json();
+        let same = first_json.get_or_insert_with(|| json.clone()) == &json;
+        let m = rss_mib();
+        rss.extend(m);
+        out += &format!(
+            "  {:>3} {:>8.2} {:>9} {}\n",
+            k + 1,
+            t.elapsed().as_secs_f64(),
+            m.map_or("n/a".into(), |m| format!("{m:.1}")),
+            if same { "same" } else { "DIFFERENT" }
+        );
+    }
+    if let (Some(a), Some(b)) = (rss.get(1), rss.last()) {
+        out += &format!("  RSS from run 2 to run {runs}: {:+.1} MiB\n", b - a);
+    }
+    Ok(out)
+}

@@ -117,6 +117,13 @@ pub fn load_str(text: &str, path: &Path) -> Result<LoadedLevel, LevelError> {
     })
 }
 
+/// Largest floor side (m): a hall, not a city. Bounds every grid over the floor.
+pub const MAX_FLOOR: f64 = 20.0;
+/// Most markers of each kind, and solids, a level may have (the official field: 33, 16, 27).
+pub const MAX_ITEMS: usize = 2000;
+/// Most slots and parts (the official field: 16 and 4).
+pub const MAX_SLOTS: usize = 256;
+
 struct Validator<'a> {
     text: &'a str,
     problems: Vec<Located>,
@@ -212,6 +219,25 @@ impl Validator<'_> {
                 floor_at,
                 format!("floor size must be positive, got ({fw}, {fh})"),
             );
+        } else if fw > MAX_FLOOR || fh > MAX_FLOOR {
+            // Bounded work: the renderer's floor grid, the planner's and the datasets' grids
+            // all grow with the floor.
+            self.at(
+                floor_at,
+                format!("floor size must be at most {MAX_FLOOR} m a side, got ({fw}, {fh})"),
+            );
+        }
+        for (field, n, max) in [
+            ("floor_markers", level.floor_markers.len(), MAX_ITEMS),
+            ("wall_markers", level.wall_markers.len(), MAX_ITEMS),
+            ("solids", level.solids.len(), MAX_ITEMS),
+            ("slots", level.slots.len(), MAX_SLOTS),
+            ("parts", level.parts.len(), MAX_SLOTS),
+        ] {
+            if n > max {
+                let at = self.places(field).0;
+                self.at(at, format!("{field}: at most {max}, got {n}"));
+            }
         }
         for (name, a) in [
             ("albedo", level.floor.albedo),

@@ -320,3 +320,109 @@ fn a_dataset_folder_is_used_whole_or_refused_with_its_place() {
     assert!(!stale.exists());
     assert_eq!(Dataset::load(&a).unwrap().images.len(), ds.images.len());
 }
+
+#[test]
+fn train_holds_rows_out_and_eval_scores_only_those_unless_told() {
+    let l = common::official();
+    let dir = common::tmp();
+    let data = dir.path().join("a");
+    generate(&l, &tiny(Kind::A), &|_| {}).save(&data).unwrap();
+    let model = dir.path().join("knn.model");
+    let out = common::run(&[
+        "train",
+        "--data",
+        common::p(&data),
+        "--approach",
+        "1",
+        "--model",
+        "knn",
+        "--out",
+        common::p(&model),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let said = String::from_utf8_lossy(&out.stdout).to_string();
+    let m = Model::load(&model, None).unwrap();
+    let h = m
+        .header
+        .holdout
+        .clone()
+        .expect("the held-out rows are recorded");
+    assert_eq!(h.percent, 15);
+    assert_eq!(m.header.train_rows + h.held_out, h.rows, "{said}");
+    assert!(said.contains(&format!("{} held out", h.held_out)), "{said}");
+    // eval scores the held-out rows, says so, and writes them.
+    let preds = dir.path().join("pred.csv");
+    let out = common::run(&[
+        "eval",
+        "--model",
+        common::p(&model),
+        "--data",
+        common::p(&data),
+        "--predictions",
+        common::p(&preds),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let said = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        said.contains(&format!("the {} rows held out", h.held_out)),
+        "{said}"
+    );
+    let csv = std::fs::read_to_string(&preds).unwrap();
+    assert_eq!(csv.lines().count(), h.held_out + 1);
+    assert!(csv.starts_with("row,x,y,theta_deg,x_pred,y_pred,theta_pred_deg\n"));
+    // --all scores every row; a KNN scores its own training rows perfectly, so the held-out
+    // MAE is the larger one.
+    let out = common::run(&[
+        "eval",
+        "--model",
+        common::p(&model),
+        "--data",
+        common::p(&data),
+        "--all",
+    ]);
+    let all = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        all.contains(&format!("all {} rows (--all", h.rows)),
+        "{all}"
+    );
+    let mae_x = |text: &str| -> f64 {
+        let line = text
+            .lines()
+            .find(|l| l.trim_start().starts_with("x [m]"))
+            .unwrap();
+        line.split_whitespace().nth(2).unwrap().parse().unwrap()
+    };
+    assert!(mae_x(&said) > mae_x(&all), "held out {said}\nall {all}");
+    // --holdout 0: trained on every row, and eval says these are training scores.
+    let out = common::run(&[
+        "train",
+        "--data",
+        common::p(&data),
+        "--approach",
+        "1",
+        "--model",
+        "knn",
+        "--holdout",
+        "0",
+        "--out",
+        common::p(&model),
+    ]);
+    assert!(out.status.success());
+    let out = common::run(&[
+        "eval",
+        "--model",
+        common::p(&model),
+        "--data",
+        common::p(&data),
+    ]);
+    let said = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(said.contains("training scores"), "{said}");
+}

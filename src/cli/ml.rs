@@ -132,8 +132,13 @@ pub struct TrainArgs {
     pub model: ModelKind,
     #[arg(long, value_enum, default_value_t = Theta::Deg)]
     pub theta: Theta,
+    /// Seed of the training algorithm and of the held-out split.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Per cent of the rows held out from training (the paper's 15 %), recorded in the model
+    /// file so that `eval` scores them; 0 trains on every row.
+    #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u32).range(0..=90))]
+    pub holdout: u32,
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -163,17 +168,42 @@ pub fn train(a: TrainArgs) -> CliResult {
         .theta(a.theta)
         .marker_set_hash(hash_of(&ds)?)
         .seed(a.seed);
-    let m = Model::train(&params, &rows).map_err(CliError::failed)?;
+    let (train_idx, test_idx) = if a.holdout > 0 {
+        crate::ml::dataset::split_percent(rows.len(), a.seed, a.holdout)
+    } else {
+        ((0..rows.len()).collect(), Vec::new())
+    };
+    if train_idx.is_empty() {
+        return Err(CliError::input(format!(
+            "{}: {} rows leave none to train on after the {} % held out",
+            a.data.display(),
+            rows.len(),
+            a.holdout
+        )));
+    }
+    let mut m = Model::train(&params, &rows.subset(&train_idx)).map_err(CliError::failed)?;
+    if a.holdout > 0 {
+        m.header.holdout = Some(crate::ml::model::Holdout {
+            dataset: ds.meta.observations_fnv.clone().unwrap_or_default(),
+            rows: rows.len(),
+            seed: a.seed,
+            percent: a.holdout,
+            held_out: test_idx.len(),
+            index_fnv: crate::ml::model::Holdout::index_fnv_of(&test_idx),
+        });
+    }
     m.save(&a.out).map_err(CliError::failed)?;
     let note = m.training_note();
     println!(
-        "{}: {:?} approach {} θ {:?}, {} rows x {} features, trained in {:.2} s{}",
+        "{}: {:?} approach {} θ {:?}, {} of {} rows x {} features ({} held out for eval), trained in {:.2} s{}",
         a.out.display(),
         a.model,
         a.approach,
         a.theta,
+        train_idx.len(),
         rows.len(),
         rows.width,
+        test_idx.len(),
         m.header.train_seconds,
         if note.is_empty() {
             String::new()
@@ -190,6 +220,47 @@ pub struct EvalArgs {
     pub model: PathBuf,
     #[arg(long)]
     pub data: PathBuf,
+    /// Score every row, even of the dataset the model was trained on.
+    #[arg(long)]
+    pub all: bool,
+    /// Write each scored row's truth and prediction here (CSV).
+    #[arg(long)]
+    pub predictions: Option<PathBuf>,
+}
+
+/// Which rows `eval` scores, and how to say so.
+fn rows_to_score(model: &Model, ds: &Dataset, n: usize, all: bool) -> (Vec<usize>, String) {
+    let every = || (0..n).collect::<Vec<usize>>();
+    let same = |h: &crate::ml::model::Holdout| {
+        ds.meta.observations_fnv.as_deref() == Some(h.dataset.as_str()) && h.rows == n
+    };
+    match &model.header.holdout {
+        Some(h) if same(h) && !all => {
+            let (_, test) = crate::ml::dataset::split_percent(n, h.seed, h.percent);
+            if crate::ml::model::Holdout::index_fnv_of(&test) == h.index_fnv {
+                let what = format!(
+                    "the {} rows held out from training ({} %)",
+                    test.len(),
+                    h.percent
+                );
+                (test, what)
+            } else {
+                (
+                    every(),
+                    format!("all {n} rows (the recorded held-out split could not be rebuilt)"),
+                )
+            }
+        }
+        Some(h) if same(h) => (
+            every(),
+            format!("all {n} rows (--all: training rows included)"),
+        ),
+        None if ds.meta.observations_fnv.is_some() && model.header.train_rows == n => (
+            every(),
+            format!("all {n} rows (the model was trained on every row: these are training scores)"),
+        ),
+        _ => (every(), format!("all {n} rows")),
+    }
 }
 
 pub fn eval(a: EvalArgs) -> CliResult {
@@ -210,6 +281,8 @@ pub fn eval(a: EvalArgs) -> CliResult {
             rows.width
         )));
     }
+    let (scored, what) = rows_to_score(&model, &ds, rows.len(), a.all);
+    let rows = rows.subset(&scored);
     let start = std::time::Instant::now();
     let pred = model.predict(&rows.features).map_err(CliError::input)?;
     if pred.len() != rows.len() {
@@ -226,11 +299,20 @@ pub fn eval(a: EvalArgs) -> CliResult {
             .collect::<Vec<f64>>()
     };
     println!(
-        "{} on {} ({} rows)",
+        "{} on {}: scored {what}",
         a.model.display(),
         a.data.display(),
-        pred.len()
     );
+    if let Some(path) = &a.predictions {
+        let mut csv = String::from("row,x,y,theta_deg,x_pred,y_pred,theta_pred_deg\n");
+        for (k, p) in pred.iter().enumerate() {
+            csv += &format!(
+                "{},{},{},{},{},{},{}\n",
+                scored[k], rows.x[k], rows.y[k], rows.theta_deg[k], p.0, p.1, p.2
+            );
+        }
+        super::write_file(path, csv.as_bytes())?;
+    }
     println!("  target       MAE       RMSE      NRMSE     R2        rel.err%");
     for (name, truth, k, wrap) in [
         ("x [m]", &rows.x, 0, false),

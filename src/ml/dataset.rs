@@ -562,10 +562,16 @@ pub fn per_marker(ds: &[Image], keep: &dyn Fn(u32) -> bool) -> Rows {
 
 /// 85/15 random split of indices, seeded.
 pub fn split(n: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    split_percent(n, seed, 15)
+}
+
+/// [`split`] holding out `percent` % (0–99) instead of the paper's 15 %.
+pub fn split_percent(n: usize, seed: u64, percent: u32) -> (Vec<usize>, Vec<usize>) {
     use rand::seq::SliceRandom;
     let mut idx: Vec<usize> = (0..n).collect();
     idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
-    let cut = (n as f64 * 0.85).round() as usize;
+    let keep = f64::from(100 - percent.min(99)) / 100.0;
+    let cut = (n as f64 * keep).round() as usize;
     let mut test = idx.split_off(cut);
     // Each side in dataset order (grid order): rows of the same tree node, near poses, then sit
     // near each other in memory (with this the forest trained faster on all of A; see

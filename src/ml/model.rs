@@ -94,6 +94,32 @@ pub struct Header {
     /// ([`Model::measure_residuals`]): what a filter should take as this model's noise.
     #[serde(default)]
     pub residual_sigma: Option<[f64; 3]>,
+    /// The rows held out from training (`rafsim train --holdout`), which `eval` scores.
+    #[serde(default)]
+    pub holdout: Option<Holdout>,
+}
+
+/// Which rows of which dataset a model was not trained on: the split is
+/// `dataset::split_percent(rows, seed, percent)`, its held-out indices hashed to check it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Holdout {
+    /// The dataset's `observations_fnv` (its `meta.json`).
+    pub dataset: String,
+    /// Rows of the approach's view of it.
+    pub rows: usize,
+    pub seed: u64,
+    pub percent: u32,
+    pub held_out: usize,
+    /// FNV-1a (hex) of the held-out row indices, comma-separated.
+    pub index_fnv: String,
+}
+
+impl Holdout {
+    /// The held-out indices of a split.
+    pub fn index_fnv_of(test: &[usize]) -> String {
+        let text: Vec<String> = test.iter().map(usize::to_string).collect();
+        format!("{:016x}", crate::io::fnv1a(text.join(",").bytes()))
+    }
 }
 
 /// A trained pose regressor.
@@ -341,6 +367,7 @@ impl Model {
                 payload_len: 0,
                 checksum: String::new(),
                 residual_sigma: None,
+                holdout: None,
             },
             targets: targets?,
         })

@@ -237,6 +237,39 @@ fn camera_file_errors_are_located_as_file_line_column_and_a_mount_must_be_finite
         .unwrap_err()
         .to_string();
     assert!(e.contains("finite"), "{e}");
+    // OpenCV YAML: value errors are located at their key too.
+    let yaml = dir.path().join("cam.yaml");
+    rafsim::camera::config_io::save(&rafsim::camera::CameraConfig::simtwo(), &yaml).unwrap();
+    let text = std::fs::read_to_string(&yaml).unwrap();
+    let line_of = |key: &str| text.lines().position(|l| l.starts_with(key)).unwrap() + 1;
+    for (from, to, key, want) in [
+        (
+            "mount_height: ",
+            "mount_height: high #",
+            "mount_height",
+            "must be a number",
+        ),
+        (
+            "image_width: 640",
+            "image_width: 0",
+            "image_width",
+            "resolution",
+        ),
+        (
+            "mount_yaw_deg:",
+            "mount_yawn: 1\nmount_yaw_deg:",
+            "mount_yaw",
+            "unknown key",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        std::fs::write(&yaml, text.replacen(from, &to.replace("\\n", "\n"), 1)).unwrap();
+        let e = rafsim::camera::config_io::load(&yaml)
+            .unwrap_err()
+            .to_string();
+        let want_at = format!("{}:{}:1: ", yaml.display(), line_of(key));
+        assert!(e.starts_with(&want_at) && e.contains(want), "{to}: {e}");
+    }
 }
 
 #[test]

@@ -33,8 +33,9 @@ fn err(path: &Path, message: impl Into<String>) -> CameraFileError {
 pub fn load(path: &Path) -> Result<CameraConfig, CameraFileError> {
     let text = std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    let yaml = matches!(ext, "yaml" | "yml");
     let cam = match ext {
-        "yaml" | "yml" => from_opencv_yaml(&text).map_err(|m| err(path, m.0))?,
+        "yaml" | "yml" => from_opencv_yaml(&text).map_err(|m| yaml_err(path, &text, &m.0))?,
         _ => ron::from_str::<CameraConfig>(&text).map_err(|e| CameraFileError {
             // `file:line:column: message`, as editors and tools expect.
             path: format!(
@@ -46,8 +47,59 @@ pub fn load(path: &Path) -> Result<CameraConfig, CameraFileError> {
             message: e.code.to_string(),
         })?,
     };
-    cam.validate().map_err(|m| err(path, m.0))?;
+    cam.validate().map_err(|m| {
+        if yaml {
+            // The check names the model's fields; point at the YAML key they come from.
+            let key = if m.0.starts_with("resolution") {
+                "image_width"
+            } else if m.0.starts_with("mount") {
+                "mount_height"
+            } else if m.0.contains("distortion") {
+                "distortion_coefficients"
+            } else {
+                "camera_matrix"
+            };
+            located(path, yaml_key_line(&text, key), m.0)
+        } else {
+            err(path, m.0)
+        }
+    })?;
     Ok(cam)
+}
+
+/// The 1-based (line, column) of the top-level YAML key `key` (a line reading `key:`).
+fn yaml_key_line(text: &str, key: &str) -> Option<(usize, usize)> {
+    text.lines().enumerate().find_map(|(i, line)| {
+        let t = line.trim_start();
+        let rest = t.strip_prefix(key)?;
+        rest.trim_start()
+            .starts_with(':')
+            .then_some((i + 1, line.len() - t.len() + 1))
+    })
+}
+
+/// A YAML value error located at the key its message names (the first `key` or `key.field` in
+/// backquotes), as `file:line:column: message`; syntax errors come located already.
+fn yaml_err(path: &Path, text: &str, message: &str) -> CameraFileError {
+    let key = message
+        .split('`')
+        .nth(1)
+        .map(|k| k.split('.').next().unwrap_or(k));
+    located(
+        path,
+        key.and_then(|k| yaml_key_line(text, k)),
+        message.to_string(),
+    )
+}
+
+fn located(path: &Path, at: Option<(usize, usize)>, message: String) -> CameraFileError {
+    match at {
+        Some((l, c)) => CameraFileError {
+            path: format!("{}:{l}:{c}", path.display()),
+            message,
+        },
+        None => err(path, message),
+    }
 }
 
 /// Writes RON or OpenCV YAML by extension, atomically.

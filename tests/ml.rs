@@ -426,3 +426,25 @@ fn train_holds_rows_out_and_eval_scores_only_those_unless_told() {
     let said = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(said.contains("training scores"), "{said}");
 }
+
+#[test]
+fn a_dataset_too_large_to_make_is_refused_before_any_work() {
+    let dir = common::tmp();
+    let out = dir.path().join("d");
+    let o = common::run(&[
+        "dataset",
+        "--level",
+        "levels/robotatfactory4.ron",
+        "--kind",
+        "a",
+        "--grid",
+        "0.002",
+        "--headings",
+        "63",
+        "--out",
+        common::p(&out),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("more than 5000000"));
+    assert!(!out.exists(), "nothing written");
+}

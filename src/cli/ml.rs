@@ -94,7 +94,23 @@ pub fn dataset(a: DatasetArgs) -> CliResult {
         route_images: a.route_images,
         b_step_factor: 1.0,
     };
+    // Bounded work: the paper's dataset A is 763,075 poses; refuse more than a few times that
+    // before any image is rendered (the count is cheap: poses only).
+    const MAX_POSES: u64 = 5_000_000;
+    let cells =
+        (level.level.floor.size.0 / a.grid).ceil() * (level.level.floor.size.1 / a.grid).ceil();
+    if cells * f64::from(a.headings) > MAX_POSES as f64 * 4.0 {
+        return Err(CliError::input(format!(
+            "--grid {} x --headings {} makes far more than {MAX_POSES} poses: use a coarser grid or fewer headings",
+            a.grid, a.headings
+        )));
+    }
     let total = crate::ml::dataset::poses(&level, &spec).len() as u64;
+    if total > MAX_POSES {
+        return Err(CliError::input(format!(
+            "{total} poses is more than {MAX_POSES}: use a coarser --grid or fewer --headings (or shards of a smaller spec)"
+        )));
+    }
     let (k, n) = spec.shard;
     let mine = (total + u64::from(n) - u64::from(k)) / u64::from(n);
     let bar = indicatif::ProgressBar::new(mine);

@@ -309,7 +309,7 @@ fn work_is_bounded_a_huge_floor_or_too_many_solids_is_refused() {
     );
     let e = err_of(&text);
     assert!(
-        e.to_string().contains("solids: at most 2000, got 2028"),
+        e.to_string().contains("solids: at most 2000, got 2027"),
         "{e}"
     );
 }

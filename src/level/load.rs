@@ -119,7 +119,7 @@ pub fn load_str(text: &str, path: &Path) -> Result<LoadedLevel, LevelError> {
 
 /// Largest floor side (m): a hall, not a city. Bounds every grid over the floor.
 pub const MAX_FLOOR: f64 = 20.0;
-/// Most markers of each kind, and solids, a level may have (the official field: 33, 16, 27).
+/// Most markers of each kind, and solids, a level may have (the official field: 33, 16, 26).
 pub const MAX_ITEMS: usize = 2000;
 /// Most slots and parts (the official field: 16 and 4).
 pub const MAX_SLOTS: usize = 256;

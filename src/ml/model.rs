@@ -13,6 +13,11 @@
 //!   ([`super::forest::Tree`]); the boosting loop is ours, because smartcore's XGRegressor is
 //!   XGBoost (second-order, regularised), not scikit-learn's GradientBoostingRegressor.
 //!
+//! smartcore stays as the oracle: `tests/oracle.rs` trains our `knn`, `rf` and `gb` and
+//! smartcore's KNNRegressor, RandomForestRegressor and XGRegressor (set to the same
+//! hyper-parameters) on the same rows and split; held-out MAE agrees within 1 %, 5 % and 10 %
+//! (measured: identical for KNN, within 0.7 % for the forest, 2.4 % for boosting).
+//!
 //! The targets are trained in parallel (rayon, both cores; for `rf` every tree of every target
 //! is its own task). A model file is
 //! `RAFSIM-MODEL\n`, a JSON header line (format version, approach, model, θ encoding, the level's

@@ -252,17 +252,11 @@ impl Autopilot {
 
     /// Whether a machine still holds a part in an input (a job will appear in its output).
     fn machines_busy(&self) -> bool {
-        let lv = &self.level.level;
-        (0..lv.slots.len()).any(|i| {
-            matches!(
-                lv.slots[i].kind,
-                SlotKind::MachineAInput | SlotKind::MachineBInput
-            ) && matches!(
-                (lv.slots[i].kind, self.board[i]),
-                (SlotKind::MachineAInput, Some(PartKind::Red))
-                    | (SlotKind::MachineBInput, Some(PartKind::Green))
-            )
-        })
+        let slots = &self.level.level.slots;
+        slots
+            .iter()
+            .zip(&self.board)
+            .any(|(s, k)| k.is_some_and(|k| super::rules::processed(k, s.kind).is_some()))
     }
 
     fn grid(&self, carrying: bool) -> Grid {

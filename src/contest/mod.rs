@@ -361,7 +361,6 @@ fn run_attempt(
     let run_time = referee.run_time(clock.tick);
     let total_time = run_time + penalties.iter().map(|p| p.seconds).sum::<f64>();
     let poses = physics.part_poses();
-    let slots = referee.slots();
     let parts: Vec<PartFinal> = referee
         .parts
         .iter()
@@ -377,9 +376,8 @@ fn run_attempt(
             z: p.centre.z,
             yaw_deg: crate::math::yaw_of(&p.rotation).to_degrees(),
             tilt_deg: p.rotation.z_axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
-            slot: slots
-                .iter()
-                .find(|s| s.contains(p.centre.x, p.centre.y, referee.rules.placement_tolerance))
+            slot: referee
+                .slot_at(p.centre.x, p.centre.y)
                 .map(|s| s.name.clone()),
             held: physics.held() == Some(i),
         })
@@ -477,16 +475,16 @@ pub fn prepare_replay(rec: &Record) -> Result<Prepared, crate::io::FileError> {
         std::path::Path::new(&rec.scenario_path),
         &rec.overrides,
     )?;
-    if level_fnv(&prep) != rec.level_fnv {
+    let now = level_fnv(&prep);
+    if now != rec.level_fnv {
         return Err(crate::io::FileError::invalid(
             &prep.level.path,
             1,
             1,
             format!(
-                "the level changed since the record was made (FNV-1a {} then, {} now): \
+                "the level changed since the record was made (FNV-1a {} then, {now} now): \
                  the replay would not be the recorded match",
-                rec.level_fnv,
-                level_fnv(&prep)
+                rec.level_fnv
             ),
         ));
     }

@@ -148,8 +148,8 @@ pub struct Prepared {
 }
 
 impl Scenario {
-    /// Every localizer of the run, the driver first... in a fixed order: truth first when
-    /// present, then as listed, the driver added if missing.
+    /// Every localizer of the run, the driver and those compared, each once, in the order of
+    /// [`LOCALIZERS`] (so the report's order does not depend on how the file lists them).
     pub fn localizers(&self) -> Vec<String> {
         let mut out: Vec<String> = Vec::new();
         for name in std::iter::once(&self.driver).chain(&self.compare) {

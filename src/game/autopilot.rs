@@ -16,6 +16,7 @@ use std::sync::Arc;
 
 use glam::DVec2;
 
+use super::factory::Request;
 use super::planner::{Grid, Rect};
 use crate::control::{ControlInput, Controller, MakeController};
 use crate::level::{LoadedLevel, PartKind, SlotKind};
@@ -168,29 +169,17 @@ impl Autopilot {
             return false;
         };
         let lv = &self.level.level;
-        let groups: [(&str, &[SlotKind]); 4] = [
-            ("IWP", &[SlotKind::Incoming]),
-            ("OWP", &[SlotKind::Outgoing]),
-            ("MAP", &[SlotKind::MachineAInput, SlotKind::MachineAOutput]),
-            ("MBP", &[SlotKind::MachineBInput, SlotKind::MachineBOutput]),
-        ];
-        for (request, kinds) in groups {
-            let Some(answer) = desk.ask(request) else {
+        for (request, word) in Request::SLOTS {
+            let Some(answer) = desk.ask(word) else {
                 return false;
             };
             if answer == "STOP" {
                 return false;
             }
-            let slots: Vec<usize> = (0..lv.slots.len())
-                .filter(|&i| kinds.contains(&lv.slots[i].kind))
-                .collect();
-            for (i, ch) in slots.iter().zip(answer.chars()) {
-                self.board[*i] = match ch {
-                    'B' => Some(PartKind::Blue),
-                    'G' => Some(PartKind::Green),
-                    'R' => Some(PartKind::Red),
-                    _ => None,
-                };
+            let kinds = request.slot_kinds();
+            let slots = (0..lv.slots.len()).filter(|&i| kinds.contains(&lv.slots[i].kind));
+            for (i, ch) in slots.zip(answer.chars()) {
+                self.board[i] = super::rules::kind_of_letter(ch);
             }
         }
         true
@@ -210,13 +199,10 @@ impl Autopilot {
             (DVec2::new(c.0, c.1) - here).length()
         };
         let nearest_from = |cands: Vec<usize>, from: usize| -> Option<usize> {
-            let c = lv.slots[from].centre;
+            let (x, y) = lv.slots[from].centre;
             cands.into_iter().min_by(|&a, &b| {
-                let pa = lv.slots[a].centre;
-                let pb = lv.slots[b].centre;
-                let da = (pa.0 - c.0).hypot(pa.1 - c.1);
-                let db = (pb.0 - c.0).hypot(pb.1 - c.1);
-                da.total_cmp(&db)
+                let d = |i: usize| lv.slots[i].distance_to(x, y);
+                d(a).total_cmp(&d(b))
             })
         };
         let destination = |kind: PartKind, from: usize| -> Option<usize> {

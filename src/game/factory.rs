@@ -47,6 +47,28 @@ impl Request {
     }
 }
 
+impl Request {
+    /// The four slot requests with the wire word of each.
+    pub const SLOTS: [(Request, &'static str); 4] = [
+        (Request::Iwp, "IWP"),
+        (Request::Owp, "OWP"),
+        (Request::Map, "MAP"),
+        (Request::Mbp, "MBP"),
+    ];
+
+    /// The slot kinds whose letters the request answers, in the level's slot order; empty for
+    /// `PING` and `CTL`.
+    pub fn slot_kinds(self) -> &'static [SlotKind] {
+        match self {
+            Self::Iwp => &[SlotKind::Incoming],
+            Self::Owp => &[SlotKind::Outgoing],
+            Self::Map => &[SlotKind::MachineAInput, SlotKind::MachineAOutput],
+            Self::Mbp => &[SlotKind::MachineBInput, SlotKind::MachineBOutput],
+            Self::Ping | Self::Ctl => &[],
+        }
+    }
+}
+
 /// The answer to `request` at `tick`, and whether it was a real (not `STOP`) answer, which
 /// starts the run's clock.
 pub fn answer(referee: &Referee, tick: u64, request: Request) -> (String, bool) {
@@ -54,10 +76,9 @@ pub fn answer(referee: &Referee, tick: u64, request: Request) -> (String, bool) 
         return ("STOP".into(), false);
     }
     let text = match request {
-        Request::Iwp => referee.letters(&[SlotKind::Incoming]),
-        Request::Owp => referee.letters(&[SlotKind::Outgoing]),
-        Request::Map => referee.letters(&[SlotKind::MachineAInput, SlotKind::MachineAOutput]),
-        Request::Mbp => referee.letters(&[SlotKind::MachineBInput, SlotKind::MachineBOutput]),
+        Request::Iwp | Request::Owp | Request::Map | Request::Mbp => {
+            referee.letters(request.slot_kinds())
+        }
         Request::Ping => "PONG".into(),
         Request::Ctl => format!("T{}", referee.seconds_left(tick).floor() as u64),
     };

@@ -283,13 +283,12 @@ impl Referee {
 
     /// The output slot of the same machine nearest to input slot `s`.
     fn output_behind(&self, s: usize, kind: SlotKind) -> Option<usize> {
-        let c = self.slots[s].centre;
+        let (x, y) = self.slots[s].centre;
         (0..self.slots.len())
             .filter(|&o| self.slots[o].kind == kind)
             .min_by(|&a, &b| {
-                let da = (self.slots[a].centre.0 - c.0).hypot(self.slots[a].centre.1 - c.1);
-                let db = (self.slots[b].centre.0 - c.0).hypot(self.slots[b].centre.1 - c.1);
-                da.total_cmp(&db)
+                let d = |i: usize| self.slots[i].distance_to(x, y);
+                d(a).total_cmp(&d(b))
             })
     }
 
@@ -301,7 +300,9 @@ impl Referee {
                 self.jobs.remove(k); // taken out before the machine was done
                 continue;
             }
-            let free = self.occupancy(physics)[job.output].is_none();
+            let free = self
+                .occupant(job.output, &physics.part_poses(), physics.held())
+                .is_none();
             if tick >= job.done_tick && free {
                 let input_kind = self.slots[job.input].kind;
                 let kind = self.parts[job.part].kind;
@@ -337,22 +338,36 @@ impl Referee {
     /// Each slot's part, as the factory server sees it: a part not held whose centre lies in
     /// the slot's grown footprint.
     pub fn occupancy(&self, physics: &Physics) -> Vec<Option<PartKind>> {
-        let held = physics.held();
-        let poses = physics.part_poses();
+        let (poses, held) = (physics.part_poses(), physics.held());
+        (0..self.slots.len())
+            .map(|s| self.occupant(s, &poses, held))
+            .collect()
+    }
+
+    /// The type of the part (not `held`) standing in slot `s`, given every part's pose.
+    fn occupant(
+        &self,
+        s: usize,
+        poses: &[crate::physics::PartPose],
+        held: Option<usize>,
+    ) -> Option<PartKind> {
+        let slot = &self.slots[s];
+        poses
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| held != Some(*i))
+            .find(|(_, p)| {
+                slot.contains(p.centre.x, p.centre.y, self.rules.placement_tolerance)
+                    && p.centre.z < 0.2
+            })
+            .and_then(|(i, _)| self.parts.get(i).map(|r| r.kind))
+    }
+
+    /// The first slot whose footprint, grown by the placement tolerance, holds the floor point.
+    pub fn slot_at(&self, x: f64, y: f64) -> Option<&PartSlot> {
         self.slots
             .iter()
-            .map(|s| {
-                poses
-                    .iter()
-                    .enumerate()
-                    .filter(|(i, _)| held != Some(*i))
-                    .find(|(_, p)| {
-                        s.contains(p.centre.x, p.centre.y, self.rules.placement_tolerance)
-                            && p.centre.z < 0.2
-                    })
-                    .and_then(|(i, _)| self.parts.get(i).map(|r| r.kind))
-            })
-            .collect()
+            .find(|s| s.contains(x, y, self.rules.placement_tolerance))
     }
 
     /// The four letters of the slots of `kinds` in level order (the rules' slot order).
@@ -378,10 +393,7 @@ impl Referee {
             {
                 out.push((format!("part {i} knocked over"), p.part_knocked_over));
             }
-            let in_slot = self
-                .slots
-                .iter()
-                .any(|s| s.contains(pose.centre.x, pose.centre.y, self.rules.placement_tolerance));
+            let in_slot = self.slot_at(pose.centre.x, pose.centre.y).is_some();
             if !in_slot && physics.held() != Some(i) && p.part_outside_slots > 0.0 {
                 out.push((format!("part {i} outside every slot"), p.part_outside_slots));
             }

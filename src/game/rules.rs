@@ -164,6 +164,16 @@ pub fn letter(kind: Option<PartKind>) -> char {
     }
 }
 
+/// The part type of a factory server letter (`X`, or anything else, for none).
+pub fn kind_of_letter(letter: char) -> Option<PartKind> {
+    match letter {
+        'B' => Some(PartKind::Blue),
+        'G' => Some(PartKind::Green),
+        'R' => Some(PartKind::Red),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,6 +198,18 @@ mod tests {
             processed(PartKind::Red, SlotKind::MachineAInput),
             Some((PartKind::Green, SlotKind::MachineAOutput))
         );
+    }
+
+    #[test]
+    fn letters_round_trip() {
+        for k in [
+            None,
+            Some(PartKind::Blue),
+            Some(PartKind::Green),
+            Some(PartKind::Red),
+        ] {
+            assert_eq!(kind_of_letter(letter(k)), k);
+        }
     }
 
     #[test]

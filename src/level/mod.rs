@@ -238,6 +238,11 @@ impl Level {
 }
 
 impl PartSlot {
+    /// Distance (m) from the slot's centre to the floor point (x, y).
+    pub fn distance_to(&self, x: f64, y: f64) -> f64 {
+        (self.centre.0 - x).hypot(self.centre.1 - y)
+    }
+
     /// Whether the floor point lies in the slot's footprint grown by `margin` on every side.
     pub fn contains(&self, x: f64, y: f64, margin: f64) -> bool {
         (x - self.centre.0).abs() <= self.footprint.0 / 2.0 + margin

@@ -90,7 +90,7 @@ impl Physics {
         let volume = spec.size.0 * spec.size.1 * spec.size.2;
         let mut parts = Vec::new();
         for p in spawns {
-            let Some(slot) = level.level.slots.iter().find(|s| s.name == p.slot) else {
+            let Some(slot) = level.level.slot(&p.slot) else {
                 continue; // validation guarantees the slot exists
             };
             // The plate faces the slot's open side, where a robot comes from.

@@ -220,6 +220,11 @@ impl WheelState {
         self.right = approach(self.right, sane(cmd.right));
     }
 
+    /// Whether both wheels stand still.
+    pub fn is_still(&self) -> bool {
+        self.left.abs() < 1e-9 && self.right.abs() < 1e-9
+    }
+
     /// Body twist (v, ω) of these wheel speeds.
     pub fn twist(&self, track: f64) -> (f64, f64) {
         (

@@ -328,8 +328,7 @@ pub fn drive_phase(robot: &mut Robot, physics: &mut Physics, dt: f64) {
 
 /// Referee: placements, scores, machines and the clock, after the physics step.
 pub fn referee_phase(referee: &mut Referee, physics: &mut Physics, robot: &Robot, clock: &Clock) {
-    let moving = robot.wheels.left.abs() > 1e-9 || robot.wheels.right.abs() > 1e-9;
-    referee.update(clock.tick, physics, moving);
+    referee.update(clock.tick, physics, !robot.wheels.is_still());
 }
 
 /// Physics: one rapier step; the clock advances.
@@ -439,7 +438,7 @@ pub fn status_phase(
     max_ticks: Option<u64>,
     referee: Option<&Referee>,
 ) {
-    let at_rest = robot.wheels.left.abs() < 1e-9 && robot.wheels.right.abs() < 1e-9;
+    let at_rest = robot.wheels.is_still();
     status.ended = if let Some((finish, _)) = referee.and_then(|r| r.finish) {
         Some(match finish {
             Finish::Complete => RunEnd::MatchComplete,

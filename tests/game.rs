@@ -568,3 +568,31 @@ fn a_part_left_on_a_divider_or_taken_out_early_does_not_count() {
     settle(&mut r, &mut p, &mut t, 150);
     assert_eq!(r.parts[1].kind, PartKind::Blue, "but is processed again");
 }
+
+#[test]
+fn a_run_of_the_truth_alone_writes_its_whole_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    let level = common::official_path().display().to_string();
+    let text = std::fs::read_to_string(scenario_path("round1_truth.ron"))
+        .unwrap()
+        .replace("../robotatfactory4.ron", &level)
+        .replace("compare: [\"odometry\"],", "compare: [],");
+    assert!(text.contains("compare: [],"));
+    let path = dir.path().join("truth_only.ron");
+    std::fs::write(&path, text).unwrap();
+    let tum = dir.path().join("tum");
+    let o = common::run(&[
+        "match",
+        path.to_str().unwrap(),
+        "--trajectories",
+        tum.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let truth = std::fs::read_to_string(tum.join("truth.tum")).unwrap();
+    // Every tick of a 35 s round, not only the last one.
+    assert!(
+        truth.lines().count() > 3000,
+        "{} lines",
+        truth.lines().count()
+    );
+}

@@ -276,6 +276,7 @@ fn run_attempt(
     app.world_mut().insert_resource(setup);
     let mut sums: Vec<ErrorSums> = Vec::new();
     let mut traj: Vec<Trajectory> = Vec::new();
+    let mut first = true;
     let mut incoming = String::new();
     let started = std::time::Instant::now();
     loop {
@@ -289,7 +290,9 @@ fn run_attempt(
             .latest
             .as_ref()
             .is_some_and(|f| f.tick == clock.tick);
-        if sums.is_empty() {
+        // The roster's names, from the first tick's estimates (once: a run of the truth alone
+        // has no error sums, and its trajectory must not start over every tick).
+        if std::mem::take(&mut first) {
             sums = estimates
                 .0
                 .iter()

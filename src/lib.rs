@@ -15,6 +15,8 @@ pub mod contest;
 pub mod control;
 pub mod field;
 pub mod game;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod io;
 pub mod lab;
 pub mod level;
@@ -27,5 +29,5 @@ pub mod sim;
 pub mod telemetry;
 pub mod vision;
 
-pub use sim::plugin::{RunState, SimPlugin, SimSet, headless_app, headless_app_with};
+pub use sim::plugin::{HoldAt, RunState, SimPlugin, SimSet, headless_app, headless_app_with};
 pub use sim::{RunSetup, Sim, SimConfig};

@@ -10,7 +10,7 @@ use rafsim::math::{Pose2, wrap_angle};
 use rafsim::robot::route::{Route, RouteStep};
 use rafsim::sim::{CameraSensor, Clock};
 use rafsim::telemetry::Telemetry;
-use rafsim::{Sim, SimConfig, headless_app};
+use rafsim::{Sim, SimConfig, headless_app, headless_app_with};
 
 fn route(start: (f64, f64, f64), steps: Vec<RouteStep>) -> Route {
     Route {
@@ -478,5 +478,41 @@ fn a_run_ends_when_its_route_is_done_and_the_app_stops_ticking() {
             .resource::<bevy::prelude::State<rafsim::RunState>>()
             .get(),
         rafsim::RunState::Ended
+    );
+}
+
+#[test]
+fn holding_the_run_pauses_between_ticks_and_changes_nothing_it_computes() {
+    let setup = RunSetup::new(common::official_arc())
+        .with_config(SimConfig {
+            seed: 4,
+            ..no_camera()
+        })
+        .with_route(tour());
+    let mut free = headless_app(setup.clone());
+    let mut held = headless_app_with(setup, |app| {
+        app.insert_resource(rafsim::HoldAt(Some(50)));
+    });
+    for _ in 0..120 {
+        held.update();
+    }
+    assert_eq!(held.world().resource::<Clock>().tick, 50, "held at tick 50");
+    // One more step, as the window's N key gives.
+    held.world_mut().resource_mut::<rafsim::HoldAt>().0 = Some(51);
+    held.update();
+    held.update();
+    assert_eq!(held.world().resource::<Clock>().tick, 51);
+    held.world_mut().resource_mut::<rafsim::HoldAt>().0 = None;
+    for _ in 0..249 {
+        held.update();
+    }
+    for _ in 0..300 {
+        free.update();
+    }
+    assert_eq!(held.world().resource::<Clock>().tick, 300);
+    assert_eq!(
+        held.world().resource::<Telemetry>().to_csv(),
+        free.world().resource::<Telemetry>().to_csv(),
+        "a paused run goes on exactly as one never paused"
     );
 }

@@ -50,6 +50,26 @@ pub struct ReplayArgs {
     pub report: Option<PathBuf>,
     #[arg(long)]
     pub trajectories: Option<PathBuf>,
+    /// Play it in the game window instead (with `--exit-after-ticks`, `--screenshot` and
+    /// `--report` as `rafsim play` has them).
+    #[arg(long)]
+    pub window: bool,
+    #[arg(long, requires = "window")]
+    pub exit_after_ticks: Option<u64>,
+    #[arg(long, requires = "window")]
+    pub screenshot: Option<PathBuf>,
+}
+
+impl ReplayArgs {
+    /// The window's arguments for this replay.
+    pub fn play(&self) -> super::play::PlayArgs {
+        super::play::PlayArgs {
+            exit_after_ticks: self.exit_after_ticks,
+            screenshot: self.screenshot.clone(),
+            report: self.report.clone(),
+            ..Default::default()
+        }
+    }
 }
 
 fn udp_addr(text: &str) -> Result<std::net::SocketAddr, CliError> {

@@ -8,6 +8,7 @@ mod drive;
 mod game;
 mod level;
 mod ml;
+mod play;
 mod render;
 
 use clap::{Parser, Subcommand};
@@ -64,12 +65,16 @@ pub type CliResult = Result<(), CliError>;
     about = "RobotAtFactory 4.0 simulator and localization lab"
 )]
 pub struct Cli {
+    /// Without a command: the game window on the official field, round 1 (`rafsim play`).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Open the game window: drive with the keyboard, or let the autopilot play; the camera's
+    /// view with its detections and every localizer against the truth.
+    Play(play::PlayArgs),
     /// Render the robot camera's frame at a pose, with the ground truth of every marker in view.
     Render(render::Args),
     /// Detect ArUco markers in an image: ids, sub-pixel corners, poses.
@@ -99,11 +104,27 @@ pub enum Command {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> CliResult {
-    match cli.command {
+    let Some(command) = cli.command else {
+        return play::run(
+            play::PlayArgs {
+                speed: 1.0,
+                width: 1280,
+                height: 720,
+                ..Default::default()
+            },
+            None,
+        );
+    };
+    match command {
+        Command::Play(a) => play::run(a, None),
         Command::Render(a) => render::run(a),
         Command::Detect(a) => detect::run(a),
         Command::Drive(a) => drive::run(a),
         Command::Match(a) => game::run_match(a),
+        Command::Replay(a) if a.window => {
+            let rec = crate::contest::read_record(&a.record).map_err(CliError::input)?;
+            play::run(a.play(), Some(rec))
+        }
         Command::Replay(a) => game::run_replay(a),
         Command::Level(c) => level::run(c),
         Command::Bench(c) => bench::run(c),

@@ -7,7 +7,8 @@ pub mod scenario;
 
 use std::sync::Arc;
 
-use bevy::app::App;
+use bevy::app::{App, Plugin};
+use bevy::prelude::{FixedUpdate, IntoScheduleConfigs, Mut, Resource, World, resource_exists};
 use serde::{Deserialize, Serialize};
 
 use crate::control::{CommandLog, ControllerSetup};
@@ -19,6 +20,7 @@ use crate::localization::{Estimates, LocalizerSpec, position_error};
 use crate::math::{Pose2, wrap_angle};
 use crate::ml::MlError;
 use crate::physics::Physics;
+use crate::sim::plugin::SimSet;
 use crate::sim::{CameraSensor, Clock, RunSetup, RunStatus, SimConfig};
 use crate::vision::Backend;
 use report::{
@@ -162,38 +164,170 @@ pub fn attempt_setup(
     setup
 }
 
-/// Runs every attempt of the scenario in `app` (a headless app or the window's) and judges.
-pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {
-    let s = &prep.scenario;
-    let slot = s.rules.time_limit;
-    let mut slot_used = 0.0;
-    let mut attempts = Vec::new();
-    let mut recorded = Vec::new();
-    let mut trajectories = Vec::new();
-    let count = opts.replay.map_or(s.attempts, |r| r.attempts.len() as u32);
-    for k in 0..count {
-        let left = slot - slot_used;
-        if left <= 0.0 {
-            break;
+/// A match in progress in an app: the judge of its attempts. [`MatchPlugin`]'s system runs in
+/// `SimSet::Watch` after every tick: it keeps the attempt's error sums and trajectories, and when
+/// the attempt ends it reports it and inserts the next attempt's [`RunSetup`] (which restarts the
+/// run in the next update, the same path as every restart) or, when the slot is over, the match's
+/// [`Outcome`]. The headless loop ([`run`]) and the window drive the very same resource: one
+/// update per tick, or as many ticks per frame as the frame's time holds.
+#[derive(Resource)]
+pub struct MatchRun {
+    prep: Arc<Prepared>,
+    specs: Vec<LocalizerSpec>,
+    replay: Option<Arc<Record>>,
+    trajectories: bool,
+    count: u32,
+    slot_used: f64,
+    attempts: Vec<AttemptReport>,
+    recorded: Vec<RecordedAttempt>,
+    all_trajectories: Vec<Vec<Trajectory>>,
+    watch: AttemptWatch,
+    outcome: Option<Outcome>,
+    /// Every attempt's controller instead of the autopilot (the window's takeover).
+    controller: Option<ControllerSetup>,
+}
+
+impl MatchRun {
+    /// The match and the setup of its first attempt (insert both into the app).
+    pub fn new(
+        prep: Arc<Prepared>,
+        specs: Vec<LocalizerSpec>,
+        replay: Option<Arc<Record>>,
+        trajectories: bool,
+    ) -> (Self, RunSetup) {
+        let count = replay
+            .as_ref()
+            .map_or(prep.scenario.attempts, |r| r.attempts.len() as u32);
+        let setup = attempt_setup(
+            &prep,
+            &specs,
+            0,
+            prep.scenario.rules.time_limit,
+            replay.as_ref().and_then(|r| r.attempts.first()),
+        );
+        let watch = AttemptWatch::new(0, setup.config.seed);
+        let run = Self {
+            prep,
+            specs,
+            replay,
+            trajectories,
+            count,
+            slot_used: 0.0,
+            attempts: Vec::new(),
+            recorded: Vec::new(),
+            all_trajectories: Vec::new(),
+            watch,
+            outcome: None,
+            controller: None,
+        };
+        (run, setup)
+    }
+
+    /// Every attempt driven by `controller` instead of the scenario's autopilot; `setup` (the
+    /// first attempt's, from [`Self::new`]) changed to match.
+    pub fn with_controller(mut self, controller: ControllerSetup, setup: &mut RunSetup) -> Self {
+        setup.controller = controller.clone();
+        self.controller = Some(controller);
+        self
+    }
+
+    /// The attempt being played (0-based).
+    pub fn attempt(&self) -> u32 {
+        self.watch.k
+    }
+
+    /// The attempts reported so far.
+    pub fn attempts(&self) -> &[AttemptReport] {
+        &self.attempts
+    }
+
+    pub fn prepared(&self) -> &Prepared {
+        &self.prep
+    }
+
+    /// The match's result, once its last attempt has ended.
+    pub fn outcome(&self) -> Option<&Outcome> {
+        self.outcome.as_ref()
+    }
+
+    pub fn take_outcome(&mut self) -> Option<Outcome> {
+        self.outcome.take()
+    }
+
+    /// After a tick: watch it; at the attempt's end, report it and set up what comes next.
+    fn after_tick(&mut self, world: &mut World) {
+        if self.outcome.is_some() {
+            return;
         }
-        let replay = opts.replay.and_then(|r| r.attempts.get(k as usize));
-        let setup = attempt_setup(prep, specs, k, left, replay);
-        let (report, rec, traj) = run_attempt(app, setup, k, opts);
+        self.watch.observe(world, self.trajectories);
+        if world.resource::<RunStatus>().ended.is_none() {
+            return;
+        }
+        let (report, rec, traj) =
+            std::mem::replace(&mut self.watch, AttemptWatch::new(0, 0)).finish(world);
+        let k = report.attempt;
         // Rounds 2 and 3: the next attempt starts at least `attempt_gap` after this one.
+        let s = &self.prep.scenario;
         let gap = if s.round >= 2 {
             s.rules.attempt_gap
         } else {
             0.0
         };
-        slot_used += report.run_time.max(gap);
-        recorded.push(rec);
-        trajectories.push(traj);
+        self.slot_used += report.run_time.max(gap);
         let complete = report.score == report.max_score;
-        attempts.push(report);
-        if complete && opts.replay.is_none() {
-            break; // nothing left to improve but time, and the autopilot is deterministic
+        self.recorded.push(rec);
+        self.all_trajectories.push(traj);
+        self.attempts.push(report);
+        let left = s.rules.time_limit - self.slot_used;
+        // A complete attempt leaves nothing to improve but time, and the autopilot is
+        // deterministic.
+        let more = k + 1 < self.count && left > 0.0 && !(complete && self.replay.is_none());
+        if more {
+            let replay = self
+                .replay
+                .as_ref()
+                .and_then(|r| r.attempts.get(k as usize + 1));
+            let mut setup = attempt_setup(&self.prep, &self.specs, k + 1, left, replay);
+            if let Some(c) = &self.controller {
+                setup.controller = c.clone();
+            }
+            self.watch = AttemptWatch::new(k + 1, setup.config.seed);
+            world.insert_resource(setup);
+        } else {
+            self.outcome = Some(judge(
+                &self.prep,
+                self.attempts.clone(),
+                std::mem::take(&mut self.recorded),
+                std::mem::take(&mut self.all_trajectories),
+            ));
         }
     }
+
+    /// The match's report as it stands: the outcome's once it has ended; before, the attempts
+    /// so far and the current one cut where it is (its `end` is `none`).
+    pub fn report_so_far(&self, world: &World) -> MatchReport {
+        if let Some(o) = &self.outcome {
+            return o.report.clone();
+        }
+        let mut attempts = self.attempts.clone();
+        if world.get_resource::<Referee>().is_some() && !self.watch.first {
+            attempts.push(self.watch.clone().finish(world).0);
+        }
+        if attempts.is_empty() {
+            attempts.push(self.watch.clone().finish(world).0);
+        }
+        judge(&self.prep, attempts, Vec::new(), Vec::new()).report
+    }
+}
+
+/// The match's report and record from its attempts.
+fn judge(
+    prep: &Prepared,
+    attempts: Vec<AttemptReport>,
+    recorded: Vec<RecordedAttempt>,
+    trajectories: Vec<Vec<Trajectory>>,
+) -> Outcome {
+    let s = &prep.scenario;
     let best = report::best_attempt(&attempts);
     let b = &attempts[best];
     let mut expectations = Vec::new();
@@ -264,24 +398,108 @@ pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Optio
     }
 }
 
-fn run_attempt(
-    app: &mut App,
-    setup: RunSetup,
-    k: u32,
-    opts: &Options,
-) -> (AttemptReport, RecordedAttempt, Vec<Trajectory>) {
-    let seed = setup.config.seed;
-    let dt = setup.config.dt();
+/// Judges matches: add it to an app that plays a [`MatchRun`] (the headless `run` adds it when
+/// it is missing; the window adds it at build).
+pub struct MatchPlugin;
+
+impl Plugin for MatchPlugin {
+    fn build(&self, app: &mut App) {
+        install_judge(app);
+    }
+}
+
+/// Marks an app whose `FixedUpdate` has the judge.
+#[derive(Resource)]
+struct JudgeInstalled;
+
+/// Adds the judge's system once (plugins cannot be added to a running app; systems can).
+fn install_judge(app: &mut App) {
+    if app.world().contains_resource::<JudgeInstalled>() {
+        return;
+    }
+    app.insert_resource(JudgeInstalled).add_systems(
+        FixedUpdate,
+        judge_match
+            .run_if(resource_exists::<MatchRun>)
+            .in_set(SimSet::Watch),
+    );
+}
+
+fn judge_match(world: &mut World) {
+    world.resource_scope(|world, mut run: Mut<MatchRun>| run.after_tick(world));
+}
+
+/// Runs every attempt of the scenario in `app` (a headless app started on any setup) and
+/// judges: the [`MatchRun`] driven one update (one tick) at a time.
+pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {
+    install_judge(app);
+    let (run, setup) = MatchRun::new(
+        Arc::new(prep.clone()),
+        specs.to_vec(),
+        opts.replay.map(|r| Arc::new(r.clone())),
+        opts.trajectories,
+    );
+    let mut dt = setup.config.dt();
+    app.world_mut().insert_resource(run);
     // A new setup restarts the run; the update that does so also runs its first tick.
     app.world_mut().insert_resource(setup);
-    let mut sums: Vec<ErrorSums> = Vec::new();
-    let mut traj: Vec<Trajectory> = Vec::new();
-    let mut first = true;
-    let mut incoming = String::new();
-    let started = std::time::Instant::now();
+    let mut attempt = 0;
+    let mut started = std::time::Instant::now();
     loop {
         app.update();
         let w = app.world();
+        let run = w.resource::<MatchRun>();
+        if run.outcome.is_some() {
+            break;
+        }
+        if run.attempt() != attempt {
+            attempt = run.attempt();
+            started = std::time::Instant::now();
+            dt = w.resource::<RunSetup>().config.dt();
+            continue;
+        }
+        let clock = *w.resource::<Clock>();
+        if clock.tick.is_multiple_of(200) {
+            (opts.progress)(attempt, clock.time(), w.resource::<Referee>().score);
+        }
+        if let Some(speed) = opts.speed {
+            let due = std::time::Duration::from_secs_f64(clock.tick as f64 * dt / speed);
+            if let Some(wait) = due.checked_sub(started.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
+    }
+    let mut run = app
+        .world_mut()
+        .remove_resource::<MatchRun>()
+        .expect("the match is in the app");
+    run.take_outcome().expect("the match has ended")
+}
+
+/// One attempt under watch: its localizers' error sums and trajectories, tick by tick.
+#[derive(Clone)]
+struct AttemptWatch {
+    k: u32,
+    seed: u64,
+    sums: Vec<ErrorSums>,
+    traj: Vec<Trajectory>,
+    first: bool,
+    incoming: String,
+}
+
+impl AttemptWatch {
+    fn new(k: u32, seed: u64) -> Self {
+        Self {
+            k,
+            seed,
+            sums: Vec::new(),
+            traj: Vec::new(),
+            first: true,
+            incoming: String::new(),
+        }
+    }
+
+    fn observe(&mut self, w: &World, trajectories: bool) {
         let clock = *w.resource::<Clock>();
         let truth = w.resource::<Physics>().robot_pose();
         let estimates = w.resource::<Estimates>();
@@ -292,21 +510,22 @@ fn run_attempt(
             .is_some_and(|f| f.tick == clock.tick);
         // The roster's names, from the first tick's estimates (once: a run of the truth alone
         // has no error sums, and its trajectory must not start over every tick).
-        if std::mem::take(&mut first) {
-            sums = estimates
+        if std::mem::take(&mut self.first) {
+            self.sums = estimates
                 .0
                 .iter()
                 .filter(|e| e.name != "truth")
                 .map(|e| ErrorSums::new(&e.name))
                 .collect();
-            if opts.trajectories {
-                traj = std::iter::once("truth".to_string())
-                    .chain(sums.iter().map(|s| s.name.clone()))
+            if trajectories {
+                self.traj = std::iter::once("truth".to_string())
+                    .chain(self.sums.iter().map(|s| s.name.clone()))
                     .map(|n| (n, Vec::new()))
                     .collect();
             }
         }
-        for (sum, e) in sums
+        for (sum, e) in self
+            .sums
             .iter_mut()
             .zip(estimates.0.iter().filter(|e| e.name != "truth"))
         {
@@ -322,10 +541,10 @@ fn run_attempt(
                 sum.frame(false);
             }
         }
-        if opts.trajectories {
+        if trajectories {
             let t = clock.time();
-            traj[0].1.push((t, truth));
-            for (tr, e) in traj[1..]
+            self.traj[0].1.push((t, truth));
+            for (tr, e) in self.traj[1..]
                 .iter_mut()
                 .zip(estimates.0.iter().filter(|e| e.name != "truth"))
             {
@@ -334,100 +553,95 @@ fn run_attempt(
                 }
             }
         }
+        if self.incoming.is_empty() {
+            self.incoming = w.resource::<Referee>().letters(&[SlotKind::Incoming]);
+        }
+    }
+
+    fn finish(self, w: &World) -> (AttemptReport, RecordedAttempt, Vec<Trajectory>) {
+        let (k, seed, sums, incoming) = (self.k, self.seed, self.sums, self.incoming);
+        let clock = *w.resource::<Clock>();
         let referee = w.resource::<Referee>();
-        if incoming.is_empty() {
-            incoming = referee.letters(&[SlotKind::Incoming]);
-        }
-        if clock.tick.is_multiple_of(200) {
-            (opts.progress)(k, clock.time(), referee.score);
-        }
-        if let Some(speed) = opts.speed {
-            let due = std::time::Duration::from_secs_f64(clock.tick as f64 * dt / speed);
-            if let Some(wait) = due.checked_sub(started.elapsed()) {
-                std::thread::sleep(wait);
-            }
-        }
-        if w.resource::<RunStatus>().ended.is_some() {
-            break;
-        }
-    }
-    let w = app.world();
-    let clock = *w.resource::<Clock>();
-    let referee = w.resource::<Referee>();
-    let physics = w.resource::<Physics>();
-    let status = *w.resource::<RunStatus>();
-    let penalties: Vec<Penalty> = referee
-        .penalties(physics)
-        .into_iter()
-        .map(|(what, seconds)| Penalty { what, seconds })
-        .collect();
-    let run_time = referee.run_time(clock.tick);
-    let total_time = run_time + penalties.iter().map(|p| p.seconds).sum::<f64>();
-    let poses = physics.part_poses();
-    let parts: Vec<PartFinal> = referee
-        .parts
-        .iter()
-        .zip(&poses)
-        .enumerate()
-        .map(|(i, (r, p))| PartFinal {
-            part: i,
-            initial: r.initial,
-            kind: r.kind,
-            scored: r.scored,
-            x: p.centre.x,
-            y: p.centre.y,
-            z: p.centre.z,
-            yaw_deg: crate::math::yaw_of(&p.rotation).to_degrees(),
-            tilt_deg: p.rotation.z_axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
-            slot: referee
-                .slot_at(p.centre.x, p.centre.y)
-                .map(|s| s.name.clone()),
-            held: physics.held() == Some(i),
-        })
-        .collect();
-    let robot = physics.robot_pose();
-    let mut state = format!(
-        "{:x} {:x} {:x} {}",
-        robot.x.to_bits(),
-        robot.y.to_bits(),
-        robot.theta.to_bits(),
-        referee.score
-    );
-    for (p, pose) in referee.parts.iter().zip(&poses) {
-        state += &format!(
-            " {:?} {:x} {:x} {:x}",
-            p.kind,
-            pose.centre.x.to_bits(),
-            pose.centre.y.to_bits(),
-            pose.centre.z.to_bits()
+        let physics = w.resource::<Physics>();
+        let status = *w.resource::<RunStatus>();
+        let penalties: Vec<Penalty> = referee
+            .penalties(physics)
+            .into_iter()
+            .map(|(what, seconds)| Penalty { what, seconds })
+            .collect();
+        let run_time = referee.run_time(clock.tick);
+        let total_time = run_time + penalties.iter().map(|p| p.seconds).sum::<f64>();
+        let poses = physics.part_poses();
+        let parts: Vec<PartFinal> = referee
+            .parts
+            .iter()
+            .zip(&poses)
+            .enumerate()
+            .map(|(i, (r, p))| PartFinal {
+                part: i,
+                initial: r.initial,
+                kind: r.kind,
+                scored: r.scored,
+                x: p.centre.x,
+                y: p.centre.y,
+                z: p.centre.z,
+                yaw_deg: crate::math::yaw_of(&p.rotation).to_degrees(),
+                tilt_deg: p.rotation.z_axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
+                slot: referee
+                    .slot_at(p.centre.x, p.centre.y)
+                    .map(|s| s.name.clone()),
+                held: physics.held() == Some(i),
+            })
+            .collect();
+        let robot = physics.robot_pose();
+        let mut state = format!(
+            "{:x} {:x} {:x} {}",
+            robot.x.to_bits(),
+            robot.y.to_bits(),
+            robot.theta.to_bits(),
+            referee.score
         );
+        for (p, pose) in referee.parts.iter().zip(&poses) {
+            state += &format!(
+                " {:?} {:x} {:x} {:x}",
+                p.kind,
+                pose.centre.x.to_bits(),
+                pose.centre.y.to_bits(),
+                pose.centre.z.to_bits()
+            );
+        }
+        let report = AttemptReport {
+            attempt: k,
+            seed,
+            incoming,
+            score: referee.score,
+            max_score: referee.max_score,
+            run_time,
+            penalties,
+            total_time,
+            parts_in_outgoing: referee.parts_in_outgoing(),
+            robot_final: report::FinalPose {
+                x: robot.x,
+                y: robot.y,
+                theta_deg: robot.theta.to_degrees(),
+            },
+            end: status.ended.map_or("none".into(), |e| format!("{e:?}")),
+            ticks: clock.tick,
+            clock_start_tick: referee.clock_start,
+            false_start: referee.false_start,
+            started_inside_start_area: referee.started_inside,
+            events: referee.events.clone(),
+            parts,
+            localizers: sums.iter().map(ErrorSums::finish).collect(),
+            final_state_hash: format!("{:016x}", crate::io::fnv1a(state.bytes())),
+        };
+        let rec = RecordedAttempt {
+            seed,
+            clock_start: referee.clock_start,
+            commands: w.resource::<CommandLog>().clone(),
+        };
+        (report, rec, self.traj)
     }
-    let report = AttemptReport {
-        attempt: k,
-        seed,
-        incoming,
-        score: referee.score,
-        max_score: referee.max_score,
-        run_time,
-        penalties,
-        total_time,
-        parts_in_outgoing: referee.parts_in_outgoing(),
-        end: status.ended.map_or("none".into(), |e| format!("{e:?}")),
-        ticks: clock.tick,
-        clock_start_tick: referee.clock_start,
-        false_start: referee.false_start,
-        started_inside_start_area: referee.started_inside,
-        events: referee.events.clone(),
-        parts,
-        localizers: sums.iter().map(ErrorSums::finish).collect(),
-        final_state_hash: format!("{:016x}", crate::io::fnv1a(state.bytes())),
-    };
-    let rec = RecordedAttempt {
-        seed,
-        clock_start: referee.clock_start,
-        commands: w.resource::<CommandLog>().clone(),
-    };
-    (report, rec, traj)
 }
 
 /// TUM trajectory text: `timestamp tx ty tz qx qy qz qw` per line (evo's format).

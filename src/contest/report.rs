@@ -82,6 +82,14 @@ impl ErrorSums {
     }
 }
 
+/// The robot's true pose at the end of an attempt (m, degrees CCW from +x).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FinalPose {
+    pub x: f64,
+    pub y: f64,
+    pub theta_deg: f64,
+}
+
 /// A part at the end of an attempt.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct PartFinal {
@@ -120,7 +128,10 @@ pub struct AttemptReport {
     /// Run time plus penalties: what the tie-break compares.
     pub total_time: f64,
     pub parts_in_outgoing: usize,
-    /// `MatchComplete`, `TimeLimit`, `ControllerDone` or `TickLimit`.
+    /// The robot's true pose at the end.
+    pub robot_final: FinalPose,
+    /// `MatchComplete`, `TimeLimit`, `ControllerDone` or `TickLimit` (`none`: a report taken
+    /// while the attempt was still running, e.g. by the window's `--exit-after-ticks`).
     pub end: String,
     pub ticks: u64,
     pub clock_start_tick: Option<u64>,
@@ -213,6 +224,11 @@ mod tests {
             penalties: vec![],
             total_time: time,
             parts_in_outgoing: out,
+            robot_final: FinalPose {
+                x: 0.0,
+                y: 0.0,
+                theta_deg: 0.0,
+            },
             end: String::new(),
             ticks: 0,
             clock_start_tick: None,

@@ -131,6 +131,11 @@ struct Dock {
 }
 
 impl Autopilot {
+    /// Steer on another localizer from the next tick on (the plan stays).
+    pub fn set_localizer(&mut self, name: &str) {
+        self.setup.localizer = name.to_string();
+    }
+
     pub fn new(setup: AutopilotSetup, level: Arc<LoadedLevel>) -> Self {
         let n = level.level.slots.len();
         Self {

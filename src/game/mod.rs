@@ -11,6 +11,7 @@ pub mod factory;
 pub mod planner;
 pub mod referee;
 pub mod rules;
+pub mod takeover;
 #[cfg(not(target_arch = "wasm32"))]
 pub mod udp;
 

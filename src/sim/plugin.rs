@@ -46,6 +46,10 @@ pub enum SimSet {
     Localization,
     /// Records, then whether the run has ended.
     Telemetry,
+    /// Observers of the finished tick, above the simulation: the match's judge
+    /// (`contest::MatchPlugin`), the window's history. They read the tick's results and may
+    /// insert a new [`RunSetup`] (the next attempt), never change this run's state.
+    Watch,
 }
 
 /// Where a run is in its life.
@@ -59,6 +63,13 @@ pub enum RunState {
     /// Its controller is done or its tick limit reached; the state stays as it ended.
     Ended,
 }
+
+/// The run waits once its clock reaches this tick: the window's pause (the tick it paused at)
+/// and single step (one more), a script's `--exit-after-ticks`. Absent or `None`: it never
+/// waits. It holds the simulation between ticks, never inside one, so nothing a tick computes
+/// depends on it (or on the frame rate).
+#[derive(Resource, Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HoldAt(pub Option<u64>);
 
 /// The headless simulation core. Works with `MinimalPlugins`; insert a [`RunSetup`] to start.
 pub struct SimPlugin;
@@ -87,9 +98,14 @@ impl Plugin for SimPlugin {
                     SimSet::Perception,
                     SimSet::Localization,
                     SimSet::Telemetry,
+                    SimSet::Watch,
                 )
                     .chain()
-                    .run_if(in_state(RunState::Running).and_then(run_not_ended)),
+                    .run_if(
+                        in_state(RunState::Running)
+                            .and_then(run_not_ended)
+                            .and_then(not_held),
+                    ),
             )
             .add_systems(
                 FixedUpdate,
@@ -122,6 +138,13 @@ impl Plugin for SimPlugin {
                     ..default()
                 });
         });
+    }
+}
+
+fn not_held(hold: Option<Res<HoldAt>>, clock: Option<Res<Clock>>) -> bool {
+    match (hold.and_then(|h| h.0), clock) {
+        (Some(at), Some(clock)) => clock.tick < at,
+        _ => true,
     }
 }
 

@@ -1,0 +1,209 @@
+//! The game window, started for real: under a virtual X display (Xvfb) with Mesa's software
+//! Vulkan (lavapipe), as CI runs it (`.ci/run` installs both). Where `xvfb-run` is missing the
+//! windowed tests say so and pass, except under CI (`CI` set), where they fail.
+#![cfg(all(feature = "gui", not(feature = "opencv")))]
+
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn have_xvfb() -> bool {
+    let found = std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|p| p.join("xvfb-run").is_file()));
+    if !found {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install xvfb and mesa-vulkan-drivers for the window tests"
+        );
+        eprintln!("xvfb-run not found: the window test is skipped (apt-get install xvfb)");
+    }
+    found
+}
+
+/// `rafsim ARGS` in a fresh virtual display of 1280 × 800.
+fn windowed(args: &[&str]) -> Output {
+    let mut cmd = Command::new("xvfb-run");
+    cmd.args(["-a", "-s", "-screen 0 1280x800x24", common::bin()])
+        .args(args)
+        .current_dir(common::root());
+    let lvp = Path::new("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json");
+    if lvp.exists() {
+        cmd.env("VK_ICD_FILENAMES", lvp);
+    }
+    cmd.output().expect("xvfb-run runs")
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "exit {:?}\nstdout:\n{}\nstderr:\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Mean and standard deviation of the grey level in a rect, and its share of magenta pixels
+/// (what a missing tonemapping table renders).
+fn region(
+    img: &image::RgbImage,
+    x: std::ops::Range<u32>,
+    y: std::ops::Range<u32>,
+) -> (f64, f64, f64) {
+    let mut n = 0.0;
+    let (mut sum, mut sq, mut magenta) = (0.0, 0.0, 0.0);
+    for yy in y {
+        for xx in x.clone() {
+            let p = img.get_pixel(xx, yy).0;
+            let g = (f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])) / 3.0;
+            sum += g;
+            sq += g * g;
+            if p[0] > 200 && p[2] > 200 && p[1] < 60 {
+                magenta += 1.0;
+            }
+            n += 1.0;
+        }
+    }
+    let mean = sum / n;
+    (mean, (sq / n - mean * mean).max(0.0).sqrt(), magenta / n)
+}
+
+#[test]
+fn the_window_draws_the_field_and_the_camera_panel_with_its_detections() {
+    if !have_xvfb() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let shot = dir.path().join("shot.png");
+    let report = dir.path().join("report.json");
+    let out = windowed(&[
+        "play",
+        "--scenario",
+        "levels/scenarios/round1_analytic.ron",
+        "--autopilot",
+        "--exit-after-ticks",
+        "300",
+        "--screenshot",
+        shot.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    ok(&out);
+    let img = image::open(&shot).expect("a PNG").to_rgb8();
+    assert_eq!(img.dimensions(), (1280, 720));
+    // The 3D view between the side panels: a lit field, not blank, not magenta.
+    let (mean, sd, magenta) = region(&img, 320..820, 80..520);
+    assert!(sd > 12.0, "3D view looks blank: mean {mean:.0}, sd {sd:.1}");
+    assert!(magenta < 0.01, "3D view is {:.0}% magenta", 100.0 * magenta);
+    // The camera panel (top of the right panel): the CPU frame, with green detection outlines.
+    let (_, sd, _) = region(&img, 860..1260, 40..330);
+    assert!(sd > 12.0, "camera panel looks blank (sd {sd:.1})");
+    let green = (860..1270)
+        .flat_map(|x| (30..360).map(move |y| (x, y)))
+        .filter(|&(x, y)| {
+            let p = img.get_pixel(x, y).0;
+            p[1] > 190 && p[0] < 100 && p[2] < 110
+        })
+        .count();
+    assert!(
+        green > 30,
+        "no detection outlines in the camera panel ({green} px)"
+    );
+    // The report was taken where the script stopped: 300 ticks, the attempt still running.
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["attempts"][0]["ticks"], 300);
+    assert_eq!(r["attempts"][0]["end"], "none");
+    assert!(r["attempts"][0]["robot_final"]["x"].is_number());
+}
+
+#[test]
+fn a_scenario_played_in_the_window_gives_the_headless_report_byte_for_byte() {
+    if !have_xvfb() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let windowed_report = dir.path().join("window.json");
+    let headless_report = dir.path().join("headless.json");
+    let scenario = "levels/scenarios/round1_truth.ron";
+    let out = windowed(&[
+        "play",
+        "--scenario",
+        scenario,
+        "--autopilot",
+        "--speed",
+        "8",
+        "--exit-after-ticks",
+        "1000000",
+        "--report",
+        windowed_report.to_str().unwrap(),
+    ]);
+    ok(&out);
+    ok(&common::run(&[
+        "match",
+        scenario,
+        "--report",
+        headless_report.to_str().unwrap(),
+    ]));
+    let a = std::fs::read_to_string(&windowed_report).unwrap();
+    let b = std::fs::read_to_string(&headless_report).unwrap();
+    assert!(a.contains("\"MatchComplete\""), "{a}");
+    assert_eq!(a, b, "the window's match differs from the headless one");
+}
+
+#[test]
+fn without_a_display_the_window_says_so_in_one_line_and_names_the_alternatives() {
+    let out = Command::new(common::bin())
+        .args(["play", "--exit-after-ticks", "10"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("xvfb-run") && err.contains("rafsim match"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    // A display that does not answer is refused the same way.
+    let out = Command::new(common::bin())
+        .args(["play"])
+        .env("DISPLAY", ":987")
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no X server"));
+}
+
+#[test]
+fn bad_play_arguments_exit_2_before_any_window() {
+    for args in [
+        &["play", "--speed", "3"][..],
+        &["play", "--screenshot", "x.png"][..],
+        &[
+            "play",
+            "--scenario",
+            "levels/scenarios/nope.ron",
+            "--exit-after-ticks",
+            "1",
+        ][..],
+    ] {
+        let out = Command::new(common::bin())
+            .args(args)
+            .env("DISPLAY", ":987")
+            .current_dir(common::root())
+            .output()
+            .unwrap();
+        // The arguments are checked before the display is.
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}

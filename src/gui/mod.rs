@@ -517,11 +517,28 @@ impl Default for OrbitCamera {
 #[derive(Component)]
 pub struct MainCamera;
 
-fn setup_view(mut commands: Commands) {
+fn setup_view(mut commands: Commands, mut egui: ResMut<bevy_egui::EguiGlobalSettings>) {
     commands.spawn((
         MainCamera,
         Camera3d::default(),
         Transform::from_xyz(0.0, 2.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+    // The panels get a camera of their own, over the whole window: the 3D camera's viewport is
+    // then the rect the panels leave (bevy_egui's side_panel example).
+    egui.auto_create_primary_context = false;
+    commands.spawn((
+        bevy_egui::PrimaryEguiContext,
+        Camera2d,
+        bevy::camera::visibility::RenderLayers::none(),
+        Camera {
+            order: 1,
+            output_mode: bevy::camera::CameraOutputMode::Write {
+                blend_state: Some(bevy::render::render_resource::BlendState::ALPHA_BLENDING),
+                clear_color: ClearColorConfig::None,
+            },
+            clear_color: ClearColorConfig::Custom(Color::NONE),
+            ..default()
+        },
     ));
     commands.spawn((
         DirectionalLight {
@@ -689,7 +706,7 @@ fn respawn_field(
         &parts,
     );
     let (w, h) = field.level.level.floor.size;
-    orbit.distance = 2.0 * w.max(h);
+    orbit.distance = 1.3 * w.max(h);
     *shown = Some(field.level.clone());
 }
 
@@ -764,12 +781,15 @@ fn place_camera(
     orbit: Res<OrbitCamera>,
     physics: Option<Res<Physics>>,
     field: Option<Res<Field>>,
-    mut cam: Query<(&mut Transform, &mut Projection), With<MainCamera>>,
+    mut cam: Query<(&mut Transform, &mut Projection, &Camera), With<MainCamera>>,
 ) {
     let _cpu = span();
-    let Ok((mut t, mut proj)) = cam.single_mut() else {
+    let Ok((mut t, mut proj, camera)) = cam.single_mut() else {
         return;
     };
+    let aspect = camera.viewport.as_ref().map_or(16.0 / 9.0, |v| {
+        v.physical_size.x as f64 / v.physical_size.y.max(1) as f64
+    });
     let robot = physics.map(|p| p.robot_pose()).unwrap_or_default();
     let mut fov = std::f32::consts::FRAC_PI_4;
     let (eye, target, up) = match ui.view {
@@ -782,7 +802,10 @@ fn place_camera(
         }
         ViewMode::TopDown => {
             let (w, h) = field.map_or((2.0, 2.0), |f| f.level.level.floor.size);
-            let eye = glam::DVec3::new(0.0, 0.0, 1.3 * w.max(h) / (fov as f64 / 2.0).tan() / 2.0);
+            // The whole floor in the viewport, whichever of its sides binds.
+            let half = (fov as f64 / 2.0).tan();
+            let d = 1.08 * (h / 2.0 / half).max(w / 2.0 / (half * aspect));
+            let eye = glam::DVec3::new(0.0, 0.0, d);
             (eye, glam::DVec3::ZERO, glam::DVec3::Y)
         }
         ViewMode::Follow => {

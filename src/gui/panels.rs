@@ -179,7 +179,9 @@ pub fn ui_system(
         egui::Window::new("Keys")
             .collapsible(false)
             .show(&ctx, |ui| {
-                ui.label("W/S or ↑/↓: forward/back; A/D or ←/→: turn; Shift: slow");
+                ui.label(
+                    "W/S or the up/down arrows: forward/back; A/D or left/right: turn; Shift: slow",
+                );
                 for (_, _, text) in controls::KEYS {
                     if !text.is_empty() {
                         ui.label(*text);
@@ -212,7 +214,7 @@ fn hud(
     let s = &session.prep.scenario;
     ui.heading(format!("{} — round {}", s.name, s.round));
     let (Some(clock), Some(referee)) = (&v.clock, &v.referee) else {
-        ui.label("starting…");
+        ui.label("starting...");
         return;
     };
     let attempt = v.run.as_ref().map_or(0, |r| r.attempt());
@@ -365,7 +367,7 @@ fn hud(
         ui.label("scoring");
         for e in referee.events.iter().rev().take(8) {
             ui.label(format!(
-                "{:>6.1} s  +{}  {:?} → {}: {}",
+                "{:>6.1} s  +{}  {:?} -> {}: {}",
                 e.time, e.points, e.kind, e.slot, e.what
             ));
         }

@@ -91,8 +91,8 @@ pub fn part_colour(kind: PartKind) -> [f32; 3] {
     }
 }
 
-/// Corners of the camera's image on rays `reach` metres long, from the camera centre: the
-/// frustum drawn in the 3D view (world frame).
+/// Corners of the camera's image on rays `reach` metres long from the camera centre, or where
+/// they meet the floor if that is nearer: the frustum drawn in the 3D view (world frame).
 pub fn frustum(camera: &CameraConfig, robot: &Pose2, reach: f64) -> (DVec3, [DVec3; 4]) {
     let (r, c) = camera.world_pose(robot);
     let (w, h) = (f64::from(camera.width), f64::from(camera.height));
@@ -105,7 +105,8 @@ pub fn frustum(camera: &CameraConfig, robot: &Pose2, reach: f64) -> (DVec3, [DVe
     .map(|px| {
         let n = camera.undistort_pixel(px);
         let d = (r * DVec3::new(n.x, n.y, 1.0)).normalize();
-        c + d * reach
+        let to_floor = if d.z < 0.0 { c.z / -d.z } else { f64::INFINITY };
+        c + d * reach.min(to_floor)
     });
     (c, corners)
 }
@@ -403,7 +404,11 @@ mod tests {
         for k in corners {
             assert!(k.x > c.x, "forward");
         }
-        // The image's bottom edge (corners 2, 3) looks further down than its top.
+        // The image's bottom edge (corners 2, 3) looks further down than its top, and stops at
+        // the floor.
         assert!(corners[2].z < corners[1].z);
+        assert!(corners.iter().all(|k| k.z >= -1e-12));
+        let (_, far) = frustum(&cam, &Pose2::default(), 5.0);
+        assert!(far[2].z.abs() < 1e-9, "the bottom edge meets the floor");
     }
 }

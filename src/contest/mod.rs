@@ -241,8 +241,17 @@ impl MatchRun {
         &self.attempts
     }
 
-    pub fn prepared(&self) -> &Prepared {
-        &self.prep
+    /// Ticks of the attempts reported so far.
+    pub fn ticks_reported(&self) -> u64 {
+        self.attempts.iter().map(|a| a.ticks).sum()
+    }
+
+    /// Ticks the whole match has run: the reported attempts', and the current attempt's once it
+    /// has ticked (`clock` is the run's clock; before a new attempt's first tick it is still the
+    /// last attempt's, already counted).
+    pub fn ticks_run(&self, clock: &Clock) -> u64 {
+        let current = if self.watch.first { 0 } else { clock.tick };
+        self.ticks_reported() + current
     }
 
     /// The match's result, once its last attempt has ended.
@@ -310,10 +319,9 @@ impl MatchRun {
             return o.report.clone();
         }
         let mut attempts = self.attempts.clone();
-        if world.get_resource::<Referee>().is_some() && !self.watch.first {
-            attempts.push(self.watch.clone().finish(world).0);
-        }
-        if attempts.is_empty() {
+        // The current attempt, once it has ticked (or, before any, as it stands).
+        let started = !self.watch.first && world.contains_resource::<Referee>();
+        if started || attempts.is_empty() {
             attempts.push(self.watch.clone().finish(world).0);
         }
         judge(&self.prep, attempts, Vec::new(), Vec::new()).report

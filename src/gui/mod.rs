@@ -279,7 +279,6 @@ pub fn play(opts: PlayOptions) -> Result<(), PlayError> {
         exit_after_ticks: opts.exit_after_ticks,
         screenshot: opts.screenshot.clone(),
         report: opts.report.clone(),
-        speed: opts.speed,
         ..Script::default()
     })
     .insert_resource(ui)
@@ -360,10 +359,9 @@ impl Plugin for GuiPlugin {
                 )
                     .chain(),
             )
-            .add_systems(EguiPrimaryContextPass, panels::ui_system)
-            .add_systems(Last, make_report);
+            .add_systems(EguiPrimaryContextPass, panels::ui_system);
         #[cfg(not(target_arch = "wasm32"))]
-        app.add_systems(Last, exports.after(make_report));
+        app.add_systems(Last, exports);
     }
 }
 
@@ -473,10 +471,6 @@ pub struct Script {
     pub exit_after_ticks: Option<u64>,
     pub screenshot: Option<PathBuf>,
     pub report: Option<PathBuf>,
-    pub speed: f64,
-    /// Ticks of the attempts before the current one.
-    ticks_before: u64,
-    last_attempt: u32,
     /// Frames since the run reached its end (the screenshot waits a few, for the last state
     /// to be drawn).
     settled: u32,
@@ -614,6 +608,7 @@ fn keyboard(
 }
 
 /// The window's state into the run: restart, round, takeover, pause, step, speed.
+#[allow(clippy::too_many_arguments)]
 fn apply_ui(
     mut commands: Commands,
     mut ui: ResMut<UiState>,
@@ -621,7 +616,8 @@ fn apply_ui(
     mut hold: ResMut<HoldAt>,
     mut time: ResMut<Time<Virtual>>,
     clock: Option<Res<Clock>>,
-    mut script: ResMut<Script>,
+    script: Res<Script>,
+    run: Option<Res<MatchRun>>,
 ) {
     let _cpu = span();
     if ui.restart {
@@ -636,8 +632,6 @@ fn apply_ui(
         commands.insert_resource(setup);
         ui.magnet = false;
         ui.steps = 0;
-        script.ticks_before = 0;
-        script.last_attempt = 0;
         hold.0 = ui.paused.then_some(0);
         return;
     }
@@ -654,9 +648,8 @@ fn apply_ui(
     } else {
         None
     };
-    let scripted = script
-        .exit_after_ticks
-        .map(|n| n.saturating_sub(script.ticks_before));
+    let before = run.map_or(0, |r| r.ticks_reported());
+    let scripted = script.exit_after_ticks.map(|n| n.saturating_sub(before));
     let at = match (paused_at, scripted) {
         (Some(a), Some(b)) => Some(a.min(b)),
         (a, b) => a.or(b),
@@ -884,85 +877,61 @@ fn draw_gizmos(
 /// `--exit-after-ticks`, `--screenshot`, `--report`: once the ticks have run (or the match is
 /// over), wait a few frames for the last state to be drawn, take the screenshot, write the
 /// report, exit.
-#[allow(clippy::too_many_arguments)]
-fn script(
-    mut commands: Commands,
-    mut script: ResMut<Script>,
-    run: Option<Res<MatchRun>>,
-    clock: Option<Res<Clock>>,
-    world_report: Option<Res<ReportNow>>,
-    mut exit: MessageWriter<AppExit>,
-) {
+fn script(world: &mut World) {
     let _cpu = span();
-    let Some(n) = script.exit_after_ticks else {
+    let Some(n) = world.resource::<Script>().exit_after_ticks else {
         return;
     };
-    let (Some(run), Some(clock)) = (run, clock) else {
+    let (Some(run), Some(clock)) = (
+        world.get_resource::<MatchRun>(),
+        world.get_resource::<Clock>(),
+    ) else {
         return;
     };
-    if run.attempt() != script.last_attempt {
-        // The previous attempt's ticks count towards the total.
-        script.ticks_before += run.attempts().last().map_or(0, |a| a.ticks);
-        script.last_attempt = run.attempt();
-    }
-    let done = run.outcome().is_some() || script.ticks_before + clock.tick >= n;
-    if !done {
+    if run.outcome().is_none() && run.ticks_run(clock) < n {
         return;
     }
-    script.settled += 1;
-    if script.settled < 3 {
-        return;
-    }
-    match (&script.screenshot, script.shot) {
-        (Some(path), ShotState::None) => {
-            let path = path.clone();
-            commands
-                .spawn(bevy::render::view::screenshot::Screenshot::primary_window())
-                .observe(
-                    move |shot: On<bevy::render::view::screenshot::ScreenshotCaptured>,
-                          mut script: ResMut<Script>| {
-                        if let Err(e) = save_png(&shot.image, &path) {
-                            script.failure = Some(e);
-                        }
-                        script.shot = ShotState::Saved;
-                    },
-                );
-            script.shot = ShotState::Asked;
+    let (screenshot, report) = {
+        let mut script = world.resource_mut::<Script>();
+        script.settled += 1;
+        if script.settled < 3 {
             return;
         }
-        (Some(_), ShotState::Asked) => return,
-        _ => {}
-    }
-    if let Some(path) = script.report.clone() {
-        match world_report {
-            Some(r) => {
-                if let Err(e) = crate::io::write_atomic(&path, r.0.as_bytes()) {
-                    script.failure = Some(format!("{}: cannot write: {e}", path.display()));
-                }
+        match (script.screenshot.clone(), script.shot) {
+            (Some(path), ShotState::None) => {
+                script.shot = ShotState::Asked;
+                (Some(path), None)
             }
-            None => {
-                commands.insert_resource(WantReport);
-                return;
-            }
+            (Some(_), ShotState::Asked) => return,
+            _ => (None, script.report.clone()),
         }
-    }
-    exit.write(AppExit::Success);
-}
-
-/// Asks for the match's report as it stands ([`ReportNow`] is made from the world).
-#[derive(Resource)]
-struct WantReport;
-
-/// The match's report as JSON, made on request.
-#[derive(Resource)]
-struct ReportNow(String);
-
-fn make_report(world: &mut World) {
-    if world.remove_resource::<WantReport>().is_none() {
+    };
+    if let Some(path) = screenshot {
+        world
+            .spawn(bevy::render::view::screenshot::Screenshot::primary_window())
+            .observe(
+                move |shot: On<bevy::render::view::screenshot::ScreenshotCaptured>,
+                      mut script: ResMut<Script>| {
+                    if let Err(e) = save_png(&shot.image, &path) {
+                        script.failure = Some(e);
+                    }
+                    script.shot = ShotState::Saved;
+                },
+            );
         return;
     }
-    let json = world.resource_scope(|world, run: Mut<MatchRun>| run.report_so_far(world).to_json());
-    world.insert_resource(ReportNow(json));
+    if let Some(path) = report
+        && let Err(e) = crate::io::write_atomic(&path, report_json(world).as_bytes())
+    {
+        world.resource_mut::<Script>().failure =
+            Some(format!("{}: cannot write: {e}", path.display()));
+    }
+    world.write_message(AppExit::Success);
+}
+
+/// The match's report as it stands, as `rafsim match` writes it.
+fn report_json(world: &mut World) -> String {
+    world.resource_scope(|world, run: Mut<MatchRun>| run.report_so_far(world).to_json())
 }
 
 /// The panels' export buttons: files under `out/`, named by the tick (native only).
@@ -978,8 +947,7 @@ fn exports(world: &mut World) {
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         match what {
             Export::Report => {
-                let json = world
-                    .resource_scope(|world, run: Mut<MatchRun>| run.report_so_far(world).to_json());
+                let json = report_json(world);
                 let path = dir.join(format!("report-{tick}.json"));
                 crate::io::write_atomic(&path, json.as_bytes())
                     .map_err(|e| format!("{}: {e}", path.display()))?;

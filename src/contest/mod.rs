@@ -13,7 +13,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::control::{CommandLog, ControllerSetup};
 use crate::game::GameSetup;
-use crate::game::autopilot::AutopilotSetup;
 use crate::game::referee::Referee;
 use crate::level::SlotKind;
 use crate::localization::{Estimates, LocalizerSpec, position_error};
@@ -152,12 +151,7 @@ pub fn attempt_setup(
     setup.vision = needs_camera.then_some(Backend::Rust);
     setup.controller = match replay {
         Some(r) => ControllerSetup::Replay(Arc::new(r.commands.clone())),
-        None => ControllerSetup::Custom(Arc::new(AutopilotSetup {
-            localizer: s.driver.clone(),
-            cruise: s.autopilot.cruise,
-            dock_speed: s.autopilot.dock_speed,
-            ..AutopilotSetup::default()
-        })),
+        None => ControllerSetup::Custom(Arc::new(s.autopilot_setup())),
     };
     let hz = f64::from(setup.config.tick_hz);
     setup.max_ticks = Some(((time_limit + s.rules.start_delay + SLACK_S) * hz).ceil() as u64);

@@ -148,6 +148,16 @@ pub struct Prepared {
 }
 
 impl Scenario {
+    /// The autopilot this scenario asks for: steering on its driver, with its tuning.
+    pub fn autopilot_setup(&self) -> crate::game::autopilot::AutopilotSetup {
+        crate::game::autopilot::AutopilotSetup {
+            localizer: self.driver.clone(),
+            cruise: self.autopilot.cruise,
+            dock_speed: self.autopilot.dock_speed,
+            ..Default::default()
+        }
+    }
+
     /// Every localizer of the run, the driver and those compared, each once, in the order of
     /// [`LOCALIZERS`] (so the report's order does not depend on how the file lists them).
     pub fn localizers(&self) -> Vec<String> {

@@ -32,7 +32,6 @@ use crate::contest::scenario::{self, Overrides, Prepared};
 use crate::contest::{self, MatchPlugin, MatchRun, Record};
 use crate::control::{ControllerSetup, Teleop};
 use crate::field::Field;
-use crate::game::autopilot::AutopilotSetup;
 use crate::game::referee::Referee;
 use crate::game::takeover::{TakeoverSetup, TakeoverSwitch};
 use crate::localization::LocalizerSpec;
@@ -179,12 +178,7 @@ impl Session {
         }
         let s = &self.prep.scenario;
         let takeover = TakeoverSetup {
-            autopilot: AutopilotSetup {
-                localizer: s.driver.clone(),
-                cruise: s.autopilot.cruise,
-                dock_speed: s.autopilot.dock_speed,
-                ..AutopilotSetup::default()
-            },
+            autopilot: s.autopilot_setup(),
             switch: self.switch.clone(),
         };
         let run = run.with_controller(ControllerSetup::Custom(Arc::new(takeover)), &mut setup);

@@ -596,3 +596,75 @@ fn a_run_of_the_truth_alone_writes_its_whole_trajectory() {
         truth.lines().count()
     );
 }
+
+#[test]
+fn the_windows_settings_are_checked_overrides_that_change_the_run_and_its_report() {
+    let base = Overrides {
+        time_limit: Some(4.0),
+        ..Overrides::default()
+    };
+    let odometry = rafsim::robot::OdometryNoise {
+        slip_sigma: 0.03,
+        left_scale: 1.02,
+        right_scale: 0.99,
+    };
+    let changed = Overrides {
+        camera: Some("rpi_v2".into()),
+        noise_sigma: Some(6.0),
+        odometry: Some(odometry.clone()),
+        ..base.clone()
+    };
+    let prep = scenario::load(&scenario_path("round1_analytic.ron"), &changed).unwrap();
+    let rpi = rafsim::camera::CameraConfig::preset("rpi_v2").unwrap();
+    assert_eq!(prep.level.camera, rpi);
+    assert_eq!(prep.level.robot.odometry, odometry);
+    let a = play("round1_analytic.ron", base);
+    let b = play("round1_analytic.ron", changed);
+    assert_eq!(b.report.scenario.camera, rpi.name);
+    assert_eq!(b.report.scenario.noise_sigma, 6.0);
+    assert_eq!(b.report.scenario.odometry, odometry);
+    assert_ne!(a.report.scenario.camera, b.report.scenario.camera);
+    assert_ne!(
+        a.report.attempts[0].robot_final, b.report.attempts[0].robot_final,
+        "other odometry and another camera steer the autopilot elsewhere"
+    );
+    // Refused as the command line's are, never silently dropped.
+    for (bad, says) in [
+        (
+            Overrides {
+                camera: Some("nope".into()),
+                ..Overrides::default()
+            },
+            "unknown preset `nope`",
+        ),
+        (
+            Overrides {
+                noise_sigma: Some(f32::NAN),
+                ..Overrides::default()
+            },
+            "noise_sigma",
+        ),
+        (
+            Overrides {
+                odometry: Some(rafsim::robot::OdometryNoise {
+                    left_scale: 7.0,
+                    ..odometry.clone()
+                }),
+                ..Overrides::default()
+            },
+            "wheel scales",
+        ),
+    ] {
+        let e = scenario::load(&scenario_path("round1_analytic.ron"), &bad)
+            .err()
+            .unwrap_or_else(|| panic!("{bad:?} accepted"))
+            .to_string();
+        assert!(e.contains(says), "{e}");
+    }
+    let opencv = Overrides {
+        detector: Some(rafsim::vision::Backend::Opencv),
+        ..Overrides::default()
+    };
+    let loaded = scenario::load(&scenario_path("round1_analytic.ron"), &opencv);
+    assert_eq!(loaded.is_ok(), cfg!(feature = "opencv"));
+}

@@ -448,3 +448,67 @@ fn a_dataset_too_large_to_make_is_refused_before_any_work() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("more than 5000000"));
     assert!(!out.exists(), "nothing written");
 }
+
+#[test]
+fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_uses() {
+    use rafsim::localization::default_model::{Ml2Training, train_ml2};
+    use rafsim::localization::{Estimates, LocalizerSpec, Motion, Roster, TickInput};
+    use std::sync::{Arc, Mutex};
+    let level = common::official();
+    let seen = Mutex::new(Vec::new());
+    let quick = |kind| {
+        let how = Ml2Training {
+            grid: 0.4,
+            headings: 4,
+            kind,
+        };
+        train_ml2(&level, &how, &|p| seen.lock().unwrap().push(p))
+            .unwrap()
+            .0
+    };
+    let a = Arc::new(quick(ModelKind::Baseline));
+    let progress = seen.lock().unwrap().clone();
+    assert!(progress.windows(2).all(|w| w[0] <= w[1]), "{progress:?}");
+    assert_eq!(progress.last(), Some(&1.0));
+    let b = Arc::new(quick(ModelKind::Knn));
+    assert!(
+        b.header.residual_sigma.is_some(),
+        "held-out residuals measured"
+    );
+    // Markers seen from a few poses of dataset A, fed tick after tick.
+    let mut spec = Spec::new(Kind::A);
+    spec.grid = 0.5;
+    spec.headings = 3;
+    let frames: Vec<Vec<MarkerPose>> = generate(&level, &spec, &|_| {})
+        .images
+        .into_iter()
+        .map(|i| i.markers)
+        .filter(|m| !m.is_empty())
+        .take(12)
+        .collect();
+    let specs = |m: &Arc<Model>| {
+        vec![
+            LocalizerSpec::MlPerMarker(m.clone()),
+            LocalizerSpec::MlEkf(m.clone()),
+        ]
+    };
+    let start = level.level.start_pose.into();
+    let run = |roster: &mut Roster| {
+        let mut out = Vec::new();
+        let mut est = Estimates::default();
+        for markers in &frames {
+            let input = TickInput {
+                odometry: Motion::default(),
+                markers: Some(markers),
+            };
+            roster.update(&input, start, &mut est);
+            out.push(est.clone());
+        }
+        out
+    };
+    let mut swapped = Roster::new(&specs(&a), &level, start);
+    swapped.set_model(&b);
+    let on_b = run(&mut Roster::new(&specs(&b), &level, start));
+    assert_eq!(run(&mut swapped), on_b, "the swapped model, noise and all");
+    assert_ne!(run(&mut Roster::new(&specs(&a), &level, start)), on_b);
+}

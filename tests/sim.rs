@@ -516,3 +516,99 @@ fn holding_the_run_pauses_between_ticks_and_changes_nothing_it_computes() {
         "a paused run goes on exactly as one never paused"
     );
 }
+
+#[test]
+fn the_history_renders_every_frame_again_and_reruns_the_localizers_to_the_same_estimates() {
+    use rafsim::localization::{EkfTuning, Roster};
+    use rafsim::telemetry::history::{History, Rerun, mean_errors};
+    let setup = localized(8);
+    let mut app = headless_app_with(setup.clone(), |app| {
+        app.insert_resource(History::default());
+    });
+    let mut captured = Vec::new();
+    for _ in 0..900 {
+        app.update();
+        let tick = app.world().resource::<Clock>().tick;
+        if let Some(f) = &app.world().resource::<CameraSensor>().latest
+            && f.tick == tick
+        {
+            captured.push((f.tick, f.frame.pixels.clone()));
+        }
+    }
+    // Every frame rendered again from its record is the frame the detector read.
+    app.world_mut()
+        .resource_scope(|w, mut camera: bevy::prelude::Mut<CameraSensor>| {
+            let history = w.resource::<History>();
+            let field = w.resource::<rafsim::field::Field>();
+            assert_eq!(history.frames.len(), captured.len());
+            for (rec, (tick, pixels)) in history.frames.iter().zip(&captured).step_by(7) {
+                assert_eq!(rec.tick, *tick);
+                let again = camera.render(&field.scene, &rec.parts, &rec.robot_pose, rec.index);
+                assert!(again.pixels == *pixels, "frame at tick {tick} differs");
+            }
+        });
+    let w = app.world();
+    let history = w.resource::<History>();
+    assert_eq!(history.ticks.len(), 900);
+    assert_eq!(history.frames.len(), captured.len());
+    assert_eq!(history.frames.len(), 90, "10 Hz for 9 s");
+    let seen: usize = history
+        .frames
+        .iter()
+        .map(|f| f.markers.as_ref().map_or(0, |m| m.len()))
+        .sum();
+    assert!(seen > 50, "the tour sees markers: {seen}");
+    assert_eq!(history.frame_at(15).map(|f| f.tick), Some(10));
+    assert_eq!(history.frame_at(5).map(|f| f.tick), None);
+    // The run's own localizers over the history: the run's own estimates, tick for tick.
+    let log = w.resource::<rafsim::telemetry::EstimateLog>();
+    let level = &setup.level;
+    let roster = || Roster::new(&setup.localizers, level, setup.start_pose());
+    let mut rerun = Rerun::new(roster());
+    let mut steps = 0;
+    while !rerun.step(history, 100) {
+        steps += 1;
+    }
+    assert_eq!(steps, 8, "900 ticks in steps of 100");
+    assert_eq!(rerun.log.names, log.names);
+    assert!(rerun.log.records == log.records, "the rerun differs");
+    // What if the gate refused every marker: the analytic EKF becomes dead reckoning.
+    let closed = EkfTuning {
+        gate: 0.0,
+        ..EkfTuning::default()
+    };
+    let mut rerun = Rerun::new(Roster::tuned(
+        &setup.localizers,
+        level,
+        setup.start_pose(),
+        &closed,
+    ));
+    rerun.step(history, usize::MAX);
+    let last = rerun.log.records.last().unwrap();
+    let (odo, ekf) = (last.estimates[1].unwrap(), last.estimates[2].unwrap());
+    assert_eq!(odo.pose, ekf.pose, "no fix: the EKF is dead reckoning");
+    assert!(
+        rerun
+            .log
+            .records
+            .iter()
+            .all(|r| !r.estimates[2].unwrap().fix)
+    );
+    let errors = mean_errors(log, history);
+    assert_eq!(errors[0], Some(0.0), "the truth");
+    assert!(errors[2].unwrap() < 0.05, "{errors:?}");
+    // A new run in the same app starts a new history.
+    let mut app = app;
+    app.world_mut()
+        .insert_resource(setup.clone().with_config(SimConfig {
+            seed: 9,
+            camera_hz: 10,
+            ..SimConfig::default()
+        }));
+    for _ in 0..10 {
+        app.update();
+    }
+    let h = app.world().resource::<History>();
+    assert_eq!(h.ticks.first().map(|t| t.tick), Some(1));
+    assert!(h.ticks.len() <= 10);
+}

@@ -207,3 +207,48 @@ fn bad_play_arguments_exit_2_before_any_window() {
         );
     }
 }
+
+#[test]
+fn keys_typed_into_the_window_drive_the_robot() {
+    if !have_xvfb() {
+        return;
+    }
+    let found = Command::new("xdotool").arg("version").output().is_ok();
+    if !found {
+        assert!(std::env::var_os("CI").is_none(), "CI must install xdotool");
+        eprintln!("xdotool not found: the keyboard test is skipped (apt-get install xdotool)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("report.json");
+    // Free play on the official field; W held down from when the window is mapped (typed by
+    // XTEST, as a keyboard would) until the run has done its ticks.
+    let script = format!(
+        "{bin} play --exit-after-ticks 400 --speed 2 --width 800 --height 500 --report {report} & \
+         pid=$!; \
+         xdotool search --sync --onlyvisible --name rafsim windowfocus mousemove 400 250; \
+         xdotool keydown w; wait $pid; status=$?; xdotool keyup w; exit $status",
+        bin = common::bin(),
+        report = report.display()
+    );
+    let mut cmd = Command::new("xvfb-run");
+    cmd.args(["-a", "-s", "-screen 0 1280x800x24", "sh", "-c", &script])
+        .current_dir(common::root());
+    let lvp = Path::new("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json");
+    if lvp.exists() {
+        cmd.env("VK_ICD_FILENAMES", lvp);
+    }
+    let out = cmd.output().expect("xvfb-run runs");
+    ok(&out);
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let f = &r["attempts"][0]["robot_final"];
+    let (x, y) = (f["x"].as_f64().unwrap(), f["y"].as_f64().unwrap());
+    let start = common::official().level.start_pose;
+    let moved = ((x - start.x).powi(2) + (y - start.y).powi(2)).sqrt();
+    assert!(
+        moved > 0.1,
+        "W held for the run moved the robot {moved:.3} m (from {:.3}, {:.3} to {x:.3}, {y:.3})",
+        start.x,
+        start.y
+    );
+}

@@ -89,6 +89,7 @@ pub fn run_match(a: MatchArgs) -> CliResult {
         round: a.round,
         localizer: a.localizer.clone(),
         time_limit: a.time_limit,
+        ..Default::default()
     };
     if let Some(s) = a.speed
         && !(s.is_finite() && s > 0.0)

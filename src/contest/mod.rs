@@ -148,7 +148,7 @@ pub fn attempt_setup(
     let needs_camera = specs
         .iter()
         .any(|l| !matches!(l, LocalizerSpec::Truth | LocalizerSpec::Odometry));
-    setup.vision = needs_camera.then_some(Backend::Rust);
+    setup.vision = needs_camera.then_some(prep.overrides.detector.unwrap_or(Backend::Rust));
     setup.controller = match replay {
         Some(r) => ControllerSetup::Replay(Arc::new(r.commands.clone())),
         None => ControllerSetup::Custom(Arc::new(s.autopilot_setup())),
@@ -373,6 +373,9 @@ fn judge(
             localizers: s.localizers(),
             camera: prep.level.camera.name.clone(),
             camera_hz: s.camera_hz,
+            noise_sigma: s.camera_noise.noise_sigma,
+            odometry: prep.level.robot.odometry.clone(),
+            detector: prep.overrides.detector.unwrap_or_default(),
             time_limit: s.rules.time_limit,
             processing_delay: s.rules.processing_delay,
         },

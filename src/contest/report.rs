@@ -164,6 +164,10 @@ pub struct ScenarioInfo {
     pub localizers: Vec<String>,
     pub camera: String,
     pub camera_hz: u32,
+    /// Gaussian pixel noise (grey levels).
+    pub noise_sigma: f32,
+    pub odometry: crate::robot::OdometryNoise,
+    pub detector: crate::vision::Backend,
     pub time_limit: f64,
     pub processing_delay: f64,
 }

@@ -131,6 +131,18 @@ pub struct Overrides {
     pub round: Option<u8>,
     pub localizer: Option<String>,
     pub time_limit: Option<f64>,
+    /// A camera preset instead of the scenario's camera (the window's settings).
+    #[serde(default)]
+    pub camera: Option<String>,
+    /// Gaussian pixel noise (grey levels) instead of the scenario's.
+    #[serde(default)]
+    pub noise_sigma: Option<f32>,
+    /// The robot's odometry noise instead of the scenario's.
+    #[serde(default)]
+    pub odometry: Option<OdometryNoise>,
+    /// The detector (the pure-Rust one unless given; OpenCV's where built).
+    #[serde(default)]
+    pub detector: Option<crate::vision::Backend>,
 }
 
 /// A scenario ready to run: overrides applied, its level (with the scenario's camera and
@@ -326,6 +338,26 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
             return Err(cli(format!("--time-limit must be in (0, 3600] s, got {t}")));
         }
         s.rules.time_limit = t;
+    }
+    if let Some(cam) = &overrides.camera {
+        if CameraConfig::preset(cam).is_none() {
+            return Err(cli(format!(
+                "camera: unknown preset `{cam}` (known: {})",
+                CameraConfig::PRESETS.join(", ")
+            )));
+        }
+        s.camera = Some(cam.clone());
+    }
+    if let Some(sigma) = overrides.noise_sigma {
+        s.camera_noise.noise_sigma = sigma;
+    }
+    if let Some(o) = &overrides.odometry {
+        s.odometry = Some(o.clone());
+    }
+    if overrides.detector == Some(crate::vision::Backend::Opencv) && !cfg!(feature = "opencv") {
+        return Err(cli(
+            "detector: OpenCV is not built in (build with --features opencv)".into(),
+        ));
     }
     s.check().map_err(|(_, m)| cli(m))?;
     let base = path.parent().unwrap_or(Path::new("."));

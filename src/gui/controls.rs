@@ -75,6 +75,11 @@ pub enum Action {
     Help,
     /// The next view mode.
     NextView,
+    /// The timeline one camera frame back (the run pauses) or forward.
+    ScrubBack,
+    ScrubForward,
+    /// The timeline back to now (the run goes on if the timeline paused it).
+    Live,
 }
 
 /// The key → action table; also what the help overlay lists.
@@ -112,6 +117,13 @@ pub const KEYS: &[(KeyCode, Action, &str)] = &[
         Action::NextView,
         "V: view (orbit, top-down, follow, robot's eye)",
     ),
+    (
+        KeyCode::Comma,
+        Action::ScrubBack,
+        ", and .: the timeline one frame back or forward",
+    ),
+    (KeyCode::Period, Action::ScrubForward, ""),
+    (KeyCode::KeyL, Action::Live, "L: the timeline back to now"),
 ];
 
 /// What a key press does, if anything.
@@ -186,6 +198,12 @@ pub struct UiState {
     /// Asked for, not yet done: a restart, a round.
     pub restart: bool,
     pub round: Option<u8>,
+    /// The timeline shows this tick instead of now (the run is paused meanwhile).
+    pub scrub: Option<u64>,
+    /// Frames to move the timeline by (`,` and `.`), not yet done.
+    pub nudge: i64,
+    /// Whether going live again resumes the run (it ran when the timeline paused it).
+    pub resume: bool,
 }
 
 impl Default for UiState {
@@ -202,6 +220,9 @@ impl Default for UiState {
             localizer: 0,
             restart: false,
             round: None,
+            scrub: None,
+            nudge: 0,
+            resume: false,
         }
     }
 }
@@ -216,19 +237,28 @@ impl UiState {
         match action {
             Action::ToggleMagnet => self.magnet = !self.magnet,
             Action::TogglePause => {
+                if self.scrub.is_some() {
+                    self.scrub = None;
+                    self.resume = false;
+                }
                 self.paused = !self.paused;
                 self.steps = 0;
             }
             Action::Step => {
+                self.live();
                 self.paused = true;
                 self.steps += 1;
             }
             Action::Faster => self.speed = (self.speed + 1).min(SPEEDS.len() - 1),
             Action::Slower => self.speed = self.speed.saturating_sub(1),
-            Action::Restart => self.restart = true,
+            Action::Restart => {
+                self.restart = true;
+                self.live();
+            }
             Action::Round(n) => {
                 self.round = Some(n);
                 self.restart = true;
+                self.live();
             }
             Action::ToggleAutopilot => self.autopilot = !self.autopilot,
             Action::NextLocalizer => {
@@ -239,6 +269,38 @@ impl UiState {
             Action::Freeze => self.frozen = !self.frozen,
             Action::Help => self.help = !self.help,
             Action::NextView => self.view = self.view.next(),
+            Action::ScrubBack => self.nudge -= 1,
+            Action::ScrubForward => self.nudge += 1,
+            Action::Live => self.live(),
+        }
+    }
+
+    /// Shows tick `tick` of the run on the timeline, pausing the run.
+    pub fn scrub_to(&mut self, tick: u64) {
+        if self.scrub.is_none() {
+            self.resume = !self.paused;
+            self.paused = true;
+            self.steps = 0;
+        }
+        self.scrub = Some(tick);
+    }
+
+    /// Moves the timeline by the frames asked for (`,` and `.`): `frame_ticks` ticks a frame,
+    /// within ticks 1 to `now`.
+    pub fn apply_nudge(&mut self, now: u64, frame_ticks: u64) {
+        let n = std::mem::take(&mut self.nudge);
+        if n == 0 || now == 0 {
+            return;
+        }
+        let from = self.scrub.unwrap_or(now) as i64;
+        let to = (from + n * frame_ticks.max(1) as i64).clamp(1, now as i64) as u64;
+        self.scrub_to(to);
+    }
+
+    /// The timeline back to now; the run goes on if the timeline paused it.
+    pub fn live(&mut self) {
+        if self.scrub.take().is_some() && std::mem::take(&mut self.resume) {
+            self.paused = false;
         }
     }
 
@@ -320,6 +382,9 @@ mod tests {
             Action::Freeze,
             Action::Help,
             Action::NextView,
+            Action::ScrubBack,
+            Action::ScrubForward,
+            Action::Live,
         ] {
             assert!(KEYS.iter().any(|(_, b, _)| *b == a), "{a:?} has no key");
         }
@@ -356,5 +421,49 @@ mod tests {
             ui.apply(Action::NextView, 3);
         }
         assert_eq!(ui.view, ViewMode::Orbit);
+    }
+
+    #[test]
+    fn the_timeline_pauses_the_run_moves_by_frames_and_goes_live_as_it_found_it() {
+        let mut ui = UiState::default();
+        ui.apply(Action::ScrubBack, 1);
+        ui.apply(Action::ScrubBack, 1);
+        ui.apply_nudge(100, 3);
+        assert_eq!(ui.scrub, Some(94));
+        assert!(ui.paused, "looking back pauses the run");
+        ui.apply(Action::ScrubForward, 1);
+        ui.apply_nudge(100, 3);
+        assert_eq!(ui.scrub, Some(97));
+        for _ in 0..10 {
+            ui.apply(Action::ScrubForward, 1);
+        }
+        ui.apply_nudge(100, 3);
+        assert_eq!(ui.scrub, Some(100), "not past now");
+        for _ in 0..100 {
+            ui.apply(Action::ScrubBack, 1);
+        }
+        ui.apply_nudge(100, 3);
+        assert_eq!(ui.scrub, Some(1), "not before the first tick");
+        ui.apply(Action::Live, 1);
+        assert_eq!(ui.scrub, None);
+        assert!(!ui.paused, "it was running: it runs again");
+        // Paused before: live again stays paused.
+        ui.apply(Action::TogglePause, 1);
+        ui.scrub_to(40);
+        ui.apply(Action::Live, 1);
+        assert!(ui.paused);
+        // P while looking back: now, and running.
+        ui.scrub_to(40);
+        ui.apply(Action::TogglePause, 1);
+        assert_eq!((ui.scrub, ui.paused), (None, false));
+        // A restart leaves the timeline.
+        ui.scrub_to(10);
+        ui.apply(Action::Restart, 1);
+        assert_eq!((ui.scrub, ui.paused), (None, false));
+        // No run yet: nothing to look back on.
+        let mut fresh = UiState::default();
+        fresh.apply(Action::ScrubBack, 1);
+        fresh.apply_nudge(0, 3);
+        assert_eq!(fresh.scrub, None);
     }
 }

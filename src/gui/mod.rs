@@ -10,13 +10,17 @@
 //! window gives the report `rafsim match` gives (a test).
 //!
 //! Modules: [`controls`] (keys → commands and the window's state, plain data), [`scene`] (the 3D
-//! field from the level), [`panels`] (egui: camera frame, localizers, map, plots, HUD, help).
-//! Nothing here reads files or starts threads on its own (the browser build will run it); the
-//! command line's `--screenshot` and `--report` outputs are native-only.
+//! field from the level), [`panels`] (egui: camera frame, localizers, map, plots, HUD, help),
+//! [`timeline`] (looking back, "what if"), [`jobs`] (a model trained in the background).
+//! Nothing here reads files or starts threads on its own (the browser build will run it): the
+//! command line's `--screenshot` and `--report` outputs, the exports, a "what if" model file and
+//! the jobs panel's thread are native-only.
 
 pub mod controls;
+pub mod jobs;
 pub mod panels;
 pub mod scene;
+pub mod timeline;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -109,6 +113,7 @@ impl Session {
             round: opts.round,
             localizer: opts.localizer.clone(),
             time_limit: None,
+            ..Default::default()
         };
         let (text, path) = match (&opts.replay, &opts.scenario) {
             (Some(r), _) => (r.scenario_text.clone(), PathBuf::from(&r.scenario_path)),
@@ -156,6 +161,37 @@ impl Session {
         }
         let overrides = Overrides {
             round: Some(round),
+            ..self.overrides.clone()
+        };
+        let prep =
+            scenario::prepare(&self.text, &self.path, &overrides).map_err(|e| e.to_string())?;
+        self.overrides = overrides;
+        self.prep = Arc::new(prep);
+        Ok(())
+    }
+
+    /// The settings the run is played with (the scenario's unless changed in the window).
+    pub fn settings(&self) -> panels::RunSettings {
+        let s = &self.prep.scenario;
+        panels::RunSettings {
+            camera: self.overrides.camera.clone().unwrap_or_default(),
+            noise_sigma: s.camera_noise.noise_sigma,
+            odometry: self.prep.level.robot.odometry.clone(),
+            detector: self.overrides.detector.unwrap_or_default(),
+        }
+    }
+
+    /// Plays with `settings` from the next restart on (the scenario checks them as it checks
+    /// the command line's). The ML localizers keep their model.
+    fn apply_settings(&mut self, settings: &panels::RunSettings) -> Result<(), String> {
+        if self.replay.is_some() {
+            return Err("a replay plays as it was recorded".into());
+        }
+        let overrides = Overrides {
+            camera: (!settings.camera.is_empty()).then(|| settings.camera.clone()),
+            noise_sigma: Some(settings.noise_sigma),
+            odometry: Some(settings.odometry.clone()),
+            detector: Some(settings.detector),
             ..self.overrides.clone()
         };
         let prep =
@@ -327,6 +363,10 @@ impl Plugin for GuiPlugin {
             .init_resource::<Script>()
             .init_resource::<OrbitCamera>()
             .init_resource::<panels::PanelState>()
+            .init_resource::<timeline::Replayed>()
+            .init_resource::<timeline::WhatIf>()
+            .init_resource::<jobs::Jobs>()
+            .init_resource::<crate::telemetry::history::History>()
             .init_resource::<HoldAt>()
             .init_resource::<FrameStats>()
             .add_systems(Startup, setup_view)
@@ -343,10 +383,14 @@ impl Plugin for GuiPlugin {
                     ours_begin,
                     keyboard,
                     apply_ui,
+                    timeline::rerender,
+                    timeline::what_if,
+                    jobs::jobs_system,
                     respawn_field,
                     sync_scene,
                     mouse_orbit,
                     place_camera,
+                    place_eye,
                     draw_gizmos,
                     script,
                     software_renderer,
@@ -505,12 +549,77 @@ impl Default for OrbitCamera {
 #[derive(Component)]
 pub struct MainCamera;
 
-fn setup_view(mut commands: Commands, mut egui: ResMut<bevy_egui::EguiGlobalSettings>) {
+/// The robot's eye on the GPU: a camera with the robot camera's vertical field of view, drawn
+/// into an image the camera panel shows beside the CPU frame (off unless asked for: on a
+/// software renderer it costs a second 3D pass).
+#[derive(Component)]
+pub struct EyeCamera;
+
+/// The image the [`EyeCamera`] draws into.
+#[derive(Resource)]
+pub struct EyeImage {
+    pub handle: Handle<Image>,
+    pub size: UVec2,
+}
+
+/// The robot camera's vertical field of view (rad): Bevy's projection is a centred pinhole, so
+/// the GPU view has the real camera's fy and aspect but neither its principal point nor its
+/// lens distortion (the CPU frame has both).
+fn eye_fov(cam: &crate::camera::CameraConfig) -> f32 {
+    (2.0 * (f64::from(cam.height) / 2.0 / cam.fy).atan()) as f32
+}
+
+/// Where the robot's camera is, as a Bevy transform.
+fn eye_transform(cam: &crate::camera::CameraConfig, robot: &crate::math::Pose2) -> Transform {
+    let (r, c) = cam.world_pose(robot);
+    Transform::from_translation(scene::to_bevy(c)).with_rotation(scene::camera_rot_to_bevy(r))
+}
+
+fn setup_view(
+    mut commands: Commands,
+    mut egui: ResMut<bevy_egui::EguiGlobalSettings>,
+    mut textures: ResMut<bevy_egui::EguiUserTextures>,
+    mut images: ResMut<Assets<Image>>,
+    session: Res<Session>,
+) {
     commands.spawn((
         MainCamera,
         Camera3d::default(),
         Transform::from_xyz(0.0, 2.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y),
     ));
+    // The GPU eye: at most 640 px wide, the robot camera's aspect.
+    let cam = &session.prep.level.camera;
+    let k = (640.0 / f64::from(cam.width)).min(1.0);
+    let size = UVec2::new(
+        ((f64::from(cam.width) * k) as u32).max(1),
+        ((f64::from(cam.height) * k) as u32).max(1),
+    );
+    let image = Image::new_target_texture(
+        size.x,
+        size.y,
+        bevy::render::render_resource::TextureFormat::Bgra8UnormSrgb,
+        None,
+    );
+    let handle = images.add(image);
+    textures.add_image(bevy_egui::EguiTextureHandle::Strong(handle.clone()));
+    commands.spawn((
+        EyeCamera,
+        Camera3d::default(),
+        Camera {
+            order: -1,
+            is_active: false,
+            clear_color: ClearColorConfig::Custom(Color::srgb(0.16, 0.17, 0.2)),
+            ..default()
+        },
+        bevy::camera::RenderTarget::Image(handle.clone().into()),
+        Projection::Perspective(PerspectiveProjection {
+            fov: eye_fov(cam),
+            aspect_ratio: size.x as f32 / size.y as f32,
+            ..default()
+        }),
+        Transform::default(),
+    ));
+    commands.insert_resource(EyeImage { handle, size });
     // The panels get a camera of their own, over the whole window: the 3D camera's viewport is
     // then the rect the panels leave (bevy_egui's side_panel example).
     egui.auto_create_primary_context = false;
@@ -545,10 +654,11 @@ fn setup_view(mut commands: Commands, mut egui: ResMut<bevy_egui::EguiGlobalSett
 
 /// On a software renderer (lavapipe, SwiftShader) shadows and MSAA cost more than the rest of
 /// the frame: switch them off once the adapter is known.
+#[allow(clippy::type_complexity)]
 fn software_renderer(
     info: Option<Res<bevy::render::renderer::RenderAdapterInfo>>,
     mut done: Local<bool>,
-    mut cams: Query<Entity, With<MainCamera>>,
+    mut cams: Query<Entity, Or<(With<MainCamera>, With<EyeCamera>)>>,
     mut lights: Query<&mut DirectionalLight>,
     mut commands: Commands,
 ) {
@@ -609,11 +719,21 @@ fn apply_ui(
     mut session: ResMut<Session>,
     mut hold: ResMut<HoldAt>,
     mut time: ResMut<Time<Virtual>>,
+    mut panel: ResMut<panels::PanelState>,
     clock: Option<Res<Clock>>,
     script: Res<Script>,
     run: Option<Res<MatchRun>>,
 ) {
     let _cpu = span();
+    if let Some(settings) = panel.apply.take() {
+        match session.apply_settings(&settings) {
+            Ok(()) => {
+                panel.message = "settings applied: the run starts again".into();
+                ui.apply(controls::Action::Restart, 0);
+            }
+            Err(e) => panel.message = e,
+        }
+    }
     if ui.restart {
         ui.restart = false;
         if let Some(r) = ui.round.take()
@@ -635,7 +755,11 @@ fn apply_ui(
             session.switch.set_localizer(name);
         }
     }
-    let now = clock.map_or(0, |c| c.tick);
+    let now = clock.as_ref().map_or(0, |c| c.tick);
+    let frame_ticks = clock.as_ref().map_or(1, |c| {
+        u64::from(c.tick_hz) / u64::from(session.prep.scenario.camera_hz.max(1))
+    });
+    ui.apply_nudge(now, frame_ticks);
     let paused_at = if ui.paused {
         let at = hold.0.unwrap_or(now).max(now) + std::mem::take(&mut ui.steps);
         Some(at)
@@ -697,9 +821,14 @@ fn respawn_field(
     *shown = Some(field.level.clone());
 }
 
-/// Moves the robot and the parts to where the physics has them; parts take their type's colour.
+/// Moves the robot and the parts to where the physics has them (or had them, at the tick the
+/// timeline shows); parts take their type's colour.
+#[allow(clippy::type_complexity, clippy::too_many_arguments)]
 fn sync_scene(
     physics: Option<Res<Physics>>,
+    ui: Res<UiState>,
+    history: Res<crate::telemetry::history::History>,
+    replayed: Res<timeline::Replayed>,
     referee: Option<Res<Referee>>,
     mats: Option<Res<scene::PartMaterials>>,
     mut robot: Query<&mut Transform, (With<scene::RobotRoot>, Without<scene::PartMesh>)>,
@@ -711,14 +840,26 @@ fn sync_scene(
 ) {
     let _cpu = span();
     let Some(physics) = physics else { return };
+    let then = ui.scrub.and_then(|t| history.at(t));
     if let Ok(mut t) = robot.single_mut() {
-        *t = scene::robot_transform(&physics.robot_pose());
+        *t = scene::robot_transform(&then.map_or_else(|| physics.robot_pose(), |r| r.truth));
     }
-    let poses = physics.part_poses();
+    let poses: Vec<(glam::DVec3, glam::DMat3)> = match then {
+        Some(_) => replayed
+            .parts
+            .iter()
+            .map(|p| (p.centre, p.rotation))
+            .collect(),
+        None => physics
+            .part_poses()
+            .iter()
+            .map(|p| (p.centre, p.rotation))
+            .collect(),
+    };
     for (p, mut t, mut m) in &mut parts {
-        if let Some(pose) = poses.get(p.0) {
-            *t = Transform::from_translation(scene::to_bevy(pose.centre))
-                .with_rotation(scene::rot_to_bevy(pose.rotation));
+        if let Some((centre, rotation)) = poses.get(p.0) {
+            *t = Transform::from_translation(scene::to_bevy(*centre))
+                .with_rotation(scene::rot_to_bevy(*rotation));
         }
         if let (Some(r), Some(mats)) = (&referee, &mats)
             && let Some(rec) = r.parts.get(p.0)
@@ -778,7 +919,7 @@ fn place_camera(
         v.physical_size.x as f64 / v.physical_size.y.max(1) as f64
     });
     let robot = physics.map(|p| p.robot_pose()).unwrap_or_default();
-    let mut fov = std::f32::consts::FRAC_PI_4;
+    let fov = std::f32::consts::FRAC_PI_4;
     let (eye, target, up) = match ui.view {
         ViewMode::Orbit => {
             let (s, c) = orbit.yaw.sin_cos();
@@ -808,12 +949,9 @@ fn place_camera(
         ViewMode::Eye => {
             let Some(field) = field else { return };
             let cam = &field.level.camera;
-            let (r, c) = cam.world_pose(&robot);
-            fov = (2.0 * (f64::from(cam.height) / 2.0 / cam.fy).atan()) as f32;
-            *t = Transform::from_translation(scene::to_bevy(c))
-                .with_rotation(scene::camera_rot_to_bevy(r));
+            *t = eye_transform(cam, &robot);
             if let Projection::Perspective(p) = &mut *proj {
-                p.fov = fov;
+                p.fov = eye_fov(cam);
             }
             return;
         }
@@ -827,12 +965,49 @@ fn place_camera(
     }
 }
 
+/// The GPU eye follows the robot (where the timeline has it) while the panel shows it.
+fn place_eye(
+    panel: Res<panels::PanelState>,
+    ui: Res<UiState>,
+    history: Res<crate::telemetry::history::History>,
+    physics: Option<Res<Physics>>,
+    field: Option<Res<Field>>,
+    mut eye: Query<(&mut Camera, &mut Transform, &mut Projection), With<EyeCamera>>,
+) {
+    let _cpu = span();
+    let Ok((mut camera, mut t, mut proj)) = eye.single_mut() else {
+        return;
+    };
+    let on = panel.gpu_eye && physics.is_some();
+    if camera.is_active != on {
+        camera.is_active = on;
+    }
+    let (Some(physics), Some(field), true) = (physics, field, on) else {
+        return;
+    };
+    let robot = ui
+        .scrub
+        .and_then(|t| history.at(t))
+        .map_or_else(|| physics.robot_pose(), |r| r.truth);
+    let cam = &field.level.camera;
+    *t = eye_transform(cam, &robot);
+    if let Projection::Perspective(p) = &mut *proj {
+        let fov = eye_fov(cam);
+        if p.fov != fov {
+            p.fov = fov;
+        }
+    }
+}
+
 /// The camera's frustum, each localizer's estimate on the floor.
+#[allow(clippy::too_many_arguments)]
 fn draw_gizmos(
     mut gizmos: Gizmos,
     physics: Option<Res<Physics>>,
     field: Option<Res<Field>>,
     estimates: Option<Res<crate::localization::Estimates>>,
+    log: Option<Res<crate::telemetry::EstimateLog>>,
+    history: Res<crate::telemetry::history::History>,
     panel: Res<panels::PanelState>,
     ui: Res<UiState>,
 ) {
@@ -840,7 +1015,23 @@ fn draw_gizmos(
     let (Some(physics), Some(field)) = (physics, field) else {
         return;
     };
-    let robot = physics.robot_pose();
+    let then = ui.scrub.and_then(|t| history.at(t));
+    let robot = then.map_or_else(|| physics.robot_pose(), |r| r.truth);
+    // The estimates at the tick shown.
+    let shown: Vec<(String, Option<crate::localization::PoseEstimate>)> =
+        match (ui.scrub, &log, &estimates) {
+            (Some(t), Some(log), _) => panels::estimates_at(log, t)
+                .map(|r| {
+                    log.names
+                        .iter()
+                        .cloned()
+                        .zip(r.estimates.iter().copied())
+                        .collect()
+                })
+                .unwrap_or_default(),
+            (None, _, Some(est)) => est.0.iter().map(|e| (e.name.clone(), e.estimate)).collect(),
+            _ => Vec::new(),
+        };
     if ui.view != ViewMode::Eye {
         let (c, corners) = scene::frustum(&field.level.camera, &robot, 0.45);
         let colour = Color::srgb(1.0, 0.9, 0.2);
@@ -853,13 +1044,13 @@ fn draw_gizmos(
             );
         }
     }
-    if let Some(est) = estimates {
-        for (i, e) in est.0.iter().enumerate() {
-            let Some(p) = e.estimate else { continue };
-            if !panel.shown(&e.name) {
+    {
+        for (i, (name, estimate)) in shown.iter().enumerate() {
+            let Some(p) = estimate else { continue };
+            if !panel.shown(name) {
                 continue;
             }
-            let [r, g, b] = panels::colour_of(i, &e.name);
+            let [r, g, b] = panels::colour_of(i, name);
             let colour = Color::srgb(r, g, b);
             let at = glam::DVec3::new(p.pose.x, p.pose.y, 0.004);
             let tip = at + 0.12 * glam::DVec3::new(p.pose.theta.cos(), p.pose.theta.sin(), 0.0);

@@ -16,6 +16,7 @@ use bevy_egui::{EguiContext, EguiContexts};
 use glam::{DVec2, DVec3};
 
 use super::controls::{self, Action, UiState, ViewMode};
+use super::timeline::{Replayed, WhatIf};
 use super::{MainCamera, Session, set_viewport};
 use crate::contest::MatchRun;
 use crate::field::Field;
@@ -25,7 +26,8 @@ use crate::localization::Estimates;
 use crate::math::{Pose2, matrix_from_rodrigues, wrap_angle};
 use crate::physics::Physics;
 use crate::sim::{CameraFrame, CameraSensor, Clock, Driver, Robot, RunStatus};
-use crate::telemetry::{EstimateLog, Telemetry};
+use crate::telemetry::history::History;
+use crate::telemetry::{EstimateLog, EstimateRecord, Telemetry, TickRecord};
 use crate::vision::perception::{FrameObservations, Perception};
 
 /// Colours of the localizers, in the roster's order (the truth is always white).
@@ -65,14 +67,32 @@ pub struct PanelState {
     observations: Option<Arc<FrameObservations>>,
     /// The tick of the frame uploaded to the texture.
     uploaded: Option<u64>,
-    /// Which localizers the classroom view compares (indices into the roster).
-    pub compare: Option<(usize, usize)>,
+    /// The classroom view: only these two localizers (and the truth) in the map, the plots
+    /// and the 3D view, and their conclusions side by side for a frozen frame.
+    pub compare: Option<(String, String)>,
     /// Draw each marker's axes from its rvec/tvec.
     pub no_axes: bool,
+    /// Show the robot's eye drawn by the GPU under the CPU frame.
+    pub gpu_eye: bool,
     /// An export asked for by a button, done by `gui::exports`.
     pub export: Option<Export>,
     /// What the last export wrote (or why it failed).
     pub message: String,
+    /// The settings being edited (from the session's when first shown).
+    pub draft: Option<RunSettings>,
+    /// Settings to play with, asked for by the Apply button (done by `gui::apply_ui`).
+    pub apply: Option<RunSettings>,
+}
+
+/// The settings of a run the window can change (each restarts the run).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSettings {
+    /// A camera preset (empty: the scenario's camera).
+    pub camera: String,
+    /// Gaussian pixel noise (grey levels).
+    pub noise_sigma: f32,
+    pub odometry: crate::robot::OdometryNoise,
+    pub detector: crate::vision::Backend,
 }
 
 /// One-click exports of the run so far, into `out/`.
@@ -88,7 +108,10 @@ pub enum Export {
 impl PanelState {
     /// Whether a localizer is drawn.
     pub fn shown(&self, name: &str) -> bool {
-        !self.hidden.contains(name)
+        match &self.compare {
+            Some((a, b)) => name == a || name == b,
+            None => !self.hidden.contains(name),
+        }
     }
 }
 
@@ -108,19 +131,51 @@ pub struct RunView<'w> {
     field: Option<Res<'w, Field>>,
     run: Option<Res<'w, MatchRun>>,
     status: Option<Res<'w, RunStatus>>,
+    history: Option<Res<'w, History>>,
+    replayed: Option<Res<'w, Replayed>>,
+    setup: Option<Res<'w, crate::RunSetup>>,
+}
+
+/// The record of tick `tick` in records sorted by tick.
+fn record_at<T>(records: &[T], tick: u64, key: impl Fn(&T) -> u64) -> Option<&T> {
+    records
+        .binary_search_by_key(&tick, key)
+        .ok()
+        .map(|i| &records[i])
+}
+
+/// The estimates after tick `tick`.
+pub fn estimates_at(log: &EstimateLog, tick: u64) -> Option<&EstimateRecord> {
+    record_at(&log.records, tick, |r| r.tick)
+}
+
+fn telemetry_at(t: &Telemetry, tick: u64) -> Option<&TickRecord> {
+    record_at(&t.records, tick, |r| r.tick)
+}
+
+impl RunView<'_> {
+    /// The tick shown: the timeline's, or now.
+    fn shown_tick(&self, ui: &UiState) -> Option<u64> {
+        ui.scrub.or(self.clock.as_ref().map(|c| c.tick))
+    }
 }
 
 /// Draws every panel and gives the 3D view the rect they leave.
+#[allow(clippy::too_many_arguments)]
 pub fn ui_system(
     mut contexts: EguiContexts,
     mut ui_state: ResMut<UiState>,
     mut panel: ResMut<PanelState>,
+    mut what_if: ResMut<WhatIf>,
+    mut jobs: ResMut<super::jobs::Jobs>,
     session: Res<Session>,
     view: RunView,
     mut camera: Query<&mut Camera, (With<MainCamera>, Without<EguiContext>)>,
     window: Query<&Window, With<PrimaryWindow>>,
+    eye: Option<Res<super::EyeImage>>,
 ) -> Result {
     let _cpu = super::span();
+    let eye = eye.and_then(|e| Some((contexts.image_id(&e.handle)?, e.size)));
     let ctx = contexts.ctx_mut()?.clone();
     let mut root = egui::Ui::new(
         ctx.clone(),
@@ -139,9 +194,12 @@ pub fn ui_system(
             egui::ScrollArea::vertical().show(ui, |ui| {
                 hud(ui, &view, &ui_state, &session, &mut actions);
                 ui.separator();
-                localizer_table(ui, &view, &mut panel);
+                localizer_table(ui, &view, &ui_state, &mut panel);
                 ui.separator();
-                settings(ui, &view, &mut ui_state, &session, &mut actions);
+                classroom(ui, &view, &mut panel, &mut what_if);
+                jobs_panel(ui, &mut jobs);
+                ui.separator();
+                settings(ui, &view, &mut ui_state, &session, &mut panel, &mut actions);
                 ui.separator();
                 ui.horizontal(|ui| {
                     if ui.button("Export report").clicked() {
@@ -164,15 +222,16 @@ pub fn ui_system(
         .default_size(400.0)
         .max_size(700.0)
         .show(&mut root, |ui| {
-            camera_panel(ui, &view, &ui_state, &mut panel);
+            camera_panel(ui, &view, &ui_state, &mut panel, eye);
             ui.separator();
-            map_panel(ui, &view, &panel);
+            map_panel(ui, &view, &ui_state, &panel, &what_if);
         });
     egui::Panel::bottom("plots")
         .resizable(true)
         .default_size(170.0)
         .show(&mut root, |ui| {
-            error_plot(ui, &view, &panel);
+            timeline(ui, &view, &mut ui_state);
+            error_plot(ui, &view, &ui_state, &panel, &what_if);
         });
     let rect = root.available_rect_before_wrap();
     if ui_state.help {
@@ -374,12 +433,47 @@ fn hud(
     }
 }
 
-fn localizer_table(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState) {
-    ui.label("localizers (error against the truth)");
-    let (Some(est), Some(physics)) = (&v.estimates, &v.physics) else {
+/// The truth and each localizer's estimate (by name) at one tick.
+type Moment = (
+    Pose2,
+    Vec<(String, Option<crate::localization::PoseEstimate>)>,
+);
+
+/// Each localizer's estimate and the truth at the tick shown (the timeline's, or now).
+fn moment(v: &RunView, ui: &UiState) -> Option<Moment> {
+    match ui.scrub {
+        Some(t) => {
+            let truth = telemetry_at(v.telemetry.as_ref()?, t)?.truth;
+            let log = v.log.as_ref()?;
+            let rec = estimates_at(log, t)?;
+            Some((
+                truth,
+                log.names
+                    .iter()
+                    .cloned()
+                    .zip(rec.estimates.iter().copied())
+                    .collect(),
+            ))
+        }
+        None => {
+            let truth = v.physics.as_ref()?.robot_pose();
+            let est = v.estimates.as_ref()?;
+            Some((
+                truth,
+                est.0.iter().map(|e| (e.name.clone(), e.estimate)).collect(),
+            ))
+        }
+    }
+}
+
+fn localizer_table(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut PanelState) {
+    match state.scrub {
+        Some(t) => ui.label(format!("localizers at tick {t} (error against the truth)")),
+        None => ui.label("localizers (error against the truth)"),
+    };
+    let Some((truth, est)) = moment(v, state) else {
         return;
     };
-    let truth = physics.robot_pose();
     egui::Grid::new("localizers")
         .num_columns(4)
         .striped(true)
@@ -389,18 +483,21 @@ fn localizer_table(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState) {
             ui.label("σ mm");
             ui.label("fix");
             ui.end_row();
-            for (i, e) in est.0.iter().enumerate() {
-                let mut on = panel.shown(&e.name);
+            for (i, (name, estimate)) in est.iter().enumerate() {
+                let mut on = panel.shown(name);
                 ui.horizontal(|ui| {
-                    if ui.checkbox(&mut on, "").changed() {
+                    if ui
+                        .add_enabled(panel.compare.is_none(), egui::Checkbox::new(&mut on, ""))
+                        .changed()
+                    {
                         if on {
-                            panel.hidden.remove(&e.name);
+                            panel.hidden.remove(name);
                         } else {
-                            panel.hidden.insert(e.name.clone());
+                            panel.hidden.insert(name.clone());
                         }
                     }
-                    let label = ui.colored_label(egui_colour(colour_of(i, &e.name)), &e.name);
-                    if let Some(p) = e.estimate {
+                    let label = ui.colored_label(egui_colour(colour_of(i, name)), name);
+                    if let Some(p) = estimate {
                         label.on_hover_text(format!(
                             "x {:+.3} m, y {:+.3} m, θ {:+.1}°",
                             p.pose.x,
@@ -409,7 +506,7 @@ fn localizer_table(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState) {
                         ));
                     }
                 });
-                match e.estimate {
+                match estimate {
                     Some(p) => {
                         let d = (p.pose.position() - truth.position()).length();
                         let dh = wrap_angle(p.pose.theta - truth.theta).to_degrees();
@@ -434,6 +531,7 @@ fn settings(
     v: &RunView,
     state: &mut UiState,
     session: &Session,
+    panel: &mut PanelState,
     actions: &mut Vec<Action>,
 ) {
     egui::CollapsingHeader::new("view and settings")
@@ -468,11 +566,63 @@ fn settings(
                 session.prep.scenario.camera_hz,
                 session.prep.scenario.camera_noise.noise_sigma
             ));
-            ui.label(format!("odometry: {:?}", level.robot.odometry));
             if let Some(p) = &v.perception {
                 ui.label(format!("detector failures: {}", p.failures));
             }
+            if session.replay.is_some() {
+                ui.label("a replay plays with the settings it was recorded with");
+                return;
+            }
+            run_settings(ui, session, panel);
         });
+}
+
+/// The run's settings, edited and applied (a restart).
+fn run_settings(ui: &mut egui::Ui, session: &Session, panel: &mut PanelState) {
+    let current = session.settings();
+    let d = panel.draft.get_or_insert_with(|| current.clone());
+    ui.label("the run's settings (Apply restarts it; the ML models stay as trained)");
+    egui::ComboBox::from_label("camera")
+        .selected_text(if d.camera.is_empty() {
+            "the scenario's".to_string()
+        } else {
+            d.camera.clone()
+        })
+        .show_ui(ui, |ui| {
+            ui.selectable_value(&mut d.camera, String::new(), "the scenario's");
+            for p in crate::camera::CameraConfig::PRESETS {
+                ui.selectable_value(&mut d.camera, (*p).to_string(), *p);
+            }
+        });
+    ui.add(egui::Slider::new(&mut d.noise_sigma, 0.0..=30.0).text("pixel noise σ (grey levels)"));
+    let mut slip = 100.0 * d.odometry.slip_sigma;
+    ui.add(egui::Slider::new(&mut slip, 0.0..=10.0).text("wheel slip σ, % per tick"));
+    d.odometry.slip_sigma = slip / 100.0;
+    ui.add(egui::Slider::new(&mut d.odometry.left_scale, 0.9..=1.1).text("left wheel scale"));
+    ui.add(egui::Slider::new(&mut d.odometry.right_scale, 0.9..=1.1).text("right wheel scale"));
+    egui::ComboBox::from_label("detector")
+        .selected_text(format!("{:?}", d.detector))
+        .show_ui(ui, |ui| {
+            ui.selectable_value(&mut d.detector, crate::vision::Backend::Rust, "Rust");
+            if cfg!(feature = "opencv") {
+                ui.selectable_value(&mut d.detector, crate::vision::Backend::Opencv, "Opencv");
+            }
+        });
+    let changed = *d != current;
+    let draft = d.clone();
+    let (mut apply, mut undo) = (false, false);
+    ui.horizontal(|ui| {
+        apply = ui
+            .add_enabled(changed, egui::Button::new("Apply (restarts)"))
+            .clicked();
+        undo = ui.add_enabled(changed, egui::Button::new("Undo")).clicked();
+    });
+    if apply {
+        panel.apply = Some(draft);
+    }
+    if undo {
+        panel.draft = Some(current);
+    }
 }
 
 /// Converts a grey frame to an egui image.
@@ -480,8 +630,17 @@ fn color_image(frame: &crate::camera::render::Frame) -> egui::ColorImage {
     egui::ColorImage::from_gray([frame.width as usize, frame.height as usize], &frame.pixels)
 }
 
-fn camera_panel(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut PanelState) {
-    if !state.frozen {
+fn camera_panel(
+    ui: &mut egui::Ui,
+    v: &RunView,
+    state: &UiState,
+    panel: &mut PanelState,
+    eye: Option<(egui::TextureId, UVec2)>,
+) {
+    if state.scrub.is_some() {
+        panel.frame = v.replayed.as_ref().and_then(|r| r.frame.clone());
+        panel.observations = v.replayed.as_ref().and_then(|r| r.observations.clone());
+    } else if !state.frozen {
         panel.frame = v.camera.as_ref().and_then(|c| c.latest.clone());
         panel.observations = v.perception.as_ref().and_then(|p| p.latest.clone());
     }
@@ -493,11 +652,22 @@ fn camera_panel(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut Pan
         ui.label(format!(
             "camera at {:.2} s{}",
             frame.time,
-            if state.frozen { " — frozen (F)" } else { "" }
+            if state.scrub.is_some() {
+                " — timeline (rendered again)"
+            } else if state.frozen {
+                " — frozen (F)"
+            } else {
+                ""
+            }
         ));
         let mut axes = !panel.no_axes;
         if ui.checkbox(&mut axes, "axes").changed() {
             panel.no_axes = !axes;
+        }
+        if eye.is_some() {
+            ui.checkbox(&mut panel.gpu_eye, "GPU view").on_hover_text(
+                "the robot's eye drawn by the GPU, under the frame the detector reads",
+            );
         }
     });
     if panel.uploaded != Some(frame.tick) || panel.texture.is_none() {
@@ -577,19 +747,14 @@ fn camera_panel(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut Pan
             }
         }
     }
+    if let (Some((id, size)), true) = (eye, panel.gpu_eye) {
+        let h = width * size.y as f32 / size.x.max(1) as f32;
+        ui.add(egui::Image::new((id, egui::vec2(width, h))));
+        ui.label("GPU: the same pose, no lens distortion, centred principal point");
+    }
     match &obs {
-        Some(o) if state.frozen => {
-            ui.label(format!("{} markers in this frame:", o.observations.len()));
-            for m in &o.observations {
-                let d = DVec3::from(m.tvec).length();
-                ui.monospace(format!(
-                    "id {:>3}  {:.2} m  reproj {:.2} px{}",
-                    m.id,
-                    d,
-                    m.reprojection_error,
-                    if m.ambiguous { "  ambiguous" } else { "" }
-                ));
-            }
+        Some(o) if state.frozen || state.scrub.is_some() => {
+            conclusions(ui, v, panel, o, &frame);
         }
         Some(o) => {
             ui.label(format!("{} markers detected", o.observations.len()));
@@ -600,9 +765,268 @@ fn camera_panel(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut Pan
     }
 }
 
+/// A frozen (or looked-back) frame inspected: each marker, what each localizer concludes from
+/// it alone (its error against the frame's true pose), and what each concluded in that tick.
+fn conclusions(
+    ui: &mut egui::Ui,
+    v: &RunView,
+    panel: &PanelState,
+    o: &FrameObservations,
+    frame: &CameraFrame,
+) {
+    let (Some(setup), Some(field)) = (&v.setup, &v.field) else {
+        return;
+    };
+    let markers: Vec<crate::ml::features::MarkerPose> =
+        o.observations.iter().map(Into::into).collect();
+    let truth = frame.robot_pose;
+    let explained: Vec<(&str, Vec<Option<Pose2>>)> = setup
+        .localizers
+        .iter()
+        .filter(|l| panel.shown(l.name()))
+        .filter_map(|l| Some((l.name(), l.per_marker(&field.level, &markers)?)))
+        .collect();
+    ui.label(format!(
+        "{} markers; error (mm) of the pose each marker alone gives:",
+        markers.len()
+    ));
+    egui::Grid::new("conclusions")
+        .striped(true)
+        .num_columns(3 + explained.len())
+        .show(ui, |ui| {
+            ui.label("id");
+            ui.label("m");
+            ui.label("reproj px");
+            for (name, _) in &explained {
+                ui.label(*name);
+            }
+            ui.end_row();
+            for (k, m) in o.observations.iter().enumerate() {
+                ui.monospace(format!("{:>3}{}", m.id, if m.ambiguous { "?" } else { "" }));
+                ui.monospace(format!("{:.2}", DVec3::from(m.tvec).length()));
+                ui.monospace(format!("{:.2}", m.reprojection_error));
+                for (_, poses) in &explained {
+                    match poses.get(k).copied().flatten() {
+                        Some(p) => ui.monospace(format!(
+                            "{:6.0}",
+                            1000.0 * (p.position() - truth.position()).length()
+                        )),
+                        None => ui.monospace("     -"),
+                    };
+                }
+                ui.end_row();
+            }
+        });
+    let Some(rec) = v
+        .log
+        .as_ref()
+        .and_then(|l| Some((l, estimates_at(l, frame.tick)?)))
+    else {
+        return;
+    };
+    ui.label("what each concluded in that tick:");
+    for (i, name) in rec.0.names.iter().enumerate() {
+        if name == "truth" || !panel.shown(name) {
+            continue;
+        }
+        let text = match rec.1.estimates.get(i).copied().flatten() {
+            Some(e) => format!(
+                "{name}: {:+.3}, {:+.3} m, {:+.1}°; error {:.0} mm{}",
+                e.pose.x,
+                e.pose.y,
+                e.pose.theta.to_degrees(),
+                1000.0 * (e.pose.position() - truth.position()).length(),
+                if e.fix {
+                    ", fixed by markers"
+                } else {
+                    ", no fix"
+                }
+            ),
+            None => format!("{name}: no estimate"),
+        };
+        ui.colored_label(egui_colour(colour_of(i, name)), text);
+    }
+}
+
+/// The classroom view (two localizers side by side) and "what if".
+fn classroom(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState, w: &mut WhatIf) {
+    let names: Vec<String> = v
+        .log
+        .as_ref()
+        .map(|l| l.names.iter().filter(|n| *n != "truth").cloned().collect())
+        .unwrap_or_default();
+    egui::CollapsingHeader::new("compare two localizers")
+        .default_open(false)
+        .show(ui, |ui| {
+            let mut on = panel.compare.is_some();
+            if ui
+                .checkbox(&mut on, "only these two (and the truth)")
+                .changed()
+            {
+                panel.compare = match (on, names.first(), names.get(1)) {
+                    (true, Some(a), Some(b)) => Some((a.clone(), b.clone())),
+                    (true, Some(a), None) => Some((a.clone(), a.clone())),
+                    _ => None,
+                };
+            }
+            if let Some((a, b)) = &mut panel.compare {
+                for (label, pick) in [("A", a), ("B", b)] {
+                    egui::ComboBox::from_label(label)
+                        .selected_text(pick.clone())
+                        .show_ui(ui, |ui| {
+                            for n in &names {
+                                ui.selectable_value(pick, n.clone(), n);
+                            }
+                        });
+                }
+                ui.label("F freezes a frame (or , looks back): the camera panel lists what each concluded");
+            }
+        });
+    egui::CollapsingHeader::new("what if: the localizers again with other settings")
+        .default_open(false)
+        .show(ui, |ui| {
+            let t = &mut w.tuning;
+            let mut pos = 1000.0 * t.pos_sigma_per_sqrt_m;
+            let mut head_m = t.heading_sigma_per_sqrt_m.to_degrees();
+            let mut head_rad = t.heading_sigma_per_sqrt_rad.to_degrees();
+            ui.add(egui::Slider::new(&mut pos, 0.0..=300.0).text("EKF position σ, mm per √m"));
+            ui.add(egui::Slider::new(&mut head_m, 0.0..=60.0).text("heading σ, ° per √m"));
+            ui.add(egui::Slider::new(&mut head_rad, 0.0..=30.0).text("heading σ, ° per √rad"));
+            ui.add(egui::Slider::new(&mut t.gate, 0.0..=100.0).text("gate (χ², 3 dof)"));
+            t.pos_sigma_per_sqrt_m = pos / 1000.0;
+            t.heading_sigma_per_sqrt_m = head_m.to_radians();
+            t.heading_sigma_per_sqrt_rad = head_rad.to_radians();
+            if !cfg!(target_arch = "wasm32") {
+                ui.horizontal(|ui| {
+                    ui.label("model file");
+                    ui.add(
+                        egui::TextEdit::singleline(&mut w.model_path)
+                            .hint_text("the run's own")
+                            .desired_width(150.0),
+                    );
+                });
+            }
+            ui.horizontal(|ui| {
+                if ui.button("Run what if").clicked() {
+                    w.asked = true;
+                }
+                if ui.button("Defaults").clicked() {
+                    w.tuning = crate::localization::EkfTuning::default();
+                }
+                if ui.button("Clear").clicked() {
+                    w.clear();
+                }
+            });
+            if !w.status.is_empty() {
+                ui.label(&w.status);
+            }
+            if !w.errors.is_empty() {
+                egui::Grid::new("what-if").striped(true).show(ui, |ui| {
+                    ui.label("mean error mm");
+                    ui.label("run");
+                    ui.label("what if");
+                    ui.end_row();
+                    let mm =
+                        |e: Option<f64>| e.map_or("-".into(), |e| format!("{:.1}", 1000.0 * e));
+                    for (n, run, new) in &w.errors {
+                        if n == "truth" {
+                            continue;
+                        }
+                        ui.label(n);
+                        ui.monospace(mm(*run));
+                        ui.monospace(mm(*new));
+                        ui.end_row();
+                    }
+                });
+                ui.label("dashed: the what-if estimates, on the map and in the plot");
+            }
+        });
+}
+
+/// The jobs panel: train an ML approach 2 model in the background, swap it in.
+fn jobs_panel(ui: &mut egui::Ui, jobs: &mut super::jobs::Jobs) {
+    egui::CollapsingHeader::new("jobs: train an ML model")
+        .default_open(false)
+        .show(ui, |ui| {
+            let idle = jobs.progress().is_none();
+            ui.add_enabled_ui(idle, |ui| {
+                let mut cm = 100.0 * jobs.how.grid;
+                ui.add(egui::Slider::new(&mut cm, 3.0..=30.0).text("dataset A grid, cm"));
+                jobs.how.grid = cm / 100.0;
+                ui.add(egui::Slider::new(&mut jobs.how.headings, 1..=64).text("headings"));
+                egui::ComboBox::from_label("regressor")
+                    .selected_text(format!("{:?}", jobs.how.kind))
+                    .show_ui(ui, |ui| {
+                        for k in super::jobs::Jobs::KINDS {
+                            ui.selectable_value(&mut jobs.how.kind, k, format!("{k:?}"));
+                        }
+                    });
+                ui.checkbox(
+                    &mut jobs.swap,
+                    "swap it into the run's ML localizers when done",
+                );
+                if ui.button("Start").clicked() {
+                    jobs.asked = true;
+                }
+            });
+            match jobs.progress() {
+                Some(p) if p < 1.0 => {
+                    ui.add(egui::ProgressBar::new(p).text(format!("dataset {:.0} %", 100.0 * p)));
+                }
+                Some(_) => {
+                    ui.add(egui::ProgressBar::new(1.0).text("training..."));
+                }
+                None => {}
+            }
+            if !jobs.status.is_empty() {
+                ui.label(&jobs.status);
+            }
+        });
+}
+
+/// The timeline: a slider over the run's ticks; moving it pauses the run and shows that tick.
+fn timeline(ui: &mut egui::Ui, v: &RunView, state: &mut UiState) {
+    let Some(last) = v.history.as_ref().and_then(|h| h.last_tick()) else {
+        return;
+    };
+    let first = v
+        .history
+        .as_ref()
+        .and_then(|h| h.ticks.first().map(|t| t.tick))
+        .unwrap_or(1);
+    ui.horizontal(|ui| {
+        let mut at = state.scrub.unwrap_or(last);
+        let hz = v.clock.as_ref().map_or(100.0, |c| f64::from(c.tick_hz));
+        ui.spacing_mut().slider_width = (ui.available_width() - 330.0).max(100.0);
+        let label = format!("{:.2} s (tick {at})", at as f64 / hz);
+        let resp = ui.add(
+            egui::Slider::new(&mut at, first..=last)
+                .show_value(false)
+                .text(label),
+        );
+        if resp.changed() {
+            state.scrub_to(at);
+        }
+        if state.scrub.is_some() {
+            if ui.button("Live (L)").clicked() {
+                state.live();
+            }
+            ui.label("looking back: , and . move a frame");
+        } else {
+            ui.label("timeline: drag to look back (, and .)");
+        }
+    });
+}
+
 /// Top-down map: the floor, solids, slots, parts, the truth's and every estimate's trail, the
 /// covariance ellipses (2σ).
-fn map_panel(ui: &mut egui::Ui, v: &RunView, panel: &PanelState) {
+fn map_panel(
+    ui: &mut egui::Ui,
+    v: &RunView,
+    state: &UiState,
+    panel: &PanelState,
+    what_if: &WhatIf,
+) {
     let Some(field) = &v.field else { return };
     let level = &field.level.level;
     let (fw, fh) = level.floor.size;
@@ -641,27 +1065,41 @@ fn map_panel(ui: &mut egui::Ui, v: &RunView, panel: &PanelState) {
             egui::StrokeKind::Middle,
         );
     }
-    if let (Some(physics), Some(referee)) = (&v.physics, &v.referee) {
-        for (p, pose) in referee.parts.iter().zip(physics.part_poses()) {
-            let c = to(pose.centre.truncate());
+    // The parts: where they stood at the tick shown.
+    if let Some(referee) = &v.referee {
+        let centres: Vec<DVec2> = match (state.scrub, &v.replayed, &v.physics) {
+            (Some(_), Some(r), _) => r.parts.iter().map(|p| p.centre.truncate()).collect(),
+            (None, _, Some(physics)) => physics
+                .part_poses()
+                .iter()
+                .map(|p| p.centre.truncate())
+                .collect(),
+            _ => Vec::new(),
+        };
+        for (p, c) in referee.parts.iter().zip(centres) {
             painter.rect_filled(
-                egui::Rect::from_center_size(c, egui::vec2(0.05 * k, 0.05 * k)),
+                egui::Rect::from_center_size(to(c), egui::vec2(0.05 * k, 0.05 * k)),
                 1.0,
                 part_egui(p.kind),
             );
         }
     }
-    // Trails: the truth and every shown estimate, every 5th tick.
+    let until = v.shown_tick(state).unwrap_or(0);
+    // Trails to the tick shown: the truth and every shown estimate, every 5th tick.
     if let Some(t) = &v.telemetry {
         let pts: Vec<Pos2> = t
             .records
             .iter()
+            .take_while(|r| r.tick <= until)
             .step_by(5)
             .map(|r| to(r.truth.position()))
             .collect();
         painter.add(egui::Shape::line(pts, Stroke::new(1.5, Color32::BLACK)));
     }
-    if let (Some(log), Some(est)) = (&v.log, &v.estimates) {
+    let logs = [(v.log.as_deref(), false), (what_if.log(), true)];
+    for (log, dashed) in logs {
+        let Some(log) = log else { continue };
+        let at = estimates_at(log, until);
         for (i, name) in log.names.iter().enumerate() {
             if name == "truth" || !panel.shown(name) {
                 continue;
@@ -670,19 +1108,39 @@ fn map_panel(ui: &mut egui::Ui, v: &RunView, panel: &PanelState) {
             let pts: Vec<Pos2> = log
                 .records
                 .iter()
+                .take_while(|r| r.tick <= until)
                 .step_by(5)
                 .filter_map(|r| r.estimates.get(i).copied().flatten())
                 .map(|e| to(e.pose.position()))
                 .collect();
-            painter.add(egui::Shape::line(pts, Stroke::new(1.0, colour)));
-            if let Some(Some(e)) = est.0.get(i).map(|n| n.estimate) {
-                ellipse(&painter, &to, &e.pose, e.covariance, k, colour);
+            if dashed {
+                painter.extend(egui::Shape::dashed_line(
+                    &pts,
+                    Stroke::new(1.5, colour),
+                    6.0,
+                    4.0,
+                ));
+            } else {
+                painter.add(egui::Shape::line(pts, Stroke::new(1.0, colour)));
+            }
+            if let Some(Some(e)) = at.and_then(|r| r.estimates.get(i).copied()) {
+                if !dashed {
+                    ellipse(&painter, &to, &e.pose, e.covariance, k, colour);
+                }
                 arrow(&painter, &to, &e.pose, colour);
             }
         }
     }
-    if let Some(physics) = &v.physics {
-        arrow(&painter, &to, &physics.robot_pose(), Color32::BLACK);
+    let truth = match state.scrub {
+        Some(t) => v
+            .telemetry
+            .as_ref()
+            .and_then(|tel| telemetry_at(tel, t))
+            .map(|r| r.truth),
+        None => v.physics.as_ref().map(|p| p.robot_pose()),
+    };
+    if let Some(truth) = truth {
+        arrow(&painter, &to, &truth, Color32::BLACK);
     }
 }
 
@@ -724,14 +1182,20 @@ fn ellipse(
     painter.add(egui::Shape::closed_line(pts, Stroke::new(1.0, colour)));
 }
 
-/// Position error (mm) of every shown localizer over the attempt.
-fn error_plot(ui: &mut egui::Ui, v: &RunView, panel: &PanelState) {
+/// Position error (mm) of every shown localizer over the attempt; the what-if estimates dashed;
+/// the tick the timeline shows as a vertical line.
+fn error_plot(
+    ui: &mut egui::Ui,
+    v: &RunView,
+    state: &UiState,
+    panel: &PanelState,
+    what_if: &WhatIf,
+) {
     let (Some(log), Some(tel)) = (&v.log, &v.telemetry) else {
         ui.label("no localizers in this run");
         return;
     };
-    let n = log.records.len().min(tel.records.len());
-    let step = (n / 1500).max(1);
+    let hz = v.clock.as_ref().map_or(100.0, |c| f64::from(c.tick_hz));
     egui_plot::Plot::new("errors")
         .height(ui.available_height())
         .x_axis_label("s")
@@ -739,23 +1203,44 @@ fn error_plot(ui: &mut egui::Ui, v: &RunView, panel: &PanelState) {
         .include_y(0.0)
         .legend(egui_plot::Legend::default())
         .show(ui, |plot| {
-            for (i, name) in log.names.iter().enumerate() {
-                if name == "truth" || !panel.shown(name) {
-                    continue;
+            for (log, dashed) in [(&**log, false), (what_if.log().unwrap_or(&EMPTY), true)] {
+                let n = log.records.len();
+                let step = (n / 1500).max(1);
+                for (i, name) in log.names.iter().enumerate() {
+                    if name == "truth" || !panel.shown(name) {
+                        continue;
+                    }
+                    let pts: egui_plot::PlotPoints = (0..n)
+                        .step_by(step)
+                        .filter_map(|j| {
+                            let r = &log.records[j];
+                            let e = r.estimates.get(i).copied().flatten()?;
+                            let t = telemetry_at(tel, r.tick)?;
+                            let d = (e.pose.position() - t.truth.position()).length();
+                            Some([r.time, 1000.0 * d])
+                        })
+                        .collect();
+                    let colour = egui_colour(colour_of(i, name));
+                    let line = if dashed {
+                        egui_plot::Line::new(format!("{name} (what if)"), pts)
+                            .style(egui_plot::LineStyle::dashed_loose())
+                    } else {
+                        egui_plot::Line::new(name.clone(), pts)
+                    };
+                    plot.line(line.color(colour));
                 }
-                let pts: egui_plot::PlotPoints = (0..n)
-                    .step_by(step)
-                    .filter_map(|j| {
-                        let r = &log.records[j];
-                        let e = r.estimates.get(i).copied().flatten()?;
-                        let t = &tel.records[j];
-                        let d = (e.pose.position() - t.truth.position()).length();
-                        Some([r.time, 1000.0 * d])
-                    })
-                    .collect();
-                plot.line(
-                    egui_plot::Line::new(name.clone(), pts).color(egui_colour(colour_of(i, name))),
+            }
+            if let Some(t) = state.scrub {
+                plot.vline(
+                    egui_plot::VLine::new("timeline", t as f64 / hz)
+                        .color(Color32::WHITE)
+                        .style(egui_plot::LineStyle::dashed_dense()),
                 );
             }
         });
 }
+
+static EMPTY: EstimateLog = EstimateLog {
+    names: Vec::new(),
+    records: Vec::new(),
+};

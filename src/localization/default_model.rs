@@ -46,18 +46,8 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlErr
         "training the default ML model (first use; cached as {})",
         path.display()
     ));
-    let mut spec = Spec::new(Kind::A);
-    spec.grid = 0.10;
-    spec.headings = 16;
-    let ds = generate(level, &spec, &|_| {});
-    let rows = per_marker(&ds.images, &|_| true);
-    // Train on 85 % of the rows and measure the residuals on the rest (the fused EKF's noise).
-    let (train, test) = split(rows.len(), 0);
-    let params = TrainParams::new(ModelKind::Rf, Approach::PerMarker)
-        .theta(Theta::Sincos)
-        .marker_set_hash(level.marker_set_hash());
-    let mut m = Model::train(&params, &rows.subset(&train))?;
-    let sigma = m.measure_residuals(&rows.subset(&test))?;
+    let (m, rows, train) = train_ml2(level, &ML2_DEFAULT, &|_| {})?;
+    let sigma = m.header.residual_sigma.unwrap_or_default();
     log(&format!(
         "default ML model: held-out RMS error {:.1} mm, {:.1} mm, {:.1} deg",
         sigma[0] * 1e3,
@@ -67,10 +57,48 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlErr
     std::fs::create_dir_all(cache_dir()).map_err(|e| format!("{}: {e}", cache_dir().display()))?;
     m.save(&path)?;
     log(&format!(
-        "default ML model: trained on {} of {} rows in {:.1} s",
-        train.len(),
-        rows.len(),
+        "default ML model: trained on {train} of {rows} rows in {:.1} s",
         m.header.train_seconds
     ));
     Model::load(&path, Some(level.marker_set_hash()))
+}
+
+/// How an ML approach 2 model is trained from dataset A: the grid step (m) and the headings at
+/// each grid point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ml2Training {
+    pub grid: f64,
+    pub headings: u32,
+    pub kind: ModelKind,
+}
+
+/// The default model's: 10 cm × 16 headings, a random forest.
+pub const ML2_DEFAULT: Ml2Training = Ml2Training {
+    grid: 0.10,
+    headings: 16,
+    kind: ModelKind::Rf,
+};
+
+/// Trains an ML approach 2 model on dataset A of `level` as `how` says: 85 % of the rows, its
+/// residuals measured on the other 15 % (the fused EKF's noise). `progress` gets the share of
+/// the dataset's images done (0 to 1; training follows). Returns the model and how many rows
+/// there were and how many it was trained on.
+pub fn train_ml2(
+    level: &LoadedLevel,
+    how: &Ml2Training,
+    progress: &(dyn Fn(f32) + Sync),
+) -> Result<(Model, usize, usize), MlError> {
+    let mut spec = Spec::new(Kind::A);
+    spec.grid = how.grid;
+    spec.headings = how.headings;
+    let total = crate::ml::dataset::poses(level, &spec).len().max(1) as f32;
+    let ds = generate(level, &spec, &|done| progress(done as f32 / total));
+    let rows = per_marker(&ds.images, &|_| true);
+    let (train, test) = split(rows.len(), 0);
+    let params = TrainParams::new(how.kind, Approach::PerMarker)
+        .theta(Theta::Sincos)
+        .marker_set_hash(level.marker_set_hash());
+    let mut m = Model::train(&params, &rows.subset(&train))?;
+    m.measure_residuals(&rows.subset(&test))?;
+    Ok((m, rows.len(), train.len()))
 }

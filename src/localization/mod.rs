@@ -70,6 +70,9 @@ pub trait Localizer: Send + Sync {
     fn name(&self) -> &str;
     fn update(&mut self, input: &TickInput);
     fn estimate(&self) -> Option<PoseEstimate>;
+    /// Goes on with `model` (an ML localizer; the others have none to change). The window's
+    /// jobs panel swaps a newly trained model in this way without stopping the run.
+    fn set_model(&mut self, _model: &Arc<Model>) {}
 }
 
 fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
@@ -144,6 +147,8 @@ pub struct Measurement {
 /// Turns one frame's markers into robot pose measurements.
 pub trait Measurer: Send + Sync {
     fn measure(&self, markers: &[MarkerPose]) -> Vec<Measurement>;
+    /// Measures with `model` from now on (an ML measurement; the analytic one has none).
+    fn set_model(&mut self, _model: &Arc<Model>) {}
 }
 
 /// The robot pose implied by one marker seen, with what its noise depends on.
@@ -242,7 +247,21 @@ pub struct MlMarkers {
     pub sigma: [f64; 3],
 }
 
+impl MlMarkers {
+    /// ML approach 2 on `model`, its noise the model's held-out error.
+    pub fn new(model: Arc<Model>) -> Self {
+        Self {
+            sigma: model.header.residual_sigma.unwrap_or([0.1, 0.1, 0.26]),
+            model,
+        }
+    }
+}
+
 impl Measurer for MlMarkers {
+    fn set_model(&mut self, model: &Arc<Model>) {
+        *self = Self::new(model.clone());
+    }
+
     fn measure(&self, markers: &[MarkerPose]) -> Vec<Measurement> {
         let feats: Vec<f64> = markers.iter().flat_map(approach2).collect();
         let Ok(pred) = self.model.predict(&feats) else {
@@ -273,9 +292,54 @@ pub struct Ekf<M: Measurer> {
     pub gate: f64,
 }
 
+/// The EKF's settings a user may change (the window's "what if"): odometry noise as σ per √m
+/// and per √rad, and the gate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EkfTuning {
+    /// Position σ (m) after one metre travelled.
+    pub pos_sigma_per_sqrt_m: f64,
+    /// Heading σ (rad) after one metre travelled.
+    pub heading_sigma_per_sqrt_m: f64,
+    /// Heading σ (rad) after one radian turned.
+    pub heading_sigma_per_sqrt_rad: f64,
+    /// The Mahalanobis gate (squared distance, 3 degrees of freedom).
+    pub gate: f64,
+}
+
+impl Default for EkfTuning {
+    /// The filter's own: generous odometry noise, the χ² 99 % gate.
+    fn default() -> Self {
+        Self {
+            pos_sigma_per_sqrt_m: 0.05,
+            heading_sigma_per_sqrt_m: 0.3,
+            heading_sigma_per_sqrt_rad: 0.1,
+            gate: 11.34,
+        }
+    }
+}
+
+impl EkfTuning {
+    /// Whether every number is finite and not negative.
+    pub fn is_valid(&self) -> bool {
+        [
+            self.pos_sigma_per_sqrt_m,
+            self.heading_sigma_per_sqrt_m,
+            self.heading_sigma_per_sqrt_rad,
+            self.gate,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && *v >= 0.0)
+    }
+}
+
 impl<M: Measurer> Ekf<M> {
     /// Starts at `start` when given, else at the first frame's measurements.
     pub fn new(name: &str, measurer: M, start: Option<Pose2>) -> Self {
+        Self::tuned(name, measurer, start, &EkfTuning::default())
+    }
+
+    /// [`Ekf::new`] with `tuning`.
+    pub fn tuned(name: &str, measurer: M, start: Option<Pose2>, tuning: &EkfTuning) -> Self {
         Self {
             name: name.into(),
             measurer,
@@ -286,10 +350,10 @@ impl<M: Measurer> Ekf<M> {
                 )
             }),
             fix: false,
-            pos_var_per_m: 0.05f64.powi(2),
-            heading_var_per_m: 0.3f64.powi(2),
-            heading_var_per_rad: 0.1f64.powi(2),
-            gate: 11.34,
+            pos_var_per_m: tuning.pos_sigma_per_sqrt_m.powi(2),
+            heading_var_per_m: tuning.heading_sigma_per_sqrt_m.powi(2),
+            heading_var_per_rad: tuning.heading_sigma_per_sqrt_rad.powi(2),
+            gate: tuning.gate,
         }
     }
 }
@@ -306,6 +370,10 @@ fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
 impl<M: Measurer> Localizer for Ekf<M> {
     fn name(&self) -> &str {
         &self.name
+    }
+
+    fn set_model(&mut self, model: &Arc<Model>) {
+        self.measurer.set_model(model);
     }
 
     fn update(&mut self, i: &TickInput) {
@@ -450,6 +518,9 @@ impl Localizer for MlPerImage {
     fn name(&self) -> &str {
         "ml1"
     }
+    fn set_model(&mut self, model: &Arc<Model>) {
+        self.model = model.clone();
+    }
     fn update(&mut self, i: &TickInput) {
         self.held.advance(i.odometry);
         if let Some(markers) = i.markers.filter(|m| !m.is_empty())
@@ -495,6 +566,9 @@ impl MlPerMarker {
 impl Localizer for MlPerMarker {
     fn name(&self) -> &str {
         "ml2"
+    }
+    fn set_model(&mut self, model: &Arc<Model>) {
+        self.model = model.clone();
     }
     fn update(&mut self, i: &TickInput) {
         self.held.advance(i.odometry);

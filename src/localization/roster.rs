@@ -4,12 +4,13 @@
 use std::sync::Arc;
 
 use super::{
-    Ekf, GroundTruth, Localizer, MarkerMap, MlMarkers, MlPerImage, MlPerMarker, OdometryOnly,
-    PoseEstimate, TickInput,
+    Ekf, EkfTuning, GroundTruth, Localizer, MarkerMap, Measurer, MlMarkers, MlPerImage,
+    MlPerMarker, OdometryOnly, PoseEstimate, TickInput,
 };
 use crate::level::LoadedLevel;
 use crate::math::Pose2;
 use crate::ml::features::Layout;
+use crate::ml::features::MarkerPose;
 use crate::ml::model::Model;
 
 /// One localizer of a run, as data.
@@ -30,6 +31,53 @@ pub enum LocalizerSpec {
 }
 
 impl LocalizerSpec {
+    /// Its name in reports, logs and scenario files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Truth => "truth",
+            Self::Odometry => "odometry",
+            Self::AnalyticEkf => "analytic-ekf",
+            Self::MlPerImage(_) => "ml1",
+            Self::MlPerMarker(_) => "ml2",
+            Self::MlEkf(_) => "ml2-ekf",
+        }
+    }
+
+    /// The same localizer on `model` (the ML ones; the others are unchanged).
+    pub fn with_model(&self, model: &Arc<Model>) -> Self {
+        match self {
+            Self::MlPerImage(_) => Self::MlPerImage(model.clone()),
+            Self::MlPerMarker(_) => Self::MlPerMarker(model.clone()),
+            Self::MlEkf(_) => Self::MlEkf(model.clone()),
+            other => other.clone(),
+        }
+    }
+
+    /// What this localizer concludes from each marker alone: the per-marker robot poses its
+    /// filter (or its mean) is made of, one per marker of `markers` (`None`: that marker gives
+    /// none, e.g. an id not on the map). `None` for a localizer that reads no markers one by one
+    /// (the truth, odometry, approach 1).
+    pub fn per_marker(
+        &self,
+        level: &LoadedLevel,
+        markers: &[MarkerPose],
+    ) -> Option<Vec<Option<Pose2>>> {
+        let one = |m: &dyn Measurer| -> Vec<Option<Pose2>> {
+            markers
+                .iter()
+                .map(|o| m.measure(std::slice::from_ref(o)).first().map(|x| x.pose))
+                .collect()
+        };
+        match self {
+            Self::AnalyticEkf => Some(one(&MarkerMap::new(level))),
+            Self::MlPerMarker(model) | Self::MlEkf(model) => Some(one(&MlMarkers {
+                model: model.clone(),
+                sigma: [1.0; 3],
+            })),
+            Self::Truth | Self::Odometry | Self::MlPerImage(_) => None,
+        }
+    }
+
     /// Every kind side by side, as `rafsim drive --localize` runs them: truth, odometry, the
     /// analytic EKF, ML approach 2 and ML approach 2 fused in the EKF, both on `model`.
     pub fn standard(model: Arc<Model>) -> Vec<Self> {
@@ -58,15 +106,26 @@ pub struct Roster {
 impl Roster {
     /// The roster of `specs` for a run on `level` from `start`.
     pub fn new(specs: &[LocalizerSpec], level: &LoadedLevel, start: Pose2) -> Self {
+        Self::tuned(specs, level, start, &EkfTuning::default())
+    }
+
+    /// [`Roster::new`] with every EKF of the roster tuned by `tuning`.
+    pub fn tuned(
+        specs: &[LocalizerSpec],
+        level: &LoadedLevel,
+        start: Pose2,
+        tuning: &EkfTuning,
+    ) -> Self {
         let members = specs
             .iter()
             .map(|spec| match spec {
                 LocalizerSpec::Truth => Member::Truth(GroundTruth::new()),
                 LocalizerSpec::Odometry => Member::Estimator(Box::new(OdometryOnly::new(start))),
-                LocalizerSpec::AnalyticEkf => Member::Estimator(Box::new(Ekf::new(
+                LocalizerSpec::AnalyticEkf => Member::Estimator(Box::new(Ekf::tuned(
                     "analytic-ekf",
                     MarkerMap::new(level),
                     Some(start),
+                    tuning,
                 ))),
                 LocalizerSpec::MlPerImage(m) => Member::Estimator(Box::new(MlPerImage::new(
                     m.clone(),
@@ -75,14 +134,12 @@ impl Roster {
                 LocalizerSpec::MlPerMarker(m) => {
                     Member::Estimator(Box::new(MlPerMarker::new(m.clone())))
                 }
-                LocalizerSpec::MlEkf(m) => Member::Estimator(Box::new(Ekf::new(
+                LocalizerSpec::MlEkf(m) => Member::Estimator(Box::new(Ekf::tuned(
                     "ml2-ekf",
                     // The model's own held-out error is its measurement noise.
-                    MlMarkers {
-                        sigma: m.header.residual_sigma.unwrap_or([0.1, 0.1, 0.26]),
-                        model: m.clone(),
-                    },
+                    MlMarkers::new(m.clone()),
                     Some(start),
+                    tuning,
                 ))),
             })
             .collect();
@@ -96,6 +153,15 @@ impl Roster {
 
     pub fn is_empty(&self) -> bool {
         self.members.is_empty()
+    }
+
+    /// Every ML localizer goes on with `model` from the next tick, keeping its state.
+    pub fn set_model(&mut self, model: &Arc<Model>) {
+        for m in &mut self.members {
+            if let Member::Estimator(l) = m {
+                l.set_model(model);
+            }
+        }
     }
 
     /// One tick: the estimators get `input`, the reference alone `truth`; `out` gets every

@@ -12,6 +12,7 @@ use bevy::prelude::{Message, Resource};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::render::{Frame, RenderOptions, Renderer};
+use crate::camera::scene::{PartBox, Scene};
 use crate::control::{CommandLog, ControlInput, Controller, ControllerSetup, Teleop};
 use crate::field::{Field, part_boxes};
 use crate::game::GameSetup;
@@ -25,6 +26,7 @@ use crate::physics::Physics;
 use crate::robot::odometry::{Encoders, Odometry};
 use crate::robot::route::Route;
 use crate::robot::{DriveCommand, RobotConfig, WheelState};
+use crate::telemetry::history::{FrameRecord, History, InputRecord};
 use crate::telemetry::{EstimateLog, Telemetry, TickRecord};
 use crate::vision::perception::{FrameObservations, Perception};
 use crate::vision::{Backend, Vision};
@@ -263,6 +265,22 @@ impl CameraSensor {
         }
     }
 
+    /// Frame number `index` of the run, taken from `pose` with the parts at `parts`: the sensor's
+    /// frames are this, so a frame rendered again from the same inputs is the same frame.
+    pub fn render(&mut self, scene: &Scene, parts: &[PartBox], pose: &Pose2, index: u64) -> Frame {
+        let mut options = self.options.clone();
+        // Each frame's noise differs, and depends only on the seed and the frame's index.
+        options.noise_seed = options
+            .noise_seed
+            .wrapping_add(index.wrapping_mul(0x9E37_79B9));
+        self.renderer.render(scene, parts, pose, &options)
+    }
+
+    /// Frames taken so far (the next frame's index).
+    pub fn frames_taken(&self) -> u64 {
+        self.frames_taken
+    }
+
     /// Whether a frame is due at `tick`: frames fall where ⌊tick · camera_hz / tick_hz⌋ steps.
     pub fn due(&self, clock: &Clock) -> bool {
         if self.camera_hz == 0 || clock.tick == 0 {
@@ -355,14 +373,12 @@ pub fn sensor_phase(
         return None;
     }
     let pose = physics.robot_pose();
-    let mut options = camera.options.clone();
-    // Each frame's noise differs, and depends only on the seed and the frame's index.
-    options.noise_seed = options
-        .noise_seed
-        .wrapping_add(camera.frames_taken.wrapping_mul(0x9E37_79B9));
-    let frame = camera
-        .renderer
-        .render(&field.scene, &part_boxes(physics), &pose, &options);
+    let frame = camera.render(
+        &field.scene,
+        &part_boxes(physics),
+        &pose,
+        camera.frames_taken,
+    );
     camera.frames_taken += 1;
     let f = Arc::new(CameraFrame {
         tick: clock.tick,
@@ -427,6 +443,47 @@ pub fn telemetry_phase(
     if !estimates.0.is_empty() {
         estimate_log.push(clock.tick, clock.time(), estimates);
     }
+}
+
+/// History (an observer, not a phase: only where a [`History`] is kept): this tick's inputs of
+/// the localizers as [`localization_phase`] gave them, and the frame taken this tick with what
+/// it takes to render it again.
+pub fn history_phase(
+    history: &mut History,
+    clock: &Clock,
+    physics: &Physics,
+    odo: &Odometry,
+    camera: &CameraSensor,
+    perception: &Perception,
+) {
+    let frame = camera
+        .latest
+        .as_ref()
+        .filter(|f| f.tick == clock.tick)
+        .map(|f| {
+            let observations = perception.latest.clone().filter(|o| o.tick == clock.tick);
+            FrameRecord {
+                tick: f.tick,
+                time: f.time,
+                robot_pose: f.robot_pose,
+                index: camera.frames_taken().saturating_sub(1),
+                parts: part_boxes(physics),
+                markers: observations
+                    .as_ref()
+                    .map(|o| o.observations.iter().map(MarkerPose::from).collect()),
+                observations,
+            }
+        });
+    history.record(
+        InputRecord {
+            tick: clock.tick,
+            time: clock.time(),
+            truth: physics.robot_pose(),
+            odometry: odo.last_increment.into(),
+            frame: None,
+        },
+        frame,
+    );
 }
 
 /// Status: whether the run has ended after this tick.

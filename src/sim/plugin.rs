@@ -19,8 +19,8 @@ use bevy::time::TimeUpdateStrategy;
 
 use super::{
     CameraSensor, Clock, Driver, FrameCaptured, Robot, RunSetup, RunStatus, Sim, drive_phase,
-    input_phase, localization_phase, perception_phase, physics_phase, referee_phase, sensor_phase,
-    status_phase, telemetry_phase,
+    history_phase, input_phase, localization_phase, perception_phase, physics_phase, referee_phase,
+    sensor_phase, status_phase, telemetry_phase,
 };
 use crate::control::{CommandLog, Teleop};
 use crate::field::Field;
@@ -28,6 +28,7 @@ use crate::game::referee::Referee;
 use crate::localization::{Estimates, Roster};
 use crate::physics::Physics;
 use crate::robot::odometry::Odometry;
+use crate::telemetry::history::History;
 use crate::telemetry::{EstimateLog, Telemetry};
 use crate::vision::perception::{FrameObserved, Perception};
 
@@ -44,10 +45,10 @@ pub enum SimSet {
     Perception,
     /// Odometry + observations → pose estimates.
     Localization,
-    /// Records, then whether the run has ended.
+    /// Records (and the [`History`], where one is kept), then whether the run has ended.
     Telemetry,
     /// Observers of the finished tick, above the simulation: the match's judge
-    /// (`contest::MatchPlugin`), the window's history. They read the tick's results and may
+    /// (`contest::MatchPlugin`). They read the tick's results and may
     /// insert a new [`RunSetup`] (the next attempt), never change this run's state.
     Watch,
 }
@@ -122,6 +123,13 @@ impl Plugin for SimPlugin {
                         .in_set(SimSet::Telemetry),
                 ),
             );
+        app.add_systems(
+            FixedUpdate,
+            record_history
+                .run_if(resource_exists::<History>)
+                .after(telemetry_system)
+                .in_set(SimSet::Telemetry),
+        );
         #[cfg(not(target_arch = "wasm32"))]
         app.add_systems(
             FixedUpdate,
@@ -299,6 +307,17 @@ fn telemetry_system(
         &robot,
         &estimates,
     );
+}
+
+fn record_history(
+    mut history: ResMut<History>,
+    clock: Res<Clock>,
+    physics: Res<Physics>,
+    odo: Res<Odometry>,
+    camera: Res<CameraSensor>,
+    perception: Res<Perception>,
+) {
+    history_phase(&mut history, &clock, &physics, &odo, &camera, &perception);
 }
 
 fn status_system(

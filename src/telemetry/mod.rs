@@ -1,7 +1,10 @@
 //! What a run records, tick by tick, and its CSV forms (pandas-ready, fixed precision, so two runs
 //! of the same inputs give byte-identical files): the true and odometry poses, encoders and wheels
 //! ([`Telemetry`]), and every localizer's estimate ([`EstimateLog`]). The commands of a run are
-//! recorded by `control::CommandLog`.
+//! recorded by `control::CommandLog`; [`history::History`] keeps what the localizers were given
+//! and what the camera saw, where it is asked for (the window's timeline and "what if").
+
+pub mod history;
 
 use std::fmt::Write as _;
 

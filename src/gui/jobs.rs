@@ -1,0 +1,175 @@
+//! The jobs panel: a dataset generated and an ML approach 2 model trained in the background
+//! (`localization::default_model::train_ml2`, the default model's own recipe at other grid and
+//! heading steps or with another regressor), with a progress bar; when it is done the model is
+//! saved under `out/` and, if asked, swapped into the run's ML localizers between two ticks
+//! ([`Roster::set_model`]) without stopping the run, and into the session for later restarts.
+//!
+//! A background job needs a thread, so it exists only where threads do (not in the browser
+//! build). A swap happens at whatever tick the job finishes: a run with a swap is not one the
+//! headless mode reproduces (the report says which model each ML localizer began with; the
+//! panel says at which tick it changed).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use bevy::prelude::*;
+
+use super::Session;
+use crate::field::Field;
+use crate::localization::Roster;
+use crate::localization::default_model::{ML2_DEFAULT, Ml2Training};
+use crate::ml::model::{Model, ModelKind};
+use crate::sim::Clock;
+
+/// What a finished job gives: the model, its rows and training rows, or why it failed.
+type JobResult = Result<(Model, usize, usize), String>;
+
+/// A job under way.
+struct Job {
+    /// The share of the dataset's images done (an f32's bits).
+    progress: Arc<AtomicU32>,
+    result: Arc<std::sync::Mutex<Option<JobResult>>>,
+}
+
+/// The jobs panel's state.
+#[derive(Resource)]
+pub struct Jobs {
+    pub how: Ml2Training,
+    /// Swap the model into the run when it is done.
+    pub swap: bool,
+    /// Asked for by the Start button.
+    pub asked: bool,
+    job: Option<Job>,
+    pub status: String,
+}
+
+impl Default for Jobs {
+    fn default() -> Self {
+        Self {
+            how: ML2_DEFAULT,
+            swap: true,
+            asked: false,
+            job: None,
+            status: String::new(),
+        }
+    }
+}
+
+impl Jobs {
+    /// The share done of the job under way (`None`: none).
+    pub fn progress(&self) -> Option<f32> {
+        self.job
+            .as_ref()
+            .map(|j| f32::from_bits(j.progress.load(Ordering::Relaxed)))
+    }
+
+    /// The regressors a job may train.
+    pub const KINDS: [ModelKind; 4] =
+        [ModelKind::Rf, ModelKind::Knn, ModelKind::Mlp, ModelKind::Gb];
+}
+
+/// Starts the job asked for; takes a finished job's model.
+pub fn jobs_system(
+    mut jobs: ResMut<Jobs>,
+    mut session: ResMut<Session>,
+    roster: Option<ResMut<Roster>>,
+    field: Option<Res<Field>>,
+    clock: Option<Res<Clock>>,
+) {
+    let _cpu = super::span();
+    if std::mem::take(&mut jobs.asked) && jobs.job.is_none() {
+        match &field {
+            Some(f) => start(&mut jobs, f.level.clone()),
+            None => jobs.status = "no run to train for yet".into(),
+        }
+    }
+    let Some(job) = &jobs.job else { return };
+    let Some(result) = job.result.lock().ok().and_then(|mut r| r.take()) else {
+        return;
+    };
+    jobs.job = None;
+    let (model, rows, trained) = match result {
+        Ok(r) => r,
+        Err(e) => {
+            jobs.status = format!("the job failed: {e}");
+            return;
+        }
+    };
+    let sigma = model.header.residual_sigma.unwrap_or_default();
+    let mut status = format!(
+        "trained {:?} on {trained} of {rows} rows in {:.1} s; held-out RMS {:.0} mm, {:.0} mm, {:.1}°",
+        jobs.how.kind,
+        model.header.train_seconds,
+        1000.0 * sigma[0],
+        1000.0 * sigma[1],
+        sigma[2].to_degrees()
+    );
+    #[cfg(not(target_arch = "wasm32"))]
+    {
+        let path = std::path::PathBuf::from("out").join(format!(
+            "model-{}.model",
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs())
+        ));
+        let saved = std::fs::create_dir_all("out")
+            .map_err(|e| e.to_string())
+            .and_then(|()| model.save(&path).map_err(|e| e.to_string()));
+        status += &match saved {
+            Ok(()) => format!("; saved as {}", path.display()),
+            Err(e) => format!("; not saved: {e}"),
+        };
+    }
+    let model = Arc::new(model);
+    if jobs.swap {
+        if let Some(mut roster) = roster {
+            roster.set_model(&model);
+        }
+        session.specs = session.specs.iter().map(|s| s.with_model(&model)).collect();
+        status += &format!(
+            "; the ML localizers use it from tick {}",
+            clock.map_or(0, |c| c.tick + 1)
+        );
+    }
+    jobs.status = status;
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn start(jobs: &mut Jobs, level: Arc<crate::level::LoadedLevel>) {
+    let how = jobs.how;
+    if !(how.grid.is_finite() && how.grid >= 0.03 && how.headings >= 1) {
+        jobs.status = "the grid step must be at least 3 cm, and one heading at least".into();
+        return;
+    }
+    let progress = Arc::new(AtomicU32::new(0));
+    let result = Arc::new(std::sync::Mutex::new(None));
+    let (p, r) = (progress.clone(), result.clone());
+    let spawned = std::thread::Builder::new()
+        .name("rafsim-job".into())
+        .spawn(move || {
+            let out = crate::localization::default_model::train_ml2(&level, &how, &|done| {
+                p.store(done.to_bits(), Ordering::Relaxed);
+            })
+            .map_err(|e| e.to_string());
+            if let Ok(mut slot) = r.lock() {
+                *slot = Some(out);
+            }
+        });
+    match spawned {
+        Ok(_) => {
+            jobs.job = Some(Job { progress, result });
+            jobs.status = format!(
+                "generating dataset A at {:.0} cm × {} headings, then training {:?}...",
+                100.0 * how.grid,
+                how.headings,
+                how.kind
+            );
+        }
+        Err(e) => jobs.status = format!("could not start the job: {e}"),
+    }
+}
+
+#[cfg(target_arch = "wasm32")]
+fn start(jobs: &mut Jobs, _level: Arc<crate::level::LoadedLevel>) {
+    jobs.status = "background jobs need threads: not in the browser build".into();
+}

@@ -1,0 +1,212 @@
+//! Looking back and asking "what if": the timeline's frame rendered again, and the localizers
+//! run again over the run's [`History`] with other settings, drawn over the originals.
+//!
+//! Both are plain calls into `telemetry::history` (tested without a window); here they are only
+//! scheduled. The rerun advances a few thousand ticks per frame on the main thread (no thread:
+//! the browser build has none) and keeps following the run while it goes on, so the "what if"
+//! estimates grow beside the live ones.
+
+use std::sync::Arc;
+
+use bevy::prelude::*;
+
+use super::controls::UiState;
+use crate::RunSetup;
+use crate::field::Field;
+use crate::localization::{EkfTuning, LocalizerSpec, Roster};
+use crate::ml::model::Model;
+use crate::sim::{CameraFrame, CameraSensor, Clock};
+use crate::telemetry::EstimateLog;
+use crate::telemetry::history::{FrameRecord, History, Rerun, mean_errors};
+use crate::vision::perception::FrameObservations;
+
+/// The frame the timeline shows, rendered again from the history.
+#[derive(Resource, Default)]
+pub struct Replayed {
+    pub frame: Option<Arc<CameraFrame>>,
+    pub observations: Option<Arc<FrameObservations>>,
+    /// The parts where they stood then (the 3D view shows them there).
+    pub parts: Vec<crate::camera::scene::PartBox>,
+}
+
+/// Ticks the rerun runs per frame (the analytic EKF takes about a microsecond a tick, the ML
+/// ones tens on a frame's markers: a few milliseconds a frame at most).
+const RERUN_TICKS_PER_FRAME: usize = 4000;
+
+/// The "what if" settings and the rerun they started.
+#[derive(Resource, Default)]
+pub struct WhatIf {
+    pub tuning: EkfTuning,
+    /// Another model file for the ML localizers (empty: the run's own).
+    pub model_path: String,
+    /// Asked for by the panel's button.
+    pub asked: bool,
+    pub status: String,
+    rerun: Option<Rerun>,
+    /// The localizers' mean position error (m): the run's and the rerun's, by name.
+    pub errors: Vec<(String, Option<f64>, Option<f64>)>,
+    /// The tick the errors were summed to.
+    errors_at: u64,
+}
+
+impl WhatIf {
+    /// The rerun's estimates so far.
+    pub fn log(&self) -> Option<&EstimateLog> {
+        self.rerun.as_ref().map(|r| &r.log)
+    }
+
+    pub fn clear(&mut self) {
+        self.rerun = None;
+        self.errors.clear();
+        self.status.clear();
+    }
+
+    /// The run's localizers with the settings asked for.
+    fn roster(&self, setup: &RunSetup) -> Result<Roster, String> {
+        if !self.tuning.is_valid() {
+            return Err("the EKF's noise and gate must be finite and not negative".into());
+        }
+        let specs: Vec<LocalizerSpec> = match self.model_path.trim() {
+            "" => setup.localizers.clone(),
+            path => {
+                let model = load_model(path)?;
+                setup
+                    .localizers
+                    .iter()
+                    .map(|s| s.with_model(&model))
+                    .collect()
+            }
+        };
+        Ok(Roster::tuned(
+            &specs,
+            &setup.level,
+            setup.start_pose(),
+            &self.tuning,
+        ))
+    }
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+fn load_model(path: &str) -> Result<Arc<Model>, String> {
+    Model::load(std::path::Path::new(path), None)
+        .map(Arc::new)
+        .map_err(|e| format!("{path}: {e}"))
+}
+
+#[cfg(target_arch = "wasm32")]
+fn load_model(path: &str) -> Result<Arc<Model>, String> {
+    Err(format!("{path}: no model files in the browser"))
+}
+
+/// Renders the timeline's frame again when the tick it shows moves to another frame.
+pub fn rerender(
+    ui: Res<UiState>,
+    history: Option<Res<History>>,
+    camera: Option<ResMut<CameraSensor>>,
+    field: Option<Res<Field>>,
+    mut shown: ResMut<Replayed>,
+) {
+    let _cpu = super::span();
+    let (Some(at), Some(history), Some(mut camera), Some(field)) =
+        (ui.scrub, history, camera, field)
+    else {
+        if shown.frame.is_some() {
+            *shown = Replayed::default();
+        }
+        return;
+    };
+    let Some(rec) = history.frame_at(at) else {
+        *shown = Replayed::default();
+        return;
+    };
+    if shown.frame.as_ref().is_some_and(|f| f.tick == rec.tick) {
+        return;
+    }
+    *shown = render_again(&mut camera, &field, rec);
+}
+
+fn render_again(camera: &mut CameraSensor, field: &Field, rec: &FrameRecord) -> Replayed {
+    let frame = camera.render(&field.scene, &rec.parts, &rec.robot_pose, rec.index);
+    Replayed {
+        frame: Some(Arc::new(CameraFrame {
+            tick: rec.tick,
+            time: rec.time,
+            robot_pose: rec.robot_pose,
+            frame,
+        })),
+        observations: rec.observations.clone(),
+        parts: rec.parts.clone(),
+    }
+}
+
+/// Starts the rerun asked for and advances it (it follows the run as it goes on).
+pub fn what_if(
+    mut w: ResMut<WhatIf>,
+    history: Option<Res<History>>,
+    setup: Option<Res<RunSetup>>,
+    log: Option<Res<EstimateLog>>,
+    clock: Option<Res<Clock>>,
+) {
+    let _cpu = super::span();
+    let (Some(history), Some(setup)) = (history, setup) else {
+        return;
+    };
+    if std::mem::take(&mut w.asked) {
+        match w.roster(&setup) {
+            Ok(roster) => {
+                w.rerun = Some(Rerun::new(roster));
+                w.status = "running the localizers again...".into();
+            }
+            Err(e) => {
+                w.clear();
+                w.status = e;
+                return;
+            }
+        }
+    }
+    let Some(rerun) = &mut w.rerun else { return };
+    // A new attempt (or a restart) began a new history: the rerun starts over on it.
+    let first = history.ticks.first().map(|t| t.tick);
+    let stale = rerun
+        .log
+        .records
+        .first()
+        .is_some_and(|r| Some(r.tick) != first)
+        || rerun.log.records.len() > history.ticks.len();
+    if stale && let Ok(roster) = w.roster(&setup) {
+        w.rerun = Some(Rerun::new(roster));
+    }
+    let Some(rerun) = &mut w.rerun else { return };
+    if rerun.done(&history) {
+        return;
+    }
+    let done = rerun.step(&history, RERUN_TICKS_PER_FRAME);
+    let progress = rerun.progress(&history);
+    let tick = clock.map_or(0, |c| c.tick);
+    // Following the run: the sums again twice a second of simulated time, not every frame.
+    if done && !w.errors.is_empty() && tick < w.errors_at + 50 {
+        return;
+    }
+    let Some(rerun) = &w.rerun else { return };
+    let ours = mean_errors(&rerun.log, &history);
+    let names = rerun.log.names.clone();
+    let theirs = log.map(|l| (mean_errors(&l, &history), l.names.clone()));
+    w.errors = names
+        .iter()
+        .zip(ours)
+        .map(|(n, e)| {
+            let run = theirs.as_ref().and_then(|(errs, ns)| {
+                ns.iter()
+                    .position(|m| m == n)
+                    .and_then(|i| errs.get(i).copied().flatten())
+            });
+            (n.clone(), run, e)
+        })
+        .collect();
+    w.errors_at = tick;
+    w.status = if done {
+        format!("what if: ran to tick {tick} (follows the run)")
+    } else {
+        format!("what if: {:.0} %", 100.0 * progress)
+    };
+}

@@ -375,3 +375,28 @@ fn cli_detect_prints_json_and_refuses_bad_images() {
         assert!(err.contains(says), "{err}");
     }
 }
+
+#[test]
+fn rejected_candidates_are_the_quads_that_are_no_marker_and_change_no_detection() {
+    use rafsim::vision::detect::{DetectorParams, detect, detect_with_rejected};
+    let dict = level().dictionary;
+    let params = DetectorParams::default();
+    for f in set().iter().step_by(37) {
+        let (found, _) = detect_with_rejected(&f.image, dict, &params);
+        assert_eq!(found, detect(&f.image, dict, &params));
+    }
+    // A plain black square on white: a quadrilateral with a border and no code.
+    let mut img = GrayImage::from_pixel(320, 240, image::Luma([235]));
+    for y in 80..160 {
+        for x in 120..200 {
+            img.put_pixel(x, y, image::Luma([20]));
+        }
+    }
+    let (found, rejected) = detect_with_rejected(&img, dict, &params);
+    assert!(found.is_empty());
+    assert_eq!(rejected.len(), 1, "{rejected:?}");
+    for c in rejected[0] {
+        let near = |v: f64, a: f64, b: f64| (v - a).abs() < 3.0 || (v - b).abs() < 3.0;
+        assert!(near(c.x, 120.0, 200.0) && near(c.y, 80.0, 160.0), "{c:?}");
+    }
+}

@@ -204,6 +204,8 @@ pub struct UiState {
     pub nudge: i64,
     /// Whether going live again resumes the run (it ran when the timeline paused it).
     pub resume: bool,
+    /// A text field has the keyboard: keys neither drive nor act (set by the panels each frame).
+    pub typing: bool,
 }
 
 impl Default for UiState {
@@ -223,6 +225,7 @@ impl Default for UiState {
             scrub: None,
             nudge: 0,
             resume: false,
+            typing: false,
         }
     }
 }

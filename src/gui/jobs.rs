@@ -121,7 +121,8 @@ pub fn jobs_system(
         };
     }
     let model = Arc::new(model);
-    if jobs.swap {
+    let ml = session.specs.iter().filter(|s| s.model().is_some()).count();
+    if jobs.swap && ml > 0 {
         if let Some(mut roster) = roster {
             roster.set_model(&model);
         }
@@ -130,6 +131,8 @@ pub fn jobs_system(
             "; the ML localizers use it from tick {}",
             clock.map_or(0, |c| c.tick + 1)
         );
+    } else if jobs.swap {
+        status += "; this run has no ML localizer to give it to (an ML scenario has)";
     }
     jobs.status = status;
 }

@@ -159,10 +159,14 @@ impl Session {
         if self.replay.is_some() || self.prep.scenario.round == round {
             return Ok(());
         }
-        let overrides = Overrides {
+        self.prepare(Overrides {
             round: Some(round),
             ..self.overrides.clone()
-        };
+        })
+    }
+
+    /// Plays with `overrides` from the next restart on, once the scenario accepts them.
+    fn prepare(&mut self, overrides: Overrides) -> Result<(), String> {
         let prep =
             scenario::prepare(&self.text, &self.path, &overrides).map_err(|e| e.to_string())?;
         self.overrides = overrides;
@@ -187,18 +191,13 @@ impl Session {
         if self.replay.is_some() {
             return Err("a replay plays as it was recorded".into());
         }
-        let overrides = Overrides {
+        self.prepare(Overrides {
             camera: (!settings.camera.is_empty()).then(|| settings.camera.clone()),
             noise_sigma: Some(settings.noise_sigma),
             odometry: Some(settings.odometry.clone()),
             detector: Some(settings.detector),
             ..self.overrides.clone()
-        };
-        let prep =
-            scenario::prepare(&self.text, &self.path, &overrides).map_err(|e| e.to_string())?;
-        self.overrides = overrides;
-        self.prep = Arc::new(prep);
-        Ok(())
+        })
     }
 
     /// A fresh match: its judge and its first attempt's setup.
@@ -384,6 +383,7 @@ impl Plugin for GuiPlugin {
                     keyboard,
                     apply_ui,
                     timeline::rerender,
+                    upload_frame,
                     timeline::what_if,
                     jobs::jobs_system,
                     respawn_field,
@@ -569,6 +569,57 @@ fn eye_fov(cam: &crate::camera::CameraConfig) -> f32 {
     (2.0 * (f64::from(cam.height) / 2.0 / cam.fy).atan()) as f32
 }
 
+/// The image the camera panel shows the CPU frame in.
+#[derive(Resource)]
+pub struct FrameImage {
+    pub handle: Handle<Image>,
+    /// The tick of the frame written into it.
+    pub tick: Option<u64>,
+}
+
+/// Picks the frame the camera panel shows (the timeline's, the frozen one, or the latest) and
+/// writes it into the [`FrameImage`] when it is another frame.
+fn upload_frame(
+    ui: Res<UiState>,
+    camera: Option<Res<crate::sim::CameraSensor>>,
+    perception: Option<Res<crate::vision::perception::Perception>>,
+    replayed: Res<timeline::Replayed>,
+    mut panel: ResMut<panels::PanelState>,
+    mut shown: ResMut<FrameImage>,
+    mut images: ResMut<Assets<Image>>,
+) {
+    let _cpu = span();
+    if ui.scrub.is_some() {
+        panel.frame = replayed.frame.clone();
+        panel.observations = replayed.observations.clone();
+    } else if !ui.frozen {
+        panel.frame = camera.and_then(|c| c.latest.clone());
+        panel.observations = perception.and_then(|p| p.latest.clone());
+    }
+    let Some(f) = &panel.frame else { return };
+    if shown.tick == Some(f.tick) {
+        return;
+    }
+    let Some(mut image) = images.get_mut(&shown.handle) else {
+        return;
+    };
+    let (w, h) = (f.frame.width, f.frame.height);
+    let size = image.texture_descriptor.size;
+    if (size.width, size.height) != (w, h) {
+        image.resize(bevy::render::render_resource::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        });
+    }
+    if let Some(data) = &mut image.data {
+        for (px, g) in data.chunks_exact_mut(4).zip(&f.frame.pixels) {
+            px.copy_from_slice(&[*g, *g, *g, 255]);
+        }
+    }
+    shown.tick = Some(f.tick);
+}
+
 /// Where the robot's camera is, as a Bevy transform.
 fn eye_transform(cam: &crate::camera::CameraConfig, robot: &crate::math::Pose2) -> Transform {
     let (r, c) = cam.world_pose(robot);
@@ -587,13 +638,8 @@ fn setup_view(
         Camera3d::default(),
         Transform::from_xyz(0.0, 2.0, 2.0).looking_at(Vec3::ZERO, Vec3::Y),
     ));
-    // The GPU eye: at most 640 px wide, the robot camera's aspect.
     let cam = &session.prep.level.camera;
-    let k = (640.0 / f64::from(cam.width)).min(1.0);
-    let size = UVec2::new(
-        ((f64::from(cam.width) * k) as u32).max(1),
-        ((f64::from(cam.height) * k) as u32).max(1),
-    );
+    let size = eye_size(cam);
     let image = Image::new_target_texture(
         size.x,
         size.y,
@@ -620,6 +666,25 @@ fn setup_view(
         Transform::default(),
     ));
     commands.insert_resource(EyeImage { handle, size });
+    // The CPU frame the detector reads, as an image of our own that each new frame is written
+    // into: an egui-managed texture set anew every frame is a new image asset each time, never
+    // on the GPU by the time it is drawn while frames keep coming.
+    let frame = images.add(Image::new_fill(
+        bevy::render::render_resource::Extent3d {
+            width: cam.width.max(1),
+            height: cam.height.max(1),
+            depth_or_array_layers: 1,
+        },
+        bevy::render::render_resource::TextureDimension::D2,
+        &[0, 0, 0, 255],
+        bevy::render::render_resource::TextureFormat::Rgba8UnormSrgb,
+        bevy::asset::RenderAssetUsages::default(),
+    ));
+    textures.add_image(bevy_egui::EguiTextureHandle::Strong(frame.clone()));
+    commands.insert_resource(FrameImage {
+        handle: frame,
+        tick: None,
+    });
     // The panels get a camera of their own, over the whole window: the 3D camera's viewport is
     // then the rect the panels leave (bevy_egui's side_panel example).
     egui.auto_create_primary_context = false;
@@ -679,18 +744,19 @@ fn software_renderer(
     }
 }
 
-/// Keys: actions into [`UiState`], the held driving keys into `Teleop` (unless egui has the
-/// keyboard, e.g. a text field).
+/// Keys: actions into [`UiState`], the held driving keys into `Teleop` (unless a text field
+/// has the keyboard).
 fn keyboard(
     keys: Res<ButtonInput<KeyCode>>,
-    egui: Option<Res<EguiWantsInput>>,
     mut ui: ResMut<UiState>,
     session: Res<Session>,
     robot: Option<Res<Robot>>,
     teleop: Option<ResMut<Teleop>>,
 ) {
     let _cpu = span();
-    let typing = egui.is_some_and(|e| e.wants_any_keyboard_input());
+    // Only a text field takes the keys: a clicked button or checkbox keeps egui's focus too,
+    // and the keys must still drive then.
+    let typing = ui.typing;
     if !typing {
         for k in keys.get_just_pressed() {
             if let Some(a) = controls::action_for(*k) {
@@ -872,8 +938,9 @@ fn sync_scene(
     }
 }
 
-/// The mouse orbits (left drag), pans (right or middle drag) and zooms (wheel), unless egui
-/// has the pointer.
+/// The mouse orbits (left drag), pans (right or middle drag) and zooms (wheel) over the 3D
+/// view.
+#[allow(clippy::too_many_arguments)]
 fn mouse_orbit(
     buttons: Res<ButtonInput<MouseButton>>,
     motion: Res<bevy::input::mouse::AccumulatedMouseMotion>,
@@ -881,13 +948,35 @@ fn mouse_orbit(
     egui: Option<Res<EguiWantsInput>>,
     ui: Res<UiState>,
     mut orbit: ResMut<OrbitCamera>,
+    window: Query<&Window, With<bevy::window::PrimaryWindow>>,
+    camera: Query<&Camera, With<MainCamera>>,
+    mut dragging: Local<bool>,
 ) {
     let _cpu = span();
-    if egui.is_some_and(|e| e.wants_any_pointer_input()) || ui.view != ViewMode::Orbit {
+    // Only over the 3D view (the rect the panels leave): the wheel over a panel scrolls it, and
+    // a drag that began in the view goes on over a panel.
+    let inside = match (window.single(), camera.single()) {
+        (Ok(w), Ok(c)) => w.physical_cursor_position().is_some_and(|p| {
+            c.viewport.as_ref().is_none_or(|v| {
+                let (min, size) = (v.physical_position.as_vec2(), v.physical_size.as_vec2());
+                p.cmpge(min).all() && p.cmplt(min + size).all()
+            })
+        }),
+        _ => false,
+    };
+    let any = [MouseButton::Left, MouseButton::Right, MouseButton::Middle];
+    if buttons.any_just_pressed(any) {
+        *dragging = inside && !egui.as_ref().is_some_and(|e| e.wants_any_pointer_input());
+    } else if !buttons.any_pressed(any) {
+        *dragging = false;
+    }
+    if ui.view != ViewMode::Orbit {
         return;
     }
     let d = motion.delta.as_dvec2();
-    if buttons.pressed(MouseButton::Left) {
+    if !*dragging {
+        // The wheel alone.
+    } else if buttons.pressed(MouseButton::Left) {
         orbit.yaw -= d.x * 0.005;
         orbit.pitch = (orbit.pitch + d.y * 0.005).clamp(0.05, 1.55);
     } else if buttons.pressed(MouseButton::Right) || buttons.pressed(MouseButton::Middle) {
@@ -897,7 +986,7 @@ fn mouse_orbit(
         let forward = glam::DVec2::new(-s, c);
         orbit.target += -right * d.x * k + forward * d.y * k;
     }
-    if scroll.delta.y != 0.0 {
+    if scroll.delta.y != 0.0 && inside {
         orbit.distance =
             (orbit.distance * (1.0 - 0.1 * f64::from(scroll.delta.y))).clamp(0.2, 12.0);
     }
@@ -965,9 +1054,13 @@ fn place_camera(
     }
 }
 
-/// The GPU eye follows the robot (where the timeline has it) while the panel shows it.
+/// The GPU eye follows the robot (where the timeline has it) while the panel shows it; its
+/// image takes the run's camera's aspect (the settings may change the camera).
+#[allow(clippy::too_many_arguments)]
 fn place_eye(
     panel: Res<panels::PanelState>,
+    mut image: ResMut<EyeImage>,
+    mut images: ResMut<Assets<Image>>,
     ui: Res<UiState>,
     history: Res<crate::telemetry::history::History>,
     physics: Option<Res<Physics>>,
@@ -991,12 +1084,33 @@ fn place_eye(
         .map_or_else(|| physics.robot_pose(), |r| r.truth);
     let cam = &field.level.camera;
     *t = eye_transform(cam, &robot);
+    let size = eye_size(cam);
+    if image.size != size
+        && let Some(mut img) = images.get_mut(&image.handle)
+    {
+        img.resize(bevy::render::render_resource::Extent3d {
+            width: size.x,
+            height: size.y,
+            depth_or_array_layers: 1,
+        });
+        image.size = size;
+    }
     if let Projection::Perspective(p) = &mut *proj {
-        let fov = eye_fov(cam);
-        if p.fov != fov {
+        let (fov, aspect) = (eye_fov(cam), size.x as f32 / size.y as f32);
+        if p.fov != fov || p.aspect_ratio != aspect {
             p.fov = fov;
+            p.aspect_ratio = aspect;
         }
     }
+}
+
+/// The GPU eye's image: at most 640 px wide, the camera's aspect.
+fn eye_size(cam: &crate::camera::CameraConfig) -> UVec2 {
+    let k = (640.0 / f64::from(cam.width)).min(1.0);
+    UVec2::new(
+        ((f64::from(cam.width) * k) as u32).max(1),
+        ((f64::from(cam.height) * k) as u32).max(1),
+    )
 }
 
 /// The camera's frustum, each localizer's estimate on the floor.

@@ -25,7 +25,7 @@ use crate::level::{PartKind, SlotKind};
 use crate::localization::Estimates;
 use crate::math::{Pose2, matrix_from_rodrigues, wrap_angle};
 use crate::physics::Physics;
-use crate::sim::{CameraFrame, CameraSensor, Clock, Driver, Robot, RunStatus};
+use crate::sim::{CameraFrame, Clock, Driver, Robot, RunStatus};
 use crate::telemetry::history::History;
 use crate::telemetry::{EstimateLog, EstimateRecord, Telemetry, TickRecord};
 use crate::vision::perception::{FrameObservations, Perception};
@@ -61,12 +61,10 @@ fn part_egui(kind: PartKind) -> Color32 {
 pub struct PanelState {
     /// Localizers switched off in the map, the plots and the 3D view.
     pub hidden: BTreeSet<String>,
-    texture: Option<egui::TextureHandle>,
-    /// The frame (and its observations) in the camera panel: the latest, or the frozen one.
-    frame: Option<Arc<CameraFrame>>,
-    observations: Option<Arc<FrameObservations>>,
-    /// The tick of the frame uploaded to the texture.
-    uploaded: Option<u64>,
+    /// The frame (and its observations) in the camera panel: the latest, the frozen one or the
+    /// timeline's (chosen by `gui::upload_frame`).
+    pub frame: Option<Arc<CameraFrame>>,
+    pub observations: Option<Arc<FrameObservations>>,
     /// The classroom view: only these two localizers (and the truth) in the map, the plots
     /// and the 3D view, and their conclusions side by side for a frozen frame.
     pub compare: Option<(String, String)>,
@@ -74,6 +72,10 @@ pub struct PanelState {
     pub no_axes: bool,
     /// Show the robot's eye drawn by the GPU under the CPU frame.
     pub gpu_eye: bool,
+    /// Draw the detector's rejected candidates (quads that decoded to no marker).
+    pub rejected: bool,
+    /// The rejected candidates of the frame of this tick.
+    rejected_of: Option<(u64, Vec<[DVec2; 4]>)>,
     /// An export asked for by a button, done by `gui::exports`.
     pub export: Option<Export>,
     /// What the last export wrote (or why it failed).
@@ -109,7 +111,7 @@ impl PanelState {
     /// Whether a localizer is drawn.
     pub fn shown(&self, name: &str) -> bool {
         match &self.compare {
-            Some((a, b)) => name == a || name == b,
+            Some((a, b)) => name == a || name == b || name == "truth",
             None => !self.hidden.contains(name),
         }
     }
@@ -122,7 +124,6 @@ pub struct RunView<'w> {
     physics: Option<Res<'w, Physics>>,
     referee: Option<Res<'w, Referee>>,
     estimates: Option<Res<'w, Estimates>>,
-    camera: Option<Res<'w, CameraSensor>>,
     perception: Option<Res<'w, Perception>>,
     telemetry: Option<Res<'w, Telemetry>>,
     log: Option<Res<'w, EstimateLog>>,
@@ -172,10 +173,14 @@ pub fn ui_system(
     view: RunView,
     mut camera: Query<&mut Camera, (With<MainCamera>, Without<EguiContext>)>,
     window: Query<&Window, With<PrimaryWindow>>,
-    eye: Option<Res<super::EyeImage>>,
+    images: (Option<Res<super::EyeImage>>, Option<Res<super::FrameImage>>),
 ) -> Result {
     let _cpu = super::span();
-    let eye = eye.and_then(|e| Some((contexts.image_id(&e.handle)?, e.size)));
+    let eye = images
+        .0
+        .and_then(|e| Some((contexts.image_id(&e.handle)?, e.size)));
+    let frame_texture = images.1.and_then(|f| contexts.image_id(&f.handle));
+    ui_state.typing = contexts.ctx_mut()?.text_edit_focused();
     let ctx = contexts.ctx_mut()?.clone();
     let mut root = egui::Ui::new(
         ctx.clone(),
@@ -222,9 +227,11 @@ pub fn ui_system(
         .default_size(400.0)
         .max_size(700.0)
         .show(&mut root, |ui| {
-            camera_panel(ui, &view, &ui_state, &mut panel, eye);
-            ui.separator();
-            map_panel(ui, &view, &ui_state, &panel, &what_if);
+            egui::ScrollArea::vertical().show(ui, |ui| {
+                camera_panel(ui, &view, &ui_state, &mut panel, frame_texture, eye);
+                ui.separator();
+                map_panel(ui, &view, &ui_state, &panel, &what_if);
+            });
         });
     egui::Panel::bottom("plots")
         .resizable(true)
@@ -625,70 +632,47 @@ fn run_settings(ui: &mut egui::Ui, session: &Session, panel: &mut PanelState) {
     }
 }
 
-/// Converts a grey frame to an egui image.
-fn color_image(frame: &crate::camera::render::Frame) -> egui::ColorImage {
-    egui::ColorImage::from_gray([frame.width as usize, frame.height as usize], &frame.pixels)
-}
-
 fn camera_panel(
     ui: &mut egui::Ui,
     v: &RunView,
     state: &UiState,
     panel: &mut PanelState,
+    texture: Option<egui::TextureId>,
     eye: Option<(egui::TextureId, UVec2)>,
 ) {
-    if state.scrub.is_some() {
-        panel.frame = v.replayed.as_ref().and_then(|r| r.frame.clone());
-        panel.observations = v.replayed.as_ref().and_then(|r| r.observations.clone());
-    } else if !state.frozen {
-        panel.frame = v.camera.as_ref().and_then(|c| c.latest.clone());
-        panel.observations = v.perception.as_ref().and_then(|p| p.latest.clone());
-    }
     let Some(frame) = panel.frame.clone() else {
         ui.label("camera: no frame yet");
         return;
     };
+    ui.label(format!(
+        "camera at {:.2} s{}",
+        frame.time,
+        if state.scrub.is_some() {
+            " — timeline (rendered again)"
+        } else if state.frozen {
+            " — frozen (F)"
+        } else {
+            ""
+        }
+    ));
     ui.horizontal(|ui| {
-        ui.label(format!(
-            "camera at {:.2} s{}",
-            frame.time,
-            if state.scrub.is_some() {
-                " — timeline (rendered again)"
-            } else if state.frozen {
-                " — frozen (F)"
-            } else {
-                ""
-            }
-        ));
         let mut axes = !panel.no_axes;
         if ui.checkbox(&mut axes, "axes").changed() {
             panel.no_axes = !axes;
         }
+        ui.checkbox(&mut panel.rejected, "rejected")
+            .on_hover_text("the candidates the detector could not read as a marker (red)");
         if eye.is_some() {
             ui.checkbox(&mut panel.gpu_eye, "GPU view").on_hover_text(
                 "the robot's eye drawn by the GPU, under the frame the detector reads",
             );
         }
     });
-    if panel.uploaded != Some(frame.tick) || panel.texture.is_none() {
-        let img = color_image(&frame.frame);
-        match &mut panel.texture {
-            Some(t) => t.set(img, egui::TextureOptions::LINEAR),
-            None => {
-                panel.texture = Some(ui.ctx().load_texture(
-                    "camera",
-                    img,
-                    egui::TextureOptions::LINEAR,
-                ))
-            }
-        }
-        panel.uploaded = Some(frame.tick);
-    }
-    let Some(tex) = &panel.texture else { return };
+    let Some(tex) = texture else { return };
     let (w, h) = (frame.frame.width as f32, frame.frame.height as f32);
     let width = ui.available_width().min(640.0);
     let size = egui::vec2(width, width * h / w);
-    let resp = ui.add(egui::Image::new((tex.id(), size)));
+    let resp = ui.add(egui::Image::new((tex, size)));
     let rect = resp.rect;
     let k = rect.width() / w;
     let to_screen =
@@ -704,6 +688,26 @@ fn camera_panel(
         .as_ref()
         .filter(|o| o.tick == frame.tick)
         .cloned();
+    if panel.rejected {
+        if panel.rejected_of.as_ref().map(|r| r.0) != Some(frame.tick) {
+            let quads = v
+                .perception
+                .as_ref()
+                .and_then(|p| p.vision())
+                .map(|vision| vision.rejected(&crate::vision::frame_image(&frame.frame)))
+                .unwrap_or_default();
+            panel.rejected_of = Some((frame.tick, quads));
+        }
+        if let Some((_, quads)) = &panel.rejected_of {
+            for q in quads {
+                let pts: Vec<Pos2> = q.iter().map(|c| to_screen([c.x, c.y])).collect();
+                painter.add(egui::Shape::closed_line(
+                    pts,
+                    Stroke::new(1.5, Color32::from_rgb(255, 60, 40)),
+                ));
+            }
+        }
+    }
     if let Some(o) = &obs {
         for m in &o.observations {
             let pts: Vec<Pos2> = m.corners.iter().map(|c| to_screen(*c)).collect();
@@ -997,7 +1001,7 @@ fn timeline(ui: &mut egui::Ui, v: &RunView, state: &mut UiState) {
     ui.horizontal(|ui| {
         let mut at = state.scrub.unwrap_or(last);
         let hz = v.clock.as_ref().map_or(100.0, |c| f64::from(c.tick_hz));
-        ui.spacing_mut().slider_width = (ui.available_width() - 330.0).max(100.0);
+        ui.spacing_mut().slider_width = (ui.available_width() - 250.0).max(80.0);
         let label = format!("{:.2} s (tick {at})", at as f64 / hz);
         let resp = ui.add(
             egui::Slider::new(&mut at, first..=last)
@@ -1011,9 +1015,8 @@ fn timeline(ui: &mut egui::Ui, v: &RunView, state: &mut UiState) {
             if ui.button("Live (L)").clicked() {
                 state.live();
             }
-            ui.label("looking back: , and . move a frame");
         } else {
-            ui.label("timeline: drag to look back (, and .)");
+            ui.label("timeline (, .)");
         }
     });
 }
@@ -1031,7 +1034,7 @@ fn map_panel(
     let level = &field.level.level;
     let (fw, fh) = level.floor.size;
     let width = ui.available_width();
-    let height = (width * (fh / fw) as f32).min(ui.available_height().max(120.0));
+    let height = width * (fh / fw) as f32;
     let (resp, painter) = ui.allocate_painter(egui::vec2(width, height), egui::Sense::hover());
     let rect = resp.rect;
     let k = (rect.width() / fw as f32).min(rect.height() / fh as f32);

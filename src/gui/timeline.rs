@@ -155,6 +155,7 @@ pub fn what_if(
         match w.roster(&setup) {
             Ok(roster) => {
                 w.rerun = Some(Rerun::new(roster));
+                w.errors.clear();
                 w.status = "running the localizers again...".into();
             }
             Err(e) => {

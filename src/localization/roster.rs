@@ -43,6 +43,14 @@ impl LocalizerSpec {
         }
     }
 
+    /// Its model, for the ML ones.
+    pub fn model(&self) -> Option<&Arc<Model>> {
+        match self {
+            Self::MlPerImage(m) | Self::MlPerMarker(m) | Self::MlEkf(m) => Some(m),
+            Self::Truth | Self::Odometry | Self::AnalyticEkf => None,
+        }
+    }
+
     /// The same localizer on `model` (the ML ones; the others are unchanged).
     pub fn with_model(&self, model: &Arc<Model>) -> Self {
         match self {

@@ -101,19 +101,47 @@ struct Candidate {
 
 /// Detects markers of `dict` in `img`.
 pub fn detect(img: &GrayImage, dict: &Dictionary, params: &DetectorParams) -> Vec<Detection> {
+    detect_inner(img, dict, params, None)
+}
+
+/// [`detect`], and the candidates that were no marker of `dict` (OpenCV's `rejectedImgPoints`:
+/// quadrilaterals whose bits did not decode), corners clockwise.
+pub fn detect_with_rejected(
+    img: &GrayImage,
+    dict: &Dictionary,
+    params: &DetectorParams,
+) -> (Vec<Detection>, Vec<[DVec2; 4]>) {
+    let mut rejected = Vec::new();
+    let found = detect_inner(img, dict, params, Some(&mut rejected));
+    (found, rejected)
+}
+
+fn detect_inner(
+    img: &GrayImage,
+    dict: &Dictionary,
+    params: &DetectorParams,
+    mut rejected: Option<&mut Vec<[DVec2; 4]>>,
+) -> Vec<Detection> {
     let groups = filter_too_close(
         find_candidates(img, params),
         params.min_marker_distance_rate,
     );
     let max_bits =
         (f64::from(dict.max_correction_bits) * params.error_correction_rate).floor() as u32;
-    let mut found: Vec<(Detection, usize)> = groups
-        .iter()
-        .filter_map(|g| {
-            g.iter()
-                .find_map(|c| identify(img, c, dict, max_bits, params).map(|d| (d, c.perimeter)))
-        })
-        .collect();
+    let mut found: Vec<(Detection, usize)> = Vec::with_capacity(groups.len());
+    for g in &groups {
+        match g
+            .iter()
+            .find_map(|c| identify(img, c, dict, max_bits, params).map(|d| (d, c.perimeter)))
+        {
+            Some(d) => found.push(d),
+            None => {
+                if let (Some(r), Some(c)) = (rejected.as_deref_mut(), g.first()) {
+                    r.push(c.corners);
+                }
+            }
+        }
+    }
     suppress_nested(&mut found);
     let mut out: Vec<Detection> = found.into_iter().map(|(d, _)| d).collect();
     if params.corner_refinement {

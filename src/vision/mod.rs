@@ -173,6 +173,12 @@ impl Vision {
         }
     }
 
+    /// The candidates the pure-Rust detector found and could not read as a marker (with either
+    /// backend: OpenCV's own rejected list is not exposed), corners clockwise.
+    pub fn rejected(&self, img: &GrayImage) -> Vec<[DVec2; 4]> {
+        detect::detect_with_rejected(img, self.dictionary, &self.params).1
+    }
+
     /// Detections with poses. Markers of unknown size get no pose and are left out.
     pub fn observe(
         &self,

@@ -40,6 +40,11 @@ impl Perception {
         }
     }
 
+    /// The run's detector, if it has one.
+    pub fn vision(&self) -> Option<&Vision> {
+        self.vision.as_ref()
+    }
+
     /// The markers in `frame`, taken at `tick` (`time` s), when the run has a detector and it
     /// succeeds.
     pub fn observe(

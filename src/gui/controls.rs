@@ -155,6 +155,21 @@ impl DriveKeys {
     }
 }
 
+/// What the keyboard does this frame: the actions of the keys just pressed and the driving
+/// keys held; neither while a text field has the keyboard (`typing`: egui's
+/// `text_edit_focused`, not its `wants_keyboard_input`, which a clicked button keeps too).
+pub fn read_keys(
+    typing: bool,
+    just_pressed: impl IntoIterator<Item = KeyCode>,
+    pressed: impl Fn(KeyCode) -> bool,
+) -> (Vec<Action>, DriveKeys) {
+    if typing {
+        return (Vec::new(), DriveKeys::default());
+    }
+    let actions = just_pressed.into_iter().filter_map(action_for).collect();
+    (actions, DriveKeys::from_pressed(pressed))
+}
+
 /// Forward speed as a share of the robot's top wheel speed, with W or the up arrow.
 const CRUISE: f64 = 0.6;
 /// Turn rate (rad/s) with the left or right keys.
@@ -468,5 +483,25 @@ mod tests {
         fresh.apply(Action::ScrubBack, 1);
         fresh.apply_nudge(0, 3);
         assert_eq!(fresh.scrub, None);
+    }
+
+    #[test]
+    fn keys_typed_into_a_text_field_neither_act_nor_drive() {
+        let typed = [
+            KeyCode::KeyW,
+            KeyCode::Digit1,
+            KeyCode::KeyR,
+            KeyCode::Space,
+        ];
+        let held = |k: KeyCode| k == KeyCode::KeyW || k == KeyCode::ArrowLeft;
+        let (actions, keys) = read_keys(true, typed, held);
+        assert!(actions.is_empty());
+        assert_eq!(keys, DriveKeys::default());
+        let (actions, keys) = read_keys(false, typed, held);
+        assert_eq!(
+            actions,
+            [Action::Round(1), Action::Restart, Action::ToggleMagnet]
+        );
+        assert!(keys.forward && keys.left && !keys.back);
     }
 }

@@ -42,7 +42,7 @@ use crate::localization::LocalizerSpec;
 use crate::physics::Physics;
 use crate::sim::{Clock, Robot};
 use crate::{HoldAt, SimPlugin};
-use controls::{DriveKeys, UiState, ViewMode};
+use controls::{UiState, ViewMode};
 
 /// How `rafsim play` opens the window.
 #[derive(Debug, Clone, Default)]
@@ -754,22 +754,13 @@ fn keyboard(
     teleop: Option<ResMut<Teleop>>,
 ) {
     let _cpu = span();
-    // Only a text field takes the keys: a clicked button or checkbox keeps egui's focus too,
-    // and the keys must still drive then.
-    let typing = ui.typing;
-    if !typing {
-        for k in keys.get_just_pressed() {
-            if let Some(a) = controls::action_for(*k) {
-                ui.apply(a, session.steerable.len());
-            }
-        }
+    let (actions, held) = controls::read_keys(ui.typing, keys.get_just_pressed().copied(), |k| {
+        keys.pressed(k)
+    });
+    for a in actions {
+        ui.apply(a, session.steerable.len());
     }
     if let (Some(robot), Some(mut teleop)) = (robot, teleop) {
-        let held = if typing {
-            DriveKeys::default()
-        } else {
-            DriveKeys::from_pressed(|k| keys.pressed(k))
-        };
         let c = controls::drive_command(held, &robot.config, ui.magnet);
         if teleop.0 != c {
             teleop.0 = c;

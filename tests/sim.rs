@@ -597,6 +597,43 @@ fn the_history_renders_every_frame_again_and_reruns_the_localizers_to_the_same_e
     let errors = mean_errors(log, history);
     assert_eq!(errors[0], Some(0.0), "the truth");
     assert!(errors[2].unwrap() < 0.05, "{errors:?}");
+    // What if the camera had been noisier: every frame rendered and detected again.
+    let vision = w
+        .resource::<rafsim::vision::perception::Perception>()
+        .vision()
+        .unwrap()
+        .clone();
+    let field = w.resource::<rafsim::field::Field>();
+    let sensor = w.resource::<CameraSensor>();
+    let camera = &field.level.camera;
+    let count = std::sync::atomic::AtomicUsize::new(0);
+    let same = rafsim::sim::redetect(history, field, camera, &sensor.options, &vision, &|_| {
+        count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    });
+    assert_eq!(count.into_inner(), 90, "progress for every frame");
+    let markers = |h: &History| -> Vec<Option<Vec<rafsim::ml::features::MarkerPose>>> {
+        h.frames
+            .iter()
+            .map(|f| f.markers.as_ref().map(|m| m.to_vec()))
+            .collect()
+    };
+    assert!(
+        markers(&same) == markers(history),
+        "the run's own settings: the run's frames"
+    );
+    let noisy_options = rafsim::camera::render::RenderOptions {
+        noise_sigma: 25.0,
+        ..sensor.options.clone()
+    };
+    let noisy = rafsim::sim::redetect(history, field, camera, &noisy_options, &vision, &|_| {});
+    assert!(markers(&noisy) != markers(history));
+    let mut rerun = Rerun::new(roster());
+    rerun.step(&noisy, usize::MAX);
+    assert_eq!(rerun.log.records.len(), log.records.len());
+    assert!(
+        rerun.log.records != log.records,
+        "noisier frames, other estimates"
+    );
     // A new run in the same app starts a new history.
     let mut app = app;
     app.world_mut()

@@ -901,6 +901,17 @@ fn classroom(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState, w: &mut Wha
             t.heading_sigma_per_sqrt_m = head_m.to_radians();
             t.heading_sigma_per_sqrt_rad = head_rad.to_radians();
             if !cfg!(target_arch = "wasm32") {
+                ui.checkbox(
+                    &mut w.frames_again,
+                    "render and detect every frame again (the camera, the detector):",
+                );
+                ui.add_enabled_ui(w.frames_again, |ui| {
+                    ui.add(
+                        egui::Slider::new(&mut w.noise_sigma, 0.0..=40.0)
+                            .text("pixel noise σ, grey levels"),
+                    );
+                    ui.checkbox(&mut w.refine_corners, "sub-pixel corner refinement");
+                });
                 ui.horizontal(|ui| {
                     ui.label("model file");
                     ui.add(
@@ -921,6 +932,9 @@ fn classroom(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState, w: &mut Wha
                     w.clear();
                 }
             });
+            if let Some(p) = w.frames_progress() {
+                ui.add(egui::ProgressBar::new(p).text(format!("frames {:.0} %", 100.0 * p)));
+            }
             if !w.status.is_empty() {
                 ui.label(&w.status);
             }

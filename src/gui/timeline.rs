@@ -34,7 +34,7 @@ pub struct Replayed {
 const RERUN_TICKS_PER_FRAME: usize = 4000;
 
 /// The "what if" settings and the rerun they started.
-#[derive(Resource, Default)]
+#[derive(Resource)]
 pub struct WhatIf {
     pub tuning: EkfTuning,
     /// Another model file for the ML localizers (empty: the run's own).
@@ -47,6 +47,43 @@ pub struct WhatIf {
     pub errors: Vec<(String, Option<f64>, Option<f64>)>,
     /// The tick the errors were summed to.
     errors_at: u64,
+    /// Render and detect every frame again ("what if the camera or the detector...").
+    pub frames_again: bool,
+    /// Pixel noise σ for the frames rendered again.
+    pub noise_sigma: f32,
+    /// The detector's sub-pixel corner refinement for the frames detected again.
+    pub refine_corners: bool,
+    /// The frames being rendered and detected again, on a thread (native only).
+    frames_job: Option<FramesJob>,
+    /// The history with its frames rendered and detected again (the rerun runs over it, and no
+    /// longer follows the run).
+    again: Option<Arc<History>>,
+}
+
+/// Frames rendered and detected again in the background.
+struct FramesJob {
+    done: Arc<std::sync::atomic::AtomicUsize>,
+    total: usize,
+    result: Arc<std::sync::Mutex<Option<History>>>,
+}
+
+impl Default for WhatIf {
+    fn default() -> Self {
+        Self {
+            tuning: EkfTuning::default(),
+            model_path: String::new(),
+            asked: false,
+            status: String::new(),
+            rerun: None,
+            errors: Vec::new(),
+            errors_at: 0,
+            frames_again: false,
+            noise_sigma: 0.0,
+            refine_corners: true,
+            frames_job: None,
+            again: None,
+        }
+    }
 }
 
 impl WhatIf {
@@ -59,6 +96,15 @@ impl WhatIf {
         self.rerun = None;
         self.errors.clear();
         self.status.clear();
+        self.frames_job = None;
+        self.again = None;
+    }
+
+    /// The share of the frames rendered and detected again, while that runs.
+    pub fn frames_progress(&self) -> Option<f32> {
+        self.frames_job.as_ref().map(|j| {
+            j.done.load(std::sync::atomic::Ordering::Relaxed) as f32 / j.total.max(1) as f32
+        })
     }
 
     /// The run's localizers with the settings asked for.
@@ -140,31 +186,62 @@ fn render_again(camera: &mut CameraSensor, field: &Field, rec: &FrameRecord) -> 
 }
 
 /// Starts the rerun asked for and advances it (it follows the run as it goes on).
+#[allow(clippy::too_many_arguments)]
 pub fn what_if(
     mut w: ResMut<WhatIf>,
-    history: Option<Res<History>>,
+    live: Option<Res<History>>,
     setup: Option<Res<RunSetup>>,
     log: Option<Res<EstimateLog>>,
     clock: Option<Res<Clock>>,
+    field: Option<Res<Field>>,
+    camera: Option<Res<CameraSensor>>,
+    perception: Option<Res<crate::vision::perception::Perception>>,
 ) {
     let _cpu = super::span();
-    let (Some(history), Some(setup)) = (history, setup) else {
+    let (Some(live), Some(setup)) = (live, setup) else {
         return;
     };
     if std::mem::take(&mut w.asked) {
-        match w.roster(&setup) {
+        let roster = w.roster(&setup);
+        w.clear();
+        match roster {
+            Ok(roster) if w.frames_again => {
+                match (field, camera, perception.as_ref().and_then(|p| p.vision())) {
+                    (Some(field), Some(camera), Some(vision)) => {
+                        start_frames_job(&mut w, &live, &field, &camera, vision);
+                    }
+                    _ => w.status = "this run has no camera frames to detect again".into(),
+                }
+                drop(roster);
+            }
             Ok(roster) => {
                 w.rerun = Some(Rerun::new(roster));
-                w.errors.clear();
                 w.status = "running the localizers again...".into();
             }
             Err(e) => {
-                w.clear();
                 w.status = e;
                 return;
             }
         }
     }
+    // Frames rendered and detected again: the rerun starts on them once they are done.
+    if let Some(job) = &w.frames_job {
+        let Some(h) = job.result.lock().ok().and_then(|mut r| r.take()) else {
+            w.status = format!(
+                "rendering and detecting every frame again: {:.0} %",
+                100.0 * w.frames_progress().unwrap_or(0.0)
+            );
+            return;
+        };
+        w.frames_job = None;
+        w.again = Some(Arc::new(h));
+        match w.roster(&setup) {
+            Ok(roster) => w.rerun = Some(Rerun::new(roster)),
+            Err(e) => w.status = e,
+        }
+    }
+    let again = w.again.clone();
+    let history: &History = again.as_deref().unwrap_or(&live);
     let Some(rerun) = &mut w.rerun else { return };
     // A new attempt (or a restart) began a new history: the rerun starts over on it.
     let first = history.ticks.first().map(|t| t.tick);
@@ -174,24 +251,27 @@ pub fn what_if(
         .first()
         .is_some_and(|r| Some(r.tick) != first)
         || rerun.log.records.len() > history.ticks.len();
-    if stale && let Ok(roster) = w.roster(&setup) {
+    if stale
+        && again.is_none()
+        && let Ok(roster) = w.roster(&setup)
+    {
         w.rerun = Some(Rerun::new(roster));
     }
     let Some(rerun) = &mut w.rerun else { return };
-    if rerun.done(&history) {
+    if rerun.done(history) {
         return;
     }
-    let done = rerun.step(&history, RERUN_TICKS_PER_FRAME);
-    let progress = rerun.progress(&history);
+    let done = rerun.step(history, RERUN_TICKS_PER_FRAME);
+    let progress = rerun.progress(history);
     let tick = clock.map_or(0, |c| c.tick);
     // Following the run: the sums again twice a second of simulated time, not every frame.
     if done && !w.errors.is_empty() && tick < w.errors_at + 50 {
         return;
     }
     let Some(rerun) = &w.rerun else { return };
-    let ours = mean_errors(&rerun.log, &history);
+    let ours = mean_errors(&rerun.log, history);
     let names = rerun.log.names.clone();
-    let theirs = log.map(|l| (mean_errors(&l, &history), l.names.clone()));
+    let theirs = log.map(|l| (mean_errors(&l, history), l.names.clone()));
     w.errors = names
         .iter()
         .zip(ours)
@@ -205,9 +285,71 @@ pub fn what_if(
         })
         .collect();
     w.errors_at = tick;
-    w.status = if done {
+    w.status = if done && again.is_some() {
+        format!(
+            "what if: frames rendered and detected again, to tick {}",
+            history.last_tick().unwrap_or(0)
+        )
+    } else if done {
         format!("what if: ran to tick {tick} (follows the run)")
     } else {
         format!("what if: {:.0} %", 100.0 * progress)
     };
+}
+
+/// Renders and detects every frame of the run so far again, with the settings asked for, on a
+/// thread (the frames in parallel).
+#[cfg(not(target_arch = "wasm32"))]
+fn start_frames_job(
+    w: &mut WhatIf,
+    live: &History,
+    field: &Field,
+    camera: &CameraSensor,
+    vision: &crate::vision::Vision,
+) {
+    let history = live.clone();
+    let field = field.clone();
+    let cam = field.level.camera.clone();
+    let options = crate::camera::render::RenderOptions {
+        noise_sigma: w.noise_sigma,
+        ..camera.options.clone()
+    };
+    let mut vision = vision.clone();
+    vision.params.corner_refinement = w.refine_corners;
+    let done = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let result = Arc::new(std::sync::Mutex::new(None));
+    let (d, r) = (done.clone(), result.clone());
+    let total = history.frames.len();
+    let spawned = std::thread::Builder::new()
+        .name("rafsim-what-if".into())
+        .spawn(move || {
+            let again = crate::sim::redetect(&history, &field, &cam, &options, &vision, &|n| {
+                d.store(n, std::sync::atomic::Ordering::Relaxed);
+            });
+            if let Ok(mut slot) = r.lock() {
+                *slot = Some(again);
+            }
+        });
+    match spawned {
+        Ok(_) => {
+            w.frames_job = Some(FramesJob {
+                done,
+                total,
+                result,
+            });
+            w.status = "rendering and detecting every frame again...".into();
+        }
+        Err(e) => w.status = format!("could not start: {e}"),
+    }
+}
+
+#[cfg(target_arch = "wasm32")]
+fn start_frames_job(
+    w: &mut WhatIf,
+    _live: &History,
+    _field: &Field,
+    _camera: &CameraSensor,
+    _vision: &crate::vision::Vision,
+) {
+    w.status = "rendering every frame again needs threads: not in the browser build".into();
 }

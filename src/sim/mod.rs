@@ -268,12 +268,8 @@ impl CameraSensor {
     /// Frame number `index` of the run, taken from `pose` with the parts at `parts`: the sensor's
     /// frames are this, so a frame rendered again from the same inputs is the same frame.
     pub fn render(&mut self, scene: &Scene, parts: &[PartBox], pose: &Pose2, index: u64) -> Frame {
-        let mut options = self.options.clone();
-        // Each frame's noise differs, and depends only on the seed and the frame's index.
-        options.noise_seed = options
-            .noise_seed
-            .wrapping_add(index.wrapping_mul(0x9E37_79B9));
-        self.renderer.render(scene, parts, pose, &options)
+        self.renderer
+            .render(scene, parts, pose, &frame_options(&self.options, index))
     }
 
     /// Frames taken so far (the next frame's index).
@@ -442,6 +438,78 @@ pub fn telemetry_phase(
     });
     if !estimates.0.is_empty() {
         estimate_log.push(clock.tick, clock.time(), estimates);
+    }
+}
+
+/// The render options of frame `index`: each frame's pixel noise differs, and depends only on
+/// the run's noise seed and the frame's index.
+pub fn frame_options(options: &RenderOptions, index: u64) -> RenderOptions {
+    let mut o = options.clone();
+    o.noise_seed = o.noise_seed.wrapping_add(index.wrapping_mul(0x9E37_79B9));
+    o
+}
+
+/// "What if" the camera or the detector had been set otherwise: `history` with every frame
+/// rendered again with `options` (the run's noise seed; other noise, blur or gain) and
+/// detected again by `vision` (another backend or parameters), on `camera` (the run's). Frames
+/// are independent: in parallel where there are threads. `progress` gets the frames done.
+/// With the run's own options and detector it gives the history it was given (a test).
+pub fn redetect(
+    history: &History,
+    field: &Field,
+    camera: &crate::camera::CameraConfig,
+    options: &RenderOptions,
+    vision: &Vision,
+    progress: &(dyn Fn(usize) + Sync),
+) -> History {
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let again = |renderer: &mut Renderer, f: &FrameRecord| {
+        let frame = renderer.render(
+            &field.scene,
+            &f.parts,
+            &f.robot_pose,
+            &frame_options(options, f.index),
+        );
+        let observations = vision
+            .observe(&crate::vision::frame_image(&frame), camera)
+            .ok()
+            .map(|observations| {
+                Arc::new(FrameObservations {
+                    tick: f.tick,
+                    time: f.time,
+                    observations,
+                })
+            });
+        progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+        FrameRecord {
+            markers: observations
+                .as_ref()
+                .map(|o| o.observations.iter().map(MarkerPose::from).collect()),
+            observations,
+            ..f.clone()
+        }
+    };
+    #[cfg(not(target_arch = "wasm32"))]
+    let frames: Vec<FrameRecord> = {
+        use rayon::prelude::*;
+        history
+            .frames
+            .par_iter()
+            .map_init(|| Renderer::new(camera), again)
+            .collect()
+    };
+    #[cfg(target_arch = "wasm32")]
+    let frames: Vec<FrameRecord> = {
+        let mut renderer = Renderer::new(camera);
+        history
+            .frames
+            .iter()
+            .map(|f| again(&mut renderer, f))
+            .collect()
+    };
+    History {
+        ticks: history.ticks.clone(),
+        frames,
     }
 }
 

@@ -646,6 +646,7 @@ fn the_history_renders_every_frame_again_and_reruns_the_localizers_to_the_same_e
         app.update();
     }
     let h = app.world().resource::<History>();
+    assert_eq!(h.generation, 1, "the second run of the history");
     assert_eq!(h.ticks.first().map(|t| t.tick), Some(1));
     assert!(h.ticks.len() <= 10);
 }

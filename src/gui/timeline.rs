@@ -240,6 +240,16 @@ pub fn what_if(
             Err(e) => w.status = e,
         }
     }
+    // Frames rendered again are of the run they were taken from: a restart or the next attempt
+    // (the history's next generation) ends that "what if".
+    if w.again
+        .as_ref()
+        .is_some_and(|a| a.generation != live.generation)
+    {
+        w.clear();
+        w.status = "a new run began: the what-if over the last one's frames ended".into();
+        return;
+    }
     let again = w.again.clone();
     let history: &History = again.as_deref().unwrap_or(&live);
     let Some(rerun) = &mut w.rerun else { return };

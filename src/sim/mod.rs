@@ -510,6 +510,7 @@ pub fn redetect(
     History {
         ticks: history.ticks.clone(),
         frames,
+        generation: history.generation,
     }
 }
 

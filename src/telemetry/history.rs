@@ -58,6 +58,9 @@ pub struct FrameRecord {
 pub struct History {
     pub ticks: Vec<InputRecord>,
     pub frames: Vec<FrameRecord>,
+    /// How many runs began before this one in the same history (what was computed from an
+    /// earlier run can tell it is stale).
+    pub generation: u64,
 }
 
 impl History {
@@ -70,6 +73,7 @@ impl History {
         {
             self.ticks.clear();
             self.frames.clear();
+            self.generation += 1;
         }
         let mut input = input;
         input.frame = frame.map(|f| {

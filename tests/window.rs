@@ -21,10 +21,10 @@ fn have_xvfb() -> bool {
     found
 }
 
-/// `rafsim ARGS` in a fresh virtual display of 1280 × 800.
-fn windowed(args: &[&str]) -> Output {
+/// `PROGRAM ARGS` in a fresh virtual display of 1280 × 800, on Mesa's lavapipe where it is.
+fn in_xvfb(program: &str, args: &[&str]) -> Output {
     let mut cmd = Command::new("xvfb-run");
-    cmd.args(["-a", "-s", "-screen 0 1280x800x24", common::bin()])
+    cmd.args(["-a", "-s", "-screen 0 1280x800x24", program])
         .args(args)
         .current_dir(common::root());
     let lvp = Path::new("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json");
@@ -32,6 +32,11 @@ fn windowed(args: &[&str]) -> Output {
         cmd.env("VK_ICD_FILENAMES", lvp);
     }
     cmd.output().expect("xvfb-run runs")
+}
+
+/// `rafsim ARGS` in a fresh virtual display.
+fn windowed(args: &[&str]) -> Output {
+    in_xvfb(common::bin(), args)
 }
 
 fn ok(out: &Output) {
@@ -231,15 +236,7 @@ fn keys_typed_into_the_window_drive_the_robot() {
         bin = common::bin(),
         report = report.display()
     );
-    let mut cmd = Command::new("xvfb-run");
-    cmd.args(["-a", "-s", "-screen 0 1280x800x24", "sh", "-c", &script])
-        .current_dir(common::root());
-    let lvp = Path::new("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json");
-    if lvp.exists() {
-        cmd.env("VK_ICD_FILENAMES", lvp);
-    }
-    let out = cmd.output().expect("xvfb-run runs");
-    ok(&out);
+    ok(&in_xvfb("sh", &["-c", &script]));
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     let f = &r["attempts"][0]["robot_final"];
     let (x, y) = (f["x"].as_f64().unwrap(), f["y"].as_f64().unwrap());

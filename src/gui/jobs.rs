@@ -24,11 +24,55 @@ use crate::sim::Clock;
 /// What a finished job gives: the model, its rows and training rows, or why it failed.
 type JobResult = Result<(Model, usize, usize), String>;
 
-/// A job under way.
-struct Job {
-    /// The share of the dataset's images done (an f32's bits).
+/// Work on a thread of its own, with the share done (0 to 1) and its result when it is over:
+/// the jobs panel's training and the "what if" frames rendered again.
+pub struct Background<T> {
+    /// The share done (an f32's bits).
     progress: Arc<AtomicU32>,
-    result: Arc<std::sync::Mutex<Option<JobResult>>>,
+    result: Arc<std::sync::Mutex<Option<T>>>,
+}
+
+impl<T: Send + 'static> Background<T> {
+    /// Runs `work` on a thread named `name`; `work` reports the share done to the function it
+    /// is given.
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn spawn(
+        name: &str,
+        work: impl FnOnce(&(dyn Fn(f32) + Sync)) -> T + Send + 'static,
+    ) -> Result<Self, String> {
+        let progress = Arc::new(AtomicU32::new(0));
+        let result = Arc::new(std::sync::Mutex::new(None));
+        let (p, r) = (progress.clone(), result.clone());
+        std::thread::Builder::new()
+            .name(name.into())
+            .spawn(move || {
+                let out = work(&|share: f32| p.store(share.to_bits(), Ordering::Relaxed));
+                if let Ok(mut slot) = r.lock() {
+                    *slot = Some(out);
+                }
+            })
+            .map_err(|e| e.to_string())?;
+        Ok(Self { progress, result })
+    }
+
+    /// Background work needs a thread: none in the browser build.
+    #[cfg(target_arch = "wasm32")]
+    pub fn spawn(
+        _name: &str,
+        _work: impl FnOnce(&(dyn Fn(f32) + Sync)) -> T + Send + 'static,
+    ) -> Result<Self, String> {
+        Err("background work needs threads: not in the browser build".into())
+    }
+
+    /// The share done.
+    pub fn progress(&self) -> f32 {
+        f32::from_bits(self.progress.load(Ordering::Relaxed))
+    }
+
+    /// The result, once (`None` while the work goes on).
+    pub fn take(&self) -> Option<T> {
+        self.result.lock().ok().and_then(|mut r| r.take())
+    }
 }
 
 /// The jobs panel's state.
@@ -39,7 +83,7 @@ pub struct Jobs {
     pub swap: bool,
     /// Asked for by the Start button.
     pub asked: bool,
-    job: Option<Job>,
+    job: Option<Background<JobResult>>,
     pub status: String,
 }
 
@@ -58,9 +102,7 @@ impl Default for Jobs {
 impl Jobs {
     /// The share done of the job under way (`None`: none).
     pub fn progress(&self) -> Option<f32> {
-        self.job
-            .as_ref()
-            .map(|j| f32::from_bits(j.progress.load(Ordering::Relaxed)))
+        self.job.as_ref().map(Background::progress)
     }
 
     /// The regressors a job may train.
@@ -83,8 +125,7 @@ pub fn jobs_system(
             None => jobs.status = "no run to train for yet".into(),
         }
     }
-    let Some(job) = &jobs.job else { return };
-    let Some(result) = job.result.lock().ok().and_then(|mut r| r.take()) else {
+    let Some(result) = jobs.job.as_ref().and_then(Background::take) else {
         return;
     };
     jobs.job = None;
@@ -121,8 +162,8 @@ pub fn jobs_system(
         };
     }
     let model = Arc::new(model);
-    let ml = session.specs.iter().filter(|s| s.model().is_some()).count();
-    if jobs.swap && ml > 0 {
+    let has_ml = session.specs.iter().any(|s| s.model().is_some());
+    if jobs.swap && has_ml {
         if let Some(mut roster) = roster {
             roster.set_model(&model);
         }
@@ -137,30 +178,19 @@ pub fn jobs_system(
     jobs.status = status;
 }
 
-#[cfg(not(target_arch = "wasm32"))]
 fn start(jobs: &mut Jobs, level: Arc<crate::level::LoadedLevel>) {
     let how = jobs.how;
     if !(how.grid.is_finite() && how.grid >= 0.03 && how.headings >= 1) {
         jobs.status = "the grid step must be at least 3 cm, and one heading at least".into();
         return;
     }
-    let progress = Arc::new(AtomicU32::new(0));
-    let result = Arc::new(std::sync::Mutex::new(None));
-    let (p, r) = (progress.clone(), result.clone());
-    let spawned = std::thread::Builder::new()
-        .name("rafsim-job".into())
-        .spawn(move || {
-            let out = crate::localization::default_model::train_ml2(&level, &how, &|done| {
-                p.store(done.to_bits(), Ordering::Relaxed);
-            })
-            .map_err(|e| e.to_string());
-            if let Ok(mut slot) = r.lock() {
-                *slot = Some(out);
-            }
-        });
+    let spawned = Background::spawn("rafsim-job", move |progress| {
+        crate::localization::default_model::train_ml2(&level, &how, progress)
+            .map_err(|e| e.to_string())
+    });
     match spawned {
-        Ok(_) => {
-            jobs.job = Some(Job { progress, result });
+        Ok(job) => {
+            jobs.job = Some(job);
             jobs.status = format!(
                 "generating dataset A at {:.0} cm × {} headings, then training {:?}...",
                 100.0 * how.grid,
@@ -170,9 +200,4 @@ fn start(jobs: &mut Jobs, level: Arc<crate::level::LoadedLevel>) {
         }
         Err(e) => jobs.status = format!("could not start the job: {e}"),
     }
-}
-
-#[cfg(target_arch = "wasm32")]
-fn start(jobs: &mut Jobs, _level: Arc<crate::level::LoadedLevel>) {
-    jobs.status = "background jobs need threads: not in the browser build".into();
 }

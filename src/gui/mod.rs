@@ -899,7 +899,7 @@ fn sync_scene(
     let Some(physics) = physics else { return };
     let then = ui.scrub.and_then(|t| history.at(t));
     if let Ok(mut t) = robot.single_mut() {
-        *t = scene::robot_transform(&then.map_or_else(|| physics.robot_pose(), |r| r.truth));
+        *t = scene::robot_transform(&panels::truth_shown(ui.scrub, &history, &physics));
     }
     let poses: Vec<(glam::DVec3, glam::DMat3)> = match then {
         Some(_) => replayed
@@ -1069,10 +1069,7 @@ fn place_eye(
     let (Some(physics), Some(field), true) = (physics, field, on) else {
         return;
     };
-    let robot = ui
-        .scrub
-        .and_then(|t| history.at(t))
-        .map_or_else(|| physics.robot_pose(), |r| r.truth);
+    let robot = panels::truth_shown(ui.scrub, &history, &physics);
     let cam = &field.level.camera;
     *t = eye_transform(cam, &robot);
     let size = eye_size(cam);
@@ -1120,23 +1117,8 @@ fn draw_gizmos(
     let (Some(physics), Some(field)) = (physics, field) else {
         return;
     };
-    let then = ui.scrub.and_then(|t| history.at(t));
-    let robot = then.map_or_else(|| physics.robot_pose(), |r| r.truth);
-    // The estimates at the tick shown.
-    let shown: Vec<(String, Option<crate::localization::PoseEstimate>)> =
-        match (ui.scrub, &log, &estimates) {
-            (Some(t), Some(log), _) => panels::estimates_at(log, t)
-                .map(|r| {
-                    log.names
-                        .iter()
-                        .cloned()
-                        .zip(r.estimates.iter().copied())
-                        .collect()
-                })
-                .unwrap_or_default(),
-            (None, _, Some(est)) => est.0.iter().map(|e| (e.name.clone(), e.estimate)).collect(),
-            _ => Vec::new(),
-        };
+    let robot = panels::truth_shown(ui.scrub, &history, &physics);
+    let shown = panels::estimates_shown(ui.scrub, log.as_deref(), estimates.as_deref());
     if ui.view != ViewMode::Eye {
         let (c, corners) = scene::frustum(&field.level.camera, &robot, 0.45);
         let colour = Color::srgb(1.0, 0.9, 0.2);

@@ -446,31 +446,42 @@ type Moment = (
     Vec<(String, Option<crate::localization::PoseEstimate>)>,
 );
 
-/// Each localizer's estimate and the truth at the tick shown (the timeline's, or now).
-fn moment(v: &RunView, ui: &UiState) -> Option<Moment> {
-    match ui.scrub {
-        Some(t) => {
-            let truth = telemetry_at(v.telemetry.as_ref()?, t)?.truth;
-            let log = v.log.as_ref()?;
-            let rec = estimates_at(log, t)?;
-            Some((
-                truth,
+/// The robot's true pose at the tick shown: the timeline's (from the history), or now.
+pub fn truth_shown(scrub: Option<u64>, history: &History, physics: &Physics) -> Pose2 {
+    scrub
+        .and_then(|t| history.at(t))
+        .map_or_else(|| physics.robot_pose(), |r| r.truth)
+}
+
+/// Each localizer's estimate, by name, at the tick shown: the timeline's (from the log), or
+/// the latest.
+pub fn estimates_shown(
+    scrub: Option<u64>,
+    log: Option<&EstimateLog>,
+    live: Option<&Estimates>,
+) -> Vec<(String, Option<crate::localization::PoseEstimate>)> {
+    match (scrub, log, live) {
+        (Some(t), Some(log), _) => estimates_at(log, t)
+            .map(|r| {
                 log.names
                     .iter()
                     .cloned()
-                    .zip(rec.estimates.iter().copied())
-                    .collect(),
-            ))
-        }
-        None => {
-            let truth = v.physics.as_ref()?.robot_pose();
-            let est = v.estimates.as_ref()?;
-            Some((
-                truth,
-                est.0.iter().map(|e| (e.name.clone(), e.estimate)).collect(),
-            ))
-        }
+                    .zip(r.estimates.iter().copied())
+                    .collect()
+            })
+            .unwrap_or_default(),
+        (None, _, Some(est)) => est.0.iter().map(|e| (e.name.clone(), e.estimate)).collect(),
+        _ => Vec::new(),
     }
+}
+
+/// Each localizer's estimate and the truth at the tick shown (the timeline's, or now).
+fn moment(v: &RunView, ui: &UiState) -> Option<Moment> {
+    let truth = truth_shown(ui.scrub, v.history.as_deref()?, v.physics.as_deref()?);
+    Some((
+        truth,
+        estimates_shown(ui.scrub, v.log.as_deref(), v.estimates.as_deref()),
+    ))
 }
 
 fn localizer_table(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut PanelState) {
@@ -1148,16 +1159,13 @@ fn map_panel(
             }
         }
     }
-    let truth = match state.scrub {
-        Some(t) => v
-            .telemetry
-            .as_ref()
-            .and_then(|tel| telemetry_at(tel, t))
-            .map(|r| r.truth),
-        None => v.physics.as_ref().map(|p| p.robot_pose()),
-    };
-    if let Some(truth) = truth {
-        arrow(&painter, &to, &truth, Color32::BLACK);
+    if let (Some(history), Some(physics)) = (&v.history, &v.physics) {
+        arrow(
+            &painter,
+            &to,
+            &truth_shown(state.scrub, history, physics),
+            Color32::BLACK,
+        );
     }
 }
 
@@ -1220,7 +1228,8 @@ fn error_plot(
         .include_y(0.0)
         .legend(egui_plot::Legend::default())
         .show(ui, |plot| {
-            for (log, dashed) in [(&**log, false), (what_if.log().unwrap_or(&EMPTY), true)] {
+            for (log, dashed) in [(Some(&**log), false), (what_if.log(), true)] {
+                let Some(log) = log else { continue };
                 let n = log.records.len();
                 let step = (n / 1500).max(1);
                 for (i, name) in log.names.iter().enumerate() {
@@ -1256,8 +1265,3 @@ fn error_plot(
             }
         });
 }
-
-static EMPTY: EstimateLog = EstimateLog {
-    names: Vec::new(),
-    records: Vec::new(),
-};

@@ -11,6 +11,7 @@ use std::sync::Arc;
 use bevy::prelude::*;
 
 use super::controls::UiState;
+use super::jobs::Background;
 use crate::RunSetup;
 use crate::field::Field;
 use crate::localization::{EkfTuning, LocalizerSpec, Roster};
@@ -54,17 +55,12 @@ pub struct WhatIf {
     /// The detector's sub-pixel corner refinement for the frames detected again.
     pub refine_corners: bool,
     /// The frames being rendered and detected again, on a thread (native only).
-    frames_job: Option<FramesJob>,
+    frames_job: Option<Background<History>>,
     /// The history with its frames rendered and detected again (the rerun runs over it, and no
     /// longer follows the run).
     again: Option<Arc<History>>,
-}
-
-/// Frames rendered and detected again in the background.
-struct FramesJob {
-    done: Arc<std::sync::atomic::AtomicUsize>,
-    total: usize,
-    result: Arc<std::sync::Mutex<Option<History>>>,
+    /// The generation of the history the rerun began on (`History::generation`).
+    generation: u64,
 }
 
 impl Default for WhatIf {
@@ -82,6 +78,7 @@ impl Default for WhatIf {
             refine_corners: true,
             frames_job: None,
             again: None,
+            generation: 0,
         }
     }
 }
@@ -102,9 +99,7 @@ impl WhatIf {
 
     /// The share of the frames rendered and detected again, while that runs.
     pub fn frames_progress(&self) -> Option<f32> {
-        self.frames_job.as_ref().map(|j| {
-            j.done.load(std::sync::atomic::Ordering::Relaxed) as f32 / j.total.max(1) as f32
-        })
+        self.frames_job.as_ref().map(Background::progress)
     }
 
     /// The run's localizers with the settings asked for.
@@ -204,15 +199,17 @@ pub fn what_if(
     if std::mem::take(&mut w.asked) {
         let roster = w.roster(&setup);
         w.clear();
+        w.generation = live.generation;
         match roster {
-            Ok(roster) if w.frames_again => {
+            // The roster is built again once the frames are done: built now, it checks the
+            // settings before the long job, not after.
+            Ok(_) if w.frames_again => {
                 match (field, camera, perception.as_ref().and_then(|p| p.vision())) {
                     (Some(field), Some(camera), Some(vision)) => {
                         start_frames_job(&mut w, &live, &field, &camera, vision);
                     }
                     _ => w.status = "this run has no camera frames to detect again".into(),
                 }
-                drop(roster);
             }
             Ok(roster) => {
                 w.rerun = Some(Rerun::new(roster));
@@ -224,9 +221,24 @@ pub fn what_if(
             }
         }
     }
+    // A restart or the next attempt (the history's next generation): a rerun over the live
+    // history starts over on the new run; one over frames rendered again, which are of the
+    // last run, ends.
+    if (w.rerun.is_some() || w.frames_job.is_some()) && w.generation != live.generation {
+        w.generation = live.generation;
+        if w.again.is_some() || w.frames_job.is_some() {
+            w.clear();
+            w.status = "a new run began: the what-if over the last one's frames ended".into();
+            return;
+        }
+        if let Ok(roster) = w.roster(&setup) {
+            w.rerun = Some(Rerun::new(roster));
+            w.errors.clear();
+        }
+    }
     // Frames rendered and detected again: the rerun starts on them once they are done.
     if let Some(job) = &w.frames_job {
-        let Some(h) = job.result.lock().ok().and_then(|mut r| r.take()) else {
+        let Some(h) = job.take() else {
             w.status = format!(
                 "rendering and detecting every frame again: {:.0} %",
                 100.0 * w.frames_progress().unwrap_or(0.0)
@@ -240,33 +252,8 @@ pub fn what_if(
             Err(e) => w.status = e,
         }
     }
-    // Frames rendered again are of the run they were taken from: a restart or the next attempt
-    // (the history's next generation) ends that "what if".
-    if w.again
-        .as_ref()
-        .is_some_and(|a| a.generation != live.generation)
-    {
-        w.clear();
-        w.status = "a new run began: the what-if over the last one's frames ended".into();
-        return;
-    }
     let again = w.again.clone();
     let history: &History = again.as_deref().unwrap_or(&live);
-    let Some(rerun) = &mut w.rerun else { return };
-    // A new attempt (or a restart) began a new history: the rerun starts over on it.
-    let first = history.ticks.first().map(|t| t.tick);
-    let stale = rerun
-        .log
-        .records
-        .first()
-        .is_some_and(|r| Some(r.tick) != first)
-        || rerun.log.records.len() > history.ticks.len();
-    if stale
-        && again.is_none()
-        && let Ok(roster) = w.roster(&setup)
-    {
-        w.rerun = Some(Rerun::new(roster));
-    }
     let Some(rerun) = &mut w.rerun else { return };
     if rerun.done(history) {
         return;
@@ -309,7 +296,6 @@ pub fn what_if(
 
 /// Renders and detects every frame of the run so far again, with the settings asked for, on a
 /// thread (the frames in parallel).
-#[cfg(not(target_arch = "wasm32"))]
 fn start_frames_job(
     w: &mut WhatIf,
     live: &History,
@@ -319,47 +305,24 @@ fn start_frames_job(
 ) {
     let history = live.clone();
     let field = field.clone();
-    let cam = field.level.camera.clone();
     let options = crate::camera::render::RenderOptions {
         noise_sigma: w.noise_sigma,
         ..camera.options.clone()
     };
     let mut vision = vision.clone();
     vision.params.corner_refinement = w.refine_corners;
-    let done = Arc::new(std::sync::atomic::AtomicUsize::new(0));
-    let result = Arc::new(std::sync::Mutex::new(None));
-    let (d, r) = (done.clone(), result.clone());
-    let total = history.frames.len();
-    let spawned = std::thread::Builder::new()
-        .name("rafsim-what-if".into())
-        .spawn(move || {
-            let again = crate::sim::redetect(&history, &field, &cam, &options, &vision, &|n| {
-                d.store(n, std::sync::atomic::Ordering::Relaxed);
-            });
-            if let Ok(mut slot) = r.lock() {
-                *slot = Some(again);
-            }
-        });
+    let spawned = Background::spawn("rafsim-what-if", move |share| {
+        let total = history.frames.len().max(1) as f32;
+        let cam = field.level.camera.clone();
+        crate::sim::redetect(&history, &field, &cam, &options, &vision, &|n| {
+            share(n as f32 / total);
+        })
+    });
     match spawned {
-        Ok(_) => {
-            w.frames_job = Some(FramesJob {
-                done,
-                total,
-                result,
-            });
+        Ok(job) => {
+            w.frames_job = Some(job);
             w.status = "rendering and detecting every frame again...".into();
         }
         Err(e) => w.status = format!("could not start: {e}"),
     }
-}
-
-#[cfg(target_arch = "wasm32")]
-fn start_frames_job(
-    w: &mut WhatIf,
-    _live: &History,
-    _field: &Field,
-    _camera: &CameraSensor,
-    _vision: &crate::vision::Vision,
-) {
-    w.status = "rendering every frame again needs threads: not in the browser build".into();
 }

@@ -11,8 +11,9 @@
 //!   run's own estimates, bit for bit (a test): the localizers see nothing but these inputs.
 //!
 //! The history is kept only where it is asked for (a [`History`] resource, recorded in
-//! `SimSet::Watch` by `sim::plugin`); a headless match keeps none. Memory: about 60 bytes a
-//! tick and 1–2 KB a frame (a three-minute attempt at 100 Hz and 30 frames/s: about 10 MB).
+//! `SimSet::Telemetry` by `sim::plugin`); a headless match keeps none. Memory: about 60 bytes a
+//! tick and 1–2 KB a frame (a three-minute attempt at 100 Hz and 30 frames/s: about 10 MB,
+//! reckoned from the records' sizes).
 
 use std::sync::Arc;
 

@@ -138,6 +138,35 @@ fn marker_inside_a_solid_is_located() {
     assert_one(&e, line, col, "inside solid `incoming warehouse wall`");
 }
 
+/// Issue #13: a solid copied over another (or into it) is a located error, not physics that
+/// pushes boxes apart.
+#[test]
+fn overlapping_solids_are_located_at_the_second() {
+    let wall = "(name: \"incoming warehouse wall\", kind: Wall, min: (-0.78, 0.565, 0.0), max: (-0.16, 0.585, 0.13)),";
+    let text = common::official_text();
+    assert!(text.contains(wall));
+    let copy = wall
+        .replace("wall\"", "wall copy\"")
+        .replace("-0.16,", "-0.30,");
+    let text = text.replace(wall, &format!("{wall}\n        {copy}"));
+    let e = err_of(&text);
+    let (line, col) = position(&text, "(name: \"incoming warehouse wall copy\"", 0);
+    assert_one(
+        &e,
+        line,
+        col,
+        "solid `incoming warehouse wall copy` overlaps solid `incoming warehouse wall` (480 x 20 x 130 mm)",
+    );
+    assert_eq!(e.problems.len(), 1, "{e}");
+    // Touching is fine: the same wall moved to sit on the first one's top face.
+    let above = wall
+        .replace("wall\"", "wall top\"")
+        .replace("0.0), max", "0.13), max")
+        .replace("0.13)),", "0.2)),");
+    let text = common::official_text().replace(wall, &format!("{wall}\n        {above}"));
+    assert!(load_str(&text, Path::new("ok.ron")).is_ok());
+}
+
 #[test]
 fn malformed_number_is_located() {
     let text = common::official_text().replace(

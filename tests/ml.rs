@@ -321,6 +321,64 @@ fn a_dataset_folder_is_used_whole_or_refused_with_its_place() {
     assert_eq!(Dataset::load(&a).unwrap().images.len(), ds.images.len());
 }
 
+/// Issue #13: a long `dataset` run killed part way goes on where it stopped, without rendering
+/// the chunks it finished again, and ends with the very files an uninterrupted run writes.
+#[test]
+fn an_interrupted_dataset_run_resumes_from_its_finished_chunks() {
+    use rafsim::ml::dataset::generate_resumable;
+    let l = common::official();
+    let dir = common::tmp();
+    let spec = tiny(Kind::A);
+    let whole = dir.path().join("whole");
+    generate(&l, &spec, &|_| {}).save(&whole).unwrap();
+    let total = rafsim::ml::dataset::poses(&l, &spec).len() as u64;
+    let chunk = 40usize;
+    assert!(total > 4 * chunk as u64, "{total} poses");
+
+    // Killed in the third chunk (the progress callback panics there, as a kill would stop it).
+    let out = dir.path().join("resumed");
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        generate_resumable(&l, &spec, &out, chunk, &|d| {
+            assert!(d < 2 * chunk as u64 + 10, "killed");
+        })
+    }));
+    assert!(killed.is_err());
+    assert!(!out.join("meta.json").exists(), "no dataset yet");
+    // A chunk cut short is made again: spoil the second one's observations.
+    let second = out.join(".partial/chunk-00001/observations.csv");
+    std::fs::write(&second, "half a file").unwrap();
+
+    let (ds, resumed) = generate_resumable(&l, &spec, &out, chunk, &|_| {}).unwrap();
+    assert_eq!(
+        resumed,
+        2 * chunk as u64,
+        "the first and third chunks are read back, the spoilt second one made again"
+    );
+    assert_eq!(ds.meta.poses, total);
+    for f in ["observations.csv", "images.csv", "meta.json"] {
+        let a = std::fs::read(whole.join(f)).unwrap();
+        let b = std::fs::read(out.join(f)).unwrap();
+        assert!(a == b, "{f} differs from an uninterrupted run's");
+    }
+    assert!(
+        !out.join(".partial").exists(),
+        "the chunks are removed once saved"
+    );
+
+    // Chunks of another spec are not mixed in: the next run starts afresh.
+    let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        generate_resumable(&l, &spec, &out, chunk, &|d| assert!(d < chunk as u64 + 10))
+    }));
+    assert!(killed.is_err());
+    let other = Spec {
+        headings: 5,
+        ..tiny(Kind::A)
+    };
+    let (ds, resumed) = generate_resumable(&l, &other, &out, chunk, &|_| {}).unwrap();
+    assert_eq!(resumed, 0);
+    assert_eq!(ds.images, generate(&l, &other, &|_| {}).images);
+}
+
 #[test]
 fn train_holds_rows_out_and_eval_scores_only_those_unless_told() {
     let l = common::official();

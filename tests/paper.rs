@@ -89,10 +89,40 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
     }
 
     // Table 4 and beyond: the fused EKF (RF approach 2 as the EKF's measurement) along D is
-    // better in x, y and θ than both things it is made of or competes with per image: the
-    // analytic pose per marker (Table 4) and RF approach 1 trained on A (θ by sin/cos).
-    // (The analytic EKF, with the exact marker map, is better still.)
-    let [analytic, _ml] = report.table4.unwrap();
+    // better in x and y than both things it is made of or competes with per image: the
+    // analytic pose per marker (Table 4) and RF approach 1 trained on A (θ by sin/cos). In θ its
+    // RMSE is (it has no tail of flipped views); its MAE is not below the analytic per-marker
+    // pose's once θ is scored wrapped (3.43° against 3.36° at small scale: the "better in θ"
+    // this test asserted before rested on unwrapped scoring). (The analytic EKF, with the exact
+    // marker map, is better still.)
+    let [analytic, ml] = report.table4.unwrap();
+    // Table 4 keeps the paper's unwrapped θ, labelled, and gives the wrapped θ beside it (the
+    // one the report uses): never larger, and far smaller where views straddle 0°/360°.
+    let t4 = &report
+        .files
+        .iter()
+        .find(|(n, _)| n == "table4.csv")
+        .unwrap()
+        .1;
+    let cell = |metric: &str, col: usize| -> f64 {
+        t4.lines()
+            .find(|l| l.starts_with(metric))
+            .unwrap_or_else(|| panic!("no row {metric} in\n{t4}"))
+            .split(',')
+            .nth(col)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    for (col, m) in [(1, &analytic), (3, &ml)] {
+        let unwrapped = cell("MAE θ [°] unwrapped (the paper's protocol)", col);
+        assert_eq!(cell("MAE θ [°] wrapped", col), m[2].mae);
+        assert!(m[2].mae <= unwrapped, "{} vs {unwrapped}", m[2].mae);
+    }
+    assert!(
+        ml[2].mae < 0.8 * cell("MAE θ [°] unwrapped (the paper's protocol)", 3),
+        "the RF's θ near 0°/360° counted as ~360° off when unwrapped"
+    );
     let row = |prefix: &str| {
         report
             .beyond
@@ -103,7 +133,7 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
     };
     let fused = row("RF approach 2 fused in the EKF");
     let rf1 = row("RF approach 1, θ Sincos");
-    for k in 0..3 {
+    for k in 0..2 {
         assert!(
             fused[k].mae < analytic[k].mae && fused[k].mae < rf1[k].mae,
             "target {k}: fused {} vs analytic per marker {} and RF approach 1 {}",
@@ -112,4 +142,12 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
             rf1[k].mae
         );
     }
+    assert!(
+        fused[2].rmse < analytic[2].rmse && fused[2].rmse < rf1[2].rmse,
+        "θ RMSE: fused {} vs analytic per marker {} and RF approach 1 {}",
+        fused[2].rmse,
+        analytic[2].rmse,
+        rf1[2].rmse
+    );
+    assert!(fused[2].mae < rf1[2].mae);
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use super::{CliError, CliResult, load_level};
 use crate::lab::paper::{self, Scale};
-use crate::ml::dataset::{Dataset, Kind, Spec, generate};
+use crate::ml::dataset::{Dataset, Kind, Spec};
 use crate::ml::dataset::{Rows, per_image, per_marker};
 use crate::ml::metrics::metrics;
 use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
@@ -120,10 +120,22 @@ pub fn dataset(a: DatasetArgs) -> CliResult {
     );
     bar.set_message(format!("dataset {kind:?}"));
     let start = std::time::Instant::now();
-    let ds = generate(&level, &spec, &|d| bar.set_position(d));
+    let (ds, resumed) = crate::ml::dataset::generate_resumable(
+        &level,
+        &spec,
+        &out,
+        crate::ml::dataset::CHUNK_POSES,
+        &|d| bar.set_position(d),
+    )
+    .map_err(|e| CliError::failed(e.to_string()))?;
     bar.finish_and_clear();
-    ds.save(&out)
-        .map_err(|e| CliError::failed(format!("{}: {e}", out.display())))?;
+    if resumed > 0 {
+        println!(
+            "{}: went on from an interrupted run: {resumed} of {mine} poses read back from {}",
+            out.display(),
+            out.join(".partial").display()
+        );
+    }
     println!(
         "{}: {:?}, {} poses, {} images kept ({} with no marker dropped), {} marker observations, {:.1} s",
         out.display(),
@@ -330,16 +342,17 @@ pub fn eval(a: EvalArgs) -> CliResult {
         super::write_file(path, csv.as_bytes())?;
     }
     println!("  target       MAE       RMSE      NRMSE     R2        rel.err%");
-    for (name, truth, k, wrap) in [
+    // θ errors wrapped to [-180°, 180°); a θ-in-degrees model also gets the paper's protocol
+    // (unwrapped: 1° across 0° counts as 359°) on a line of its own, for the paper's tables.
+    let mut targets = vec![
         ("x [m]", &rows.x, 0, false),
         ("y [m]", &rows.y, 1, false),
-        (
-            "theta [deg]",
-            &rows.theta_deg,
-            2,
-            model.header.theta == Theta::Sincos,
-        ),
-    ] {
+        ("theta [deg]", &rows.theta_deg, 2, true),
+    ];
+    if model.header.theta == Theta::Deg {
+        targets.push(("theta unwrapped (paper)", &rows.theta_deg, 2, false));
+    }
+    for (name, truth, k, wrap) in targets {
         let m = metrics(truth, &col(k), wrap);
         println!(
             "  {name:<12} {:<9.4} {:<9.4} {:<9.4} {:<9.4} {:.2}",

@@ -275,6 +275,37 @@ impl Validator<'_> {
                 self.at(at, format!("solid `{}`: albedo must be in [0, 1]", s.name));
             }
         }
+        // Solids may touch, not overlap: two boxes in one another are a typo the physics would
+        // push apart (or, repeated, a broad phase of quadratic size). Quadratic here, so only
+        // within the count's limit (refused above otherwise).
+        if level.solids.len() <= MAX_ITEMS {
+            const SLACK: f64 = 1e-3;
+            for (i, a) in level.solids.iter().enumerate() {
+                for b in &level.solids[..i] {
+                    let depth = [
+                        a.max.0.min(b.max.0) - a.min.0.max(b.min.0),
+                        a.max.1.min(b.max.1) - a.min.1.max(b.min.1),
+                        a.max.2.min(b.max.2) - a.min.2.max(b.min.2),
+                    ];
+                    if depth.iter().all(|d| *d > SLACK) {
+                        let at = solid_pos.get(i).copied().unwrap_or(solids_at);
+                        self.at(
+                            at,
+                            format!(
+                                "solid `{}` overlaps solid `{}` ({:.0} x {:.0} x {:.0} mm): \
+                                 solids may touch, not overlap",
+                                a.name,
+                                b.name,
+                                depth[0] * 1e3,
+                                depth[1] * 1e3,
+                                depth[2] * 1e3
+                            ),
+                        );
+                        break;
+                    }
+                }
+            }
+        }
 
         // Markers: ids unique and inside the dictionary, placed on the floor or on a face.
         let mut seen: HashMap<u32, Pos> = HashMap::new();

@@ -212,14 +212,31 @@ fn route(level: &LoadedLevel, seed: u64, n: usize) -> Vec<Pose2> {
 /// Renders, detects and keeps images with markers, in parallel (results in index order).
 /// `progress` is called with the number of poses done.
 pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync)) -> Dataset {
-    let all = poses(level, spec);
+    let mine = shard_poses(level, spec);
+    let images = render_images(level, &mine, 0, progress);
+    progress(mine.len() as u64);
+    finish(level, spec, mine.len(), images)
+}
+
+/// This shard's poses, with their indices in the whole dataset.
+fn shard_poses(level: &LoadedLevel, spec: &Spec) -> Vec<(u64, Pose2)> {
     let (k, n) = spec.shard;
-    let mine: Vec<(u64, Pose2)> = all
-        .iter()
+    poses(level, spec)
+        .into_iter()
         .enumerate()
         .filter(|(i, _)| (*i as u64) % u64::from(n) == u64::from(k - 1))
-        .map(|(i, p)| (i as u64, *p))
-        .collect();
+        .map(|(i, p)| (i as u64, p))
+        .collect()
+}
+
+/// Renders and detects each pose (rayon); the poses whose image shows no marker are dropped.
+/// `progress` gets `before` plus the images done so far.
+fn render_images(
+    level: &LoadedLevel,
+    poses: &[(u64, Pose2)],
+    before: u64,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Vec<Image> {
     let scene = crate::field::render_scene(level);
     let parts = crate::field::parts_at_rest(level);
     let vision = Vision::new(
@@ -228,7 +245,7 @@ pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync
         crate::field::marker_sizes(&level.level),
     );
     let done = std::sync::atomic::AtomicU64::new(0);
-    let results: Vec<Option<Image>> = mine
+    let results: Vec<Option<Image>> = poses
         .par_iter()
         .map_init(
             || Renderer::new(&level.camera),
@@ -240,7 +257,7 @@ pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync
                     .unwrap_or_default();
                 let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 if d.is_multiple_of(64) {
-                    progress(d);
+                    progress(before + d);
                 }
                 (!obs.is_empty()).then(|| Image {
                     index,
@@ -250,8 +267,11 @@ pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync
             },
         )
         .collect();
-    progress(mine.len() as u64);
-    let images: Vec<Image> = results.into_iter().flatten().collect();
+    results.into_iter().flatten().collect()
+}
+
+/// The dataset of `poses` poses whose kept images are `images`.
+fn finish(level: &LoadedLevel, spec: &Spec, poses: usize, images: Vec<Image>) -> Dataset {
     let meta = Meta {
         format: 1,
         kind: spec.kind,
@@ -262,14 +282,85 @@ pub fn generate(level: &LoadedLevel, spec: &Spec, progress: &(dyn Fn(u64) + Sync
         grid_m: spec.step(),
         headings: spec.headings,
         shards: vec![spec.shard],
-        poses: mine.len() as u64,
+        poses: poses as u64,
         images: images.len() as u64,
-        rejected_images: (mine.len() - images.len()) as u64,
+        rejected_images: (poses - images.len()) as u64,
         observations: images.iter().map(|i| i.markers.len() as u64).sum(),
         observations_fnv: None,
         layout: Layout::from_level(&level.level),
     };
     Dataset { meta, images }
+}
+
+/// Poses per chunk of [`generate_resumable`] (a few minutes' work at the paper's scale).
+pub const CHUNK_POSES: usize = 16_384;
+
+/// [`generate`] and [`Dataset::save`] into `out`, keeping each finished chunk of `chunk` poses
+/// in `out/.partial` meanwhile, so that a run interrupted (killed, a full disk) goes on where it
+/// stopped when run again: a chunk already there, whole (its checksum holds) and of the same
+/// spec, level and camera, is read instead of rendered again; a chunk cut short or of another
+/// spec is made again. The dataset is the same as `generate`'s, byte for byte (every image
+/// depends on its pose alone). Returns it and how many poses were read back instead of rendered;
+/// `out/.partial` is removed once the dataset is saved.
+pub fn generate_resumable(
+    level: &LoadedLevel,
+    spec: &Spec,
+    out: &Path,
+    chunk: usize,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(Dataset, u64), MlError> {
+    let work = &out.join(".partial");
+    let io = |e: std::io::Error| MlError::from(format!("{}: {e}", work.display()));
+    let mine = shard_poses(level, spec);
+    let stamp = format!(
+        "{}\n",
+        fnv_hex(&format!(
+            "{spec:?}|{:016x}|{:?}|{}",
+            level.marker_set_hash(),
+            level.camera,
+            mine.len()
+        ))
+    );
+    let stamp_path = work.join("spec");
+    if std::fs::read_to_string(&stamp_path).ok().as_deref() != Some(stamp.as_str()) {
+        // Another run's chunks (or none): start afresh.
+        if work.exists() {
+            std::fs::remove_dir_all(work).map_err(io)?;
+        }
+        std::fs::create_dir_all(work).map_err(io)?;
+        crate::io::write_atomic(&stamp_path, stamp.as_bytes()).map_err(io)?;
+    }
+    let chunk = chunk.max(1);
+    let mut images = Vec::new();
+    let mut resumed = 0u64;
+    for (j, poses) in mine.chunks(chunk).enumerate() {
+        let dir = work.join(format!("chunk-{j:05}"));
+        let before = (j * chunk) as u64;
+        let kept = Dataset::load(&dir).ok().filter(|d| {
+            d.meta.poses == poses.len() as u64
+                && d.images
+                    .iter()
+                    .all(|i| poses.binary_search_by_key(&i.index, |p| p.0).is_ok())
+        });
+        if let Some(d) = kept {
+            resumed += poses.len() as u64;
+            progress(before + poses.len() as u64);
+            images.extend(d.images);
+            continue;
+        }
+        let part = render_images(level, poses, before, progress);
+        finish(level, spec, poses.len(), part.clone())
+            .save(&dir)
+            .map_err(io)?;
+        progress(before + poses.len() as u64);
+        images.extend(part);
+    }
+    progress(mine.len() as u64);
+    let ds = finish(level, spec, mine.len(), images);
+    ds.save(out)
+        .map_err(|e| MlError::from(format!("{}: {e}", out.display())))?;
+    std::fs::remove_dir_all(work).map_err(io)?;
+    Ok((ds, resumed))
 }
 
 pub const OBS_HEADER: &str = "image,x,y,theta_deg,id,rvec_x,rvec_y,rvec_z,tvec_x,tvec_y,tvec_z";

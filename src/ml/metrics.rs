@@ -17,7 +17,9 @@ pub struct Metrics {
     pub rel_error_pct: f64,
 }
 
-/// Metrics of `pred` against `truth`. `wrap_deg` wraps differences to (-180, 180] (headings).
+/// Metrics of `pred` against `truth`. `wrap_deg` (headings in degrees) wraps differences to
+/// [-180, 180), and R²'s spread of the truth too (about the circular mean), so that both halves
+/// of R² measure angles the same way; NRMSE stays RMSE over the truth's range as the paper has it.
 pub fn metrics(truth: &[f64], pred: &[f64], wrap_deg: bool) -> Metrics {
     let n = truth.len().min(pred.len());
     let err = |i: usize| {
@@ -28,14 +30,30 @@ pub fn metrics(truth: &[f64], pred: &[f64], wrap_deg: bool) -> Metrics {
             e
         }
     };
-    let mean = truth.iter().take(n).sum::<f64>() / n.max(1) as f64;
+    let mean = if wrap_deg {
+        // The circular mean: R²'s spread of the truth measured the way its errors are, wrapped.
+        let (sin, cos) = truth.iter().take(n).fold((0.0, 0.0), |(s, c), t| {
+            let r = t.to_radians();
+            (s + r.sin(), c + r.cos())
+        });
+        f64::atan2(sin, cos).to_degrees()
+    } else {
+        truth.iter().take(n).sum::<f64>() / n.max(1) as f64
+    };
+    let spread = |t: f64| {
+        if wrap_deg {
+            (t - mean + 180.0).rem_euclid(360.0) - 180.0
+        } else {
+            t - mean
+        }
+    };
     let (mut abs, mut sq, mut tot, mut rel, mut rel_n) = (0.0, 0.0, 0.0, 0.0, 0usize);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for i in 0..n {
         let e = err(i);
         abs += e.abs();
         sq += e * e;
-        tot += (truth[i] - mean).powi(2);
+        tot += spread(truth[i]).powi(2);
         lo = lo.min(truth[i]);
         hi = hi.max(truth[i]);
         if truth[i] != 0.0 {
@@ -73,5 +91,18 @@ mod tests {
         assert!((m.rel_error_pct - 100.0 * (0.5 + 0.0 + 1.0 / 3.0) / 3.0).abs() < 1e-9);
         let w = metrics(&[359.0], &[1.0], true);
         assert!((w.mae - 2.0).abs() < 1e-9);
+    }
+
+    /// Issue #14: headings straddling 0°/360° spread 2° about their circular mean, not 179°;
+    /// predictions 2° off each are worse than that mean (R² < 0), not almost perfect.
+    #[test]
+    fn wrapped_r2_measures_the_spread_of_headings_wrapped_too() {
+        let w = metrics(&[359.0, 1.0], &[1.0, 359.0], true);
+        assert!((w.mae - 2.0).abs() < 1e-9);
+        assert!((w.r2 - (1.0 - 8.0 / 2.0)).abs() < 1e-9, "R² {}", w.r2);
+        // Away from the wrap both agree (the circular mean is about the arithmetic one).
+        let a = metrics(&[10.0, 20.0, 40.0], &[12.0, 19.0, 41.0], true);
+        let b = metrics(&[10.0, 20.0, 40.0], &[12.0, 19.0, 41.0], false);
+        assert!((a.r2 - b.r2).abs() < 1e-3, "{} vs {}", a.r2, b.r2);
     }
 }

@@ -12,7 +12,9 @@
 //!    Otsu's threshold on the cell means, the black border checked, the 5 × 5 bits looked up in
 //!    the dictionary in all four rotations with error correction;
 //! 5. nested and duplicate detections suppressed; corners refined to sub-pixel (gradient-based,
-//!    as OpenCV's `cornerSubPix`; OpenCV's default is no refinement).
+//!    as OpenCV's `cornerSubPix`; OpenCV's default is no refinement), or, on markers over 70 px
+//!    a side, where the four fitted edge lines meet (as `CORNER_REFINE_CONTOUR`; blur and rounded
+//!    print corners at that scale are wider than the gradient window).
 //!
 //! Written here because no maintained crate detects OpenCV's DICT_5X5 family; imageproc provides
 //! the open-curve Douglas–Peucker step. The adaptive threshold is our own (a summed-area table)
@@ -151,8 +153,21 @@ fn detect_inner(
                 .fold(f64::MAX, f64::min);
             let win =
                 ((side / 7.0).floor() as i32).clamp(2, params.corner_refinement_win_size as i32);
-            for c in &mut d.corners {
-                *c = refine_corner(img, *c, win, params);
+            // A marker this large spans more than twice the corner window per cell: blur and
+            // rounded print corners at that scale are wider than the window can see, so the
+            // corners are where the edge lines meet instead.
+            let lines = if side > 14.0 * f64::from(params.corner_refinement_win_size.max(1)) {
+                edge_lines_corners(img, &d.corners)
+            } else {
+                None
+            };
+            match lines {
+                Some(c) => d.corners = c,
+                None => {
+                    for c in &mut d.corners {
+                        *c = refine_corner(img, *c, win, params);
+                    }
+                }
             }
         }
     }
@@ -554,6 +569,130 @@ fn suppress_nested(found: &mut Vec<(Detection, usize)>) {
     *found = kept;
 }
 
+/// The corners of a large marker as the intersections of its four edge lines (the idea of
+/// OpenCV's `CORNER_REFINE_CONTOUR`, with sub-pixel edge points): along the middle 60 % of each
+/// side the image is sampled across the edge, the edge point is where it crosses half way from
+/// the dark border to the light quiet zone, and a line is fitted to those points by
+/// total least squares, once more without the points more than 3 median residuals off. `None`
+/// (keep the gradient refinement) when too few edge points are found or a corner would move by
+/// more than a tenth of the side.
+fn edge_lines_corners(img: &GrayImage, corners: &[DVec2; 4]) -> Option<[DVec2; 4]> {
+    // Twice: the contour's corners sit inside rounded or blurred ones, so its sides run a few
+    // pixels inside the edges; the second pass samples across the first pass's lines, centred.
+    let first = edge_lines_pass(img, corners, corners)?;
+    edge_lines_pass(img, &first, corners)
+}
+
+/// One pass of [`edge_lines_corners`] along the sides of `corners`; `None` where a corner would
+/// be more than a tenth of a side from `start`'s.
+fn edge_lines_pass(
+    img: &GrayImage,
+    corners: &[DVec2; 4],
+    start: &[DVec2; 4],
+) -> Option<[DVec2; 4]> {
+    let mut lines = [(DVec2::ZERO, DVec2::ZERO); 4];
+    let centre = corners.iter().copied().sum::<DVec2>() / 4.0;
+    for k in 0..4 {
+        let (a, b) = (corners[k], corners[(k + 1) % 4]);
+        let len = (b - a).length();
+        let u = (b - a) / len;
+        let mut n = u.perp();
+        if n.dot(a - centre) < 0.0 {
+            n = -n; // outward: dark (the border) to light (the quiet zone)
+        }
+        // Less than a cell (a seventh of the side), so the profile stays on this edge.
+        let reach = (len * 0.05).max(3.0);
+        let step = 0.5;
+        let count = (2.0 * reach / step) as usize;
+        let samples = ((len * 0.6) as usize).clamp(8, 64);
+        let mut points = Vec::with_capacity(samples);
+        let mut profile = vec![0.0; count + 1];
+        for s in 0..samples {
+            let t = 0.2 + 0.6 * (s as f64 + 0.5) / samples as f64;
+            let p = a + (b - a) * t;
+            for (i, v) in profile.iter_mut().enumerate() {
+                *v = sample(img, p + n * (i as f64 * step - reach));
+            }
+            let diff = |i: usize| profile[i + 1] - profile[i];
+            let Some(best) = (0..count).max_by(|&i, &j| diff(i).total_cmp(&diff(j))) else {
+                continue;
+            };
+            if diff(best) <= 0.0 {
+                continue;
+            }
+            // Where the profile crosses half way from dark to light, nearest the steepest step:
+            // where a blur symmetric about the edge puts the edge, and where the slope is
+            // steepest, so the grey levels' rounding moves it least.
+            let (lo, hi) = profile
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+            if hi - lo < 20.0 {
+                continue;
+            }
+            let mid = 0.5 * (lo + hi);
+            let crosses = |i: usize| profile[i] <= mid && profile[i + 1] > mid;
+            let Some(i) = (0..count)
+                .filter(|&i| crosses(i))
+                .min_by_key(|&i| i.abs_diff(best))
+            else {
+                continue;
+            };
+            let frac = (mid - profile[i]) / (profile[i + 1] - profile[i]);
+            let at = (i as f64 + frac) * step - reach;
+            points.push(p + n * at);
+        }
+        lines[k] = fit_line(&points)?;
+    }
+    let mut out = *start;
+    for k in 0..4 {
+        let (p1, d1) = lines[(k + 3) % 4];
+        let (p2, d2) = lines[k];
+        let den = d1.perp_dot(d2);
+        if den.abs() < 1e-6 {
+            return None;
+        }
+        let t = (p2 - p1).perp_dot(d2) / den;
+        let c = p1 + d1 * t;
+        let side = (start[(k + 1) % 4] - start[k]).length();
+        if !c.is_finite() || (c - start[k]).length() > 0.1 * side {
+            return None;
+        }
+        out[k] = c;
+    }
+    Some(out)
+}
+
+/// A line through `points` by total least squares (a point on it and its direction), refitted
+/// without the points more than 3 median residuals (at least half a pixel) away.
+fn fit_line(points: &[DVec2]) -> Option<(DVec2, DVec2)> {
+    let fit = |pts: &[DVec2]| -> Option<(DVec2, DVec2)> {
+        if pts.len() < 6 {
+            return None;
+        }
+        let m = pts.iter().copied().sum::<DVec2>() / pts.len() as f64;
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for p in pts {
+            let d = *p - m;
+            sxx += d.x * d.x;
+            sxy += d.x * d.y;
+            syy += d.y * d.y;
+        }
+        let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        Some((m, DVec2::new(angle.cos(), angle.sin())))
+    };
+    let (m, d) = fit(points)?;
+    let residual = |p: &DVec2| (*p - m).perp_dot(d).abs();
+    let mut r: Vec<f64> = points.iter().map(residual).collect();
+    r.sort_by(f64::total_cmp);
+    let limit = (3.0 * r[r.len() / 2]).max(0.5);
+    let kept: Vec<DVec2> = points
+        .iter()
+        .copied()
+        .filter(|p| residual(p) <= limit)
+        .collect();
+    fit(&kept)
+}
+
 /// Gradient-based sub-pixel corner refinement (the method of OpenCV's `cornerSubPix`): the corner
 /// is the point to which every nearby image gradient is orthogonal.
 fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) -> DVec2 {
@@ -642,5 +781,108 @@ mod tests {
             )
             .is_empty()
         );
+    }
+
+    /// A marker drawn through the homography `h` (marker cells, 7 × 7, to pixels), its corners
+    /// rounded with radius `round` cells, 4 × 4 supersampled, then blurred with `sigma` px.
+    fn photo(w: u32, h: u32, id: u32, hm: glam::DMat3, round: f64, sigma: f32) -> GrayImage {
+        let d = crate::aruco::dict_5x5_100();
+        let code = d.code(id).unwrap();
+        let inv = hm.inverse();
+        let img = GrayImage::from_fn(w, h, |x, y| {
+            let mut sum = 0.0f64;
+            for sy in 0..4 {
+                for sx in 0..4 {
+                    let px = f64::from(x) + (f64::from(sx) + 0.5) / 4.0 - 0.5;
+                    let py = f64::from(y) + (f64::from(sy) + 0.5) / 4.0 - 0.5;
+                    let m = inv * glam::DVec3::new(px, py, 1.0);
+                    let (u, v) = (m.x / m.z, m.y / m.z);
+                    let inside = (0.0..7.0).contains(&u) && (0.0..7.0).contains(&v) && {
+                        // Rounded corners: outside the quarter circle in each corner square.
+                        let cu = u.clamp(round, 7.0 - round);
+                        let cv = v.clamp(round, 7.0 - round);
+                        (u - cu).hypot(v - cv) <= round
+                    };
+                    let white = !inside || {
+                        let (col, row) = (u.floor() as usize, v.floor() as usize);
+                        (1..6).contains(&col)
+                            && (1..6).contains(&row)
+                            && d.bit(code, row - 1, col - 1)
+                    };
+                    sum += if white { 230.0 } else { 25.0 };
+                }
+            }
+            image::Luma([(sum / 16.0).round() as u8])
+        });
+        imageproc::filter::gaussian_blur_f32(&img, sigma)
+    }
+
+    /// The homography taking the unit square's corners (0,0), (7,0), (7,7), (0,7) to `q`.
+    fn to_quad(q: [DVec2; 4]) -> glam::DMat3 {
+        // Solve the 8 unknowns of H (h33 = 1) from the four correspondences.
+        let src = [(0.0, 0.0), (7.0, 0.0), (7.0, 7.0), (0.0, 7.0)];
+        let mut a = [[0.0f64; 9]; 8];
+        for (i, ((u, v), p)) in src.iter().zip(q).enumerate() {
+            a[2 * i] = [*u, *v, 1.0, 0.0, 0.0, 0.0, -u * p.x, -v * p.x, p.x];
+            a[2 * i + 1] = [0.0, 0.0, 0.0, *u, *v, 1.0, -u * p.y, -v * p.y, p.y];
+        }
+        for c in 0..8 {
+            let piv = (c..8)
+                .max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))
+                .unwrap();
+            a.swap(c, piv);
+            for r in 0..8 {
+                if r != c {
+                    let f = a[r][c] / a[c][c];
+                    let pivot = a[c];
+                    for (x, p) in a[r].iter_mut().zip(pivot).skip(c) {
+                        *x -= f * p;
+                    }
+                }
+            }
+        }
+        let h: Vec<f64> = (0..8).map(|i| a[i][8] / a[i][i]).collect();
+        glam::DMat3::from_cols_array(&[h[0], h[3], h[6], h[1], h[4], h[7], h[2], h[5], 1.0])
+    }
+
+    /// Issue #13: on a large, blurred marker with rounded corners the corner is where the edge
+    /// lines meet, not on the rounded contour (cornerSubPix's fixed window cannot reach it: 8.8
+    /// px off on the first case before; within 0.09 px now).
+    #[test]
+    fn large_blurred_markers_with_rounded_corners_get_the_edge_lines_intersection() {
+        let d = crate::aruco::dict_5x5_100();
+        let quads = [
+            // Square, turned 12°, 600 px a side.
+            {
+                let c = DVec2::new(450.0, 420.0);
+                let (s, a) = (300.0 * std::f64::consts::SQRT_2, 12f64.to_radians());
+                [0.0f64, 1.0, 2.0, 3.0].map(|k| {
+                    let t = a - 3.0 * std::f64::consts::FRAC_PI_4 + k * std::f64::consts::FRAC_PI_2;
+                    c + s * DVec2::new(t.cos(), t.sin())
+                })
+            },
+            // Seen in perspective, 520 to 700 px a side.
+            [
+                DVec2::new(130.3, 140.7),
+                DVec2::new(790.2, 95.4),
+                DVec2::new(760.8, 700.1),
+                DVec2::new(170.6, 640.9),
+            ],
+        ];
+        for (n, q) in quads.into_iter().enumerate() {
+            for (round, sigma) in [(0.25, 6.0), (0.4, 9.0)] {
+                let img = photo(900, 820, 7, to_quad(q), round, sigma);
+                let found = detect(&img, d, &DetectorParams::default());
+                assert_eq!(found.len(), 1, "quad {n}, round {round}, blur {sigma}");
+                assert_eq!(found[0].id, 7);
+                for (c, want) in found[0].corners.iter().zip(q) {
+                    let err = (*c - want).length();
+                    assert!(
+                        err < 0.25,
+                        "quad {n}, round {round}, blur {sigma}: corner {c} is {err:.2} px from {want}"
+                    );
+                }
+            }
+        }
     }
 }

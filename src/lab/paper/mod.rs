@@ -269,7 +269,25 @@ fn dataset(
         return Ok((d, None));
     }
     log(&format!("dataset {kind:?}: generating"));
-    let d = generate(level, &spec, &|_| {});
+    // Kept: saved chunk by chunk, so that an interrupted run goes on where it stopped.
+    let d = match &dir {
+        Some(dir) => {
+            let (d, resumed) = crate::ml::dataset::generate_resumable(
+                level,
+                &spec,
+                dir,
+                crate::ml::dataset::CHUNK_POSES,
+                &|_| {},
+            )?;
+            if resumed > 0 {
+                log(&format!(
+                    "dataset {kind:?}: {resumed} poses read back from an interrupted run"
+                ));
+            }
+            d
+        }
+        None => generate(level, &spec, &|_| {}),
+    };
     log(&format!(
         "dataset {kind:?}: {} images ({} rejected), {} markers, {:.1} s",
         d.meta.images,
@@ -277,10 +295,6 @@ fn dataset(
         d.meta.observations,
         t.elapsed().as_secs_f64()
     ));
-    if let Some(dir) = &dir {
-        d.save(dir)
-            .map_err(|e| PaperError::Write(format!("{}: {e}", dir.display())))?;
-    }
     Ok((d, Some(t.elapsed().as_secs_f64())))
 }
 

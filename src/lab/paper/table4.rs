@@ -51,6 +51,9 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
             }
         }
     }
+    // The paper's protocol scores θ in [0, 360) unwrapped (a 1° error across 0° counts as 359°):
+    // kept, labelled, for the comparison with the paper; the wrapped θ rows beside it are the
+    // honest ones, and the ones the rest of the report uses.
     let analytic = [
         metrics(&gx, &ax, false),
         metrics(&gy, &ay, false),
@@ -61,23 +64,29 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
         metrics(&gy, &my, false),
         metrics(&gt, &mt, false),
     ];
-    report.table4 = Some([analytic, ml]);
+    let wrapped = [metrics(&gt, &at, true), metrics(&gt, &mt, true)];
+    report.table4 = Some([
+        [analytic[0], analytic[1], wrapped[0]],
+        [ml[0], ml[1], wrapped[1]],
+    ]);
     let rows4 = [
         "MAE x [m]",
         "MAE y [m]",
-        "MAE θ [°]",
+        "MAE θ [°] unwrapped (the paper's protocol)",
         "RMSE x [m]",
         "RMSE y [m]",
-        "RMSE θ [°]",
+        "RMSE θ [°] unwrapped (the paper's protocol)",
         "NRMSE x",
         "NRMSE y",
-        "NRMSE θ",
-        "rel. error x [%]",
-        "rel. error y [%]",
-        "rel. error θ [%]",
+        "NRMSE θ unwrapped",
+        "rel. error x [%] (see below)",
+        "rel. error y [%] (see below)",
+        "rel. error θ [%] unwrapped",
+        "MAE θ [°] wrapped",
+        "RMSE θ [°] wrapped",
     ];
-    let col4 = |m: &[Metrics; 3]| -> Vec<f64> {
-        (0..12)
+    let col4 = |m: &[Metrics; 3], w: &Metrics| -> Vec<f64> {
+        let mut c: Vec<f64> = (0..12)
             .map(|r| {
                 let t = r % 3;
                 match r / 3 {
@@ -87,14 +96,42 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
                     _ => m[t].rel_error_pct,
                 }
             })
-            .collect()
+            .collect();
+        c.extend([w.mae, w.rmse]);
+        c
     };
     let paper4 = vec![
         vec![
-            0.028, 0.031, 6.00, 0.034, 0.037, 8.89, 0.023, 0.044, 0.025, 29.6, 35.9, 17.2,
+            0.028,
+            0.031,
+            6.00,
+            0.034,
+            0.037,
+            8.89,
+            0.023,
+            0.044,
+            0.025,
+            29.6,
+            35.9,
+            17.2,
+            f64::NAN,
+            f64::NAN,
         ],
         vec![
-            0.022, 0.023, 7.27, 0.037, 0.043, 14.91, 0.025, 0.051, 0.041, 27.6, 22.2, 17.3,
+            0.022,
+            0.023,
+            7.27,
+            0.037,
+            0.043,
+            14.91,
+            0.025,
+            0.051,
+            0.041,
+            27.6,
+            22.2,
+            17.3,
+            f64::NAN,
+            f64::NAN,
         ],
     ];
     let (md, csv) = table(
@@ -105,9 +142,15 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
         ),
         &rows4,
         &["Analytical".to_string(), "ML (RF)".to_string()],
-        &[col4(&analytic), col4(&ml)],
+        &[col4(&analytic, &wrapped[0]), col4(&ml, &wrapped[1])],
         Some(&paper4),
     );
+    let md = md
+        + "\nθ rows marked unwrapped score θ in [0°, 360°) as the paper's protocol does, so a 1° \
+           error across 0° counts as 359°; the wrapped rows are the honest heading error (the \
+           paper gives none). The relative error on x and y divides by the true coordinate, \
+           which is near 0 in the middle of the field: it is the paper's metric, kept for the \
+           comparison, and means little.\n";
     report.files.push(("table4.csv".into(), csv));
     report.files.push(("table4.md".into(), md));
     Ok(())

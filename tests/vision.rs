@@ -376,6 +376,65 @@ fn cli_detect_prints_json_and_refuses_bad_images() {
     }
 }
 
+/// Issue #13: a small file that claims a huge image (a 20000 × 20000 PNG is 439 KB) is refused
+/// from its header, before 400 MB are decoded and 2 GB allocated by the detector.
+#[test]
+fn an_image_claiming_too_many_pixels_is_refused_before_decoding() {
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = !0u32;
+        for &b in bytes {
+            c ^= u32::from(b);
+            for _ in 0..8 {
+                c = if c & 1 != 0 {
+                    0xEDB8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        !c
+    }
+    let chunk = |kind: &[u8], data: &[u8]| {
+        let mut c = (data.len() as u32).to_be_bytes().to_vec();
+        let body = [kind, data].concat();
+        c.extend(&body);
+        c.extend(crc32(&body).to_be_bytes());
+        c
+    };
+    let mut ihdr = 20000u32.to_be_bytes().to_vec();
+    ihdr.extend(20000u32.to_be_bytes());
+    ihdr.extend([8, 0, 0, 0, 0]); // 8-bit grey, no interlace
+    let png = [
+        &b"\x89PNG\r\n\x1a\n"[..],
+        &chunk(b"IHDR", &ihdr),
+        &chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]),
+        &chunk(b"IEND", &[]),
+    ]
+    .concat();
+    let dir = common::tmp();
+    let path = dir.path().join("bomb.png");
+    std::fs::write(&path, &png).unwrap();
+    let e = rafsim::vision::load_gray(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("bomb.png") && e.contains("20000x20000 (400 megapixels)") && e.contains("50"),
+        "{e}"
+    );
+    // The header is what it claims: the same bytes with a 64 × 64 image get past it.
+    let mut small = 64u32.to_be_bytes().to_vec();
+    small.extend(64u32.to_be_bytes());
+    small.extend([8, 0, 0, 0, 0]);
+    let png = [
+        &b"\x89PNG\r\n\x1a\n"[..],
+        &chunk(b"IHDR", &small),
+        &chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]),
+        &chunk(b"IEND", &[]),
+    ]
+    .concat();
+    std::fs::write(&path, &png).unwrap();
+    let e = rafsim::vision::load_gray(&path).unwrap_err().to_string();
+    assert!(!e.contains("megapixels"), "{e}");
+}
+
 #[test]
 fn rejected_candidates_are_the_quads_that_are_no_marker_and_change_no_detection() {
     use rafsim::vision::detect::{DetectorParams, detect, detect_with_rejected};

@@ -105,12 +105,35 @@ impl ImageFileError {
     }
 }
 
-/// Loads an image as 8-bit grey, refusing what cannot be used.
+/// The most pixels an image given to the detector may have: 50 megapixels (a 16-megapixel phone
+/// photo, an 8K frame at 33). The detector needs about 6 bytes a pixel besides the image.
+pub const MAX_IMAGE_PIXELS: u64 = 50_000_000;
+
+/// Loads an image as 8-bit grey, refusing what cannot be used: unreadable files, images under
+/// 16 px a side, and images over [`MAX_IMAGE_PIXELS`] (checked from the header, before anything is
+/// decoded: a small file can claim a huge image).
 pub fn load_gray(path: &std::path::Path) -> Result<GrayImage, ImageFileError> {
-    let img = image::ImageReader::open(path)
-        .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
-        .with_guessed_format()
-        .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
+    let open = || {
+        image::ImageReader::open(path)
+            .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
+            .with_guessed_format()
+            .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))
+    };
+    let (w, h) = open()?
+        .into_dimensions()
+        .map_err(|e| ImageFileError::new(path, format!("not a readable image: {e}")))?;
+    if u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
+        return Err(ImageFileError::new(
+            path,
+            format!(
+                "image is {w}x{h} ({:.0} megapixels), more than the detector takes ({} \
+                 megapixels): scale it down",
+                (u64::from(w) * u64::from(h)) as f64 / 1e6,
+                MAX_IMAGE_PIXELS / 1_000_000
+            ),
+        ));
+    }
+    let img = open()?
         .decode()
         .map_err(|e| ImageFileError::new(path, format!("not a readable image: {e}")))?;
     if img.width() < 16 || img.height() < 16 {

@@ -29,6 +29,11 @@ pub(super) const PAPER_T2: &[(&str, [f64; 5])] = &[
     ("Response time [ms]", [f64::NAN, 0.08, 4.16, 0.12, 0.46]),
 ];
 
+/// Under Table 2: how its θ is scored.
+const T2_NOTE: &str = "\nθ is the paper's protocol here: one regressor of θ in [0°, 360°), scored \
+    unwrapped (a 1° error across 0° counts as 359°). Wrapped heading errors, and θ by sin/cos: \
+    `beyond.md`.\n";
+
 /// Table 2's columns, in the paper's order (`PAPER_T2`'s).
 pub(super) const T2_COLS: [&str; 5] = ["Baseline", "GB", "KNR", "MLP", "RF"];
 
@@ -54,6 +59,7 @@ pub(super) fn table2_files(cols: &[(String, Vec<f64>)], kept: &[String]) -> (Str
         &ours,
         Some(&paper),
     );
+    md.push_str(T2_NOTE);
     if !kept.is_empty() {
         let _ = writeln!(
             md,

@@ -401,36 +401,29 @@ fn an_image_claiming_too_many_pixels_is_refused_before_decoding() {
         c.extend(crc32(&body).to_be_bytes());
         c
     };
-    let mut ihdr = 20000u32.to_be_bytes().to_vec();
-    ihdr.extend(20000u32.to_be_bytes());
-    ihdr.extend([8, 0, 0, 0, 0]); // 8-bit grey, no interlace
-    let png = [
-        &b"\x89PNG\r\n\x1a\n"[..],
-        &chunk(b"IHDR", &ihdr),
-        &chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]),
-        &chunk(b"IEND", &[]),
-    ]
-    .concat();
+    // An 8-bit grey PNG header claiming w × h, with one empty data chunk.
+    let png = |w: u32, h: u32| {
+        let mut ihdr = w.to_be_bytes().to_vec();
+        ihdr.extend(h.to_be_bytes());
+        ihdr.extend([8, 0, 0, 0, 0]); // 8-bit grey, no interlace
+        [
+            &b"\x89PNG\r\n\x1a\n"[..],
+            &chunk(b"IHDR", &ihdr),
+            &chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]),
+            &chunk(b"IEND", &[]),
+        ]
+        .concat()
+    };
     let dir = common::tmp();
     let path = dir.path().join("bomb.png");
-    std::fs::write(&path, &png).unwrap();
+    std::fs::write(&path, png(20000, 20000)).unwrap();
     let e = rafsim::vision::load_gray(&path).unwrap_err().to_string();
     assert!(
         e.contains("bomb.png") && e.contains("20000x20000 (400 megapixels)") && e.contains("50"),
         "{e}"
     );
     // The header is what it claims: the same bytes with a 64 × 64 image get past it.
-    let mut small = 64u32.to_be_bytes().to_vec();
-    small.extend(64u32.to_be_bytes());
-    small.extend([8, 0, 0, 0, 0]);
-    let png = [
-        &b"\x89PNG\r\n\x1a\n"[..],
-        &chunk(b"IHDR", &small),
-        &chunk(b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]),
-        &chunk(b"IEND", &[]),
-    ]
-    .concat();
-    std::fs::write(&path, &png).unwrap();
+    std::fs::write(&path, png(64, 64)).unwrap();
     let e = rafsim::vision::load_gray(&path).unwrap_err().to_string();
     assert!(!e.contains("megapixels"), "{e}");
 }

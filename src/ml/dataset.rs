@@ -348,12 +348,15 @@ pub fn generate_resumable(
             images.extend(d.images);
             continue;
         }
-        let part = render_images(level, poses, before, progress);
-        finish(level, spec, poses.len(), part.clone())
-            .save(&dir)
-            .map_err(io)?;
+        let part = finish(
+            level,
+            spec,
+            poses.len(),
+            render_images(level, poses, before, progress),
+        );
+        part.save(&dir).map_err(io)?;
         progress(before + poses.len() as u64);
-        images.extend(part);
+        images.extend(part.images);
     }
     progress(mine.len() as u64);
     let ds = finish(level, spec, mine.len(), images);

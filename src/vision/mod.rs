@@ -113,15 +113,13 @@ pub const MAX_IMAGE_PIXELS: u64 = 50_000_000;
 /// 16 px a side, and images over [`MAX_IMAGE_PIXELS`] (checked from the header, before anything is
 /// decoded: a small file can claim a huge image).
 pub fn load_gray(path: &std::path::Path) -> Result<GrayImage, ImageFileError> {
-    let open = || {
-        image::ImageReader::open(path)
-            .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
-            .with_guessed_format()
-            .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))
-    };
-    let (w, h) = open()?
-        .into_dimensions()
+    let decoder = image::ImageReader::open(path)
+        .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
+        .with_guessed_format()
+        .map_err(|e| ImageFileError::new(path, format!("cannot read: {e}")))?
+        .into_decoder()
         .map_err(|e| ImageFileError::new(path, format!("not a readable image: {e}")))?;
+    let (w, h) = image::ImageDecoder::dimensions(&decoder);
     if u64::from(w) * u64::from(h) > MAX_IMAGE_PIXELS {
         return Err(ImageFileError::new(
             path,
@@ -133,8 +131,7 @@ pub fn load_gray(path: &std::path::Path) -> Result<GrayImage, ImageFileError> {
             ),
         ));
     }
-    let img = open()?
-        .decode()
+    let img = image::DynamicImage::from_decoder(decoder)
         .map_err(|e| ImageFileError::new(path, format!("not a readable image: {e}")))?;
     if img.width() < 16 || img.height() < 16 {
         return Err(ImageFileError::new(

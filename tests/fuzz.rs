@@ -246,18 +246,28 @@ fn small_dataset(level: &rafsim::level::LoadedLevel) -> rafsim::ml::dataset::Dat
 
 #[test]
 fn mutated_model_files_load_or_are_refused() {
-    use rafsim::ml::dataset::per_image;
+    use rafsim::ml::dataset::{per_image, per_marker};
     use rafsim::ml::model::{Approach, Model, ModelKind, TrainParams};
     let level = common::official();
     let ds = small_dataset(&level);
-    let rows = per_image(&ds.images, &ds.meta.layout);
+    let images = per_image(&ds.images, &ds.meta.layout);
+    // Per marker: more rows than features, which smartcore's SVR needs.
+    let markers = per_marker(&ds.images, &|_| true);
     let dir = common::tmp();
-    for (kind, model, seed) in [
-        ("model rf", ModelKind::Rf, 6),
-        ("model knn", ModelKind::Knn, 7),
+    for (kind, model, approach, seed) in [
+        ("model rf", ModelKind::Rf, Approach::PerImage, 6),
+        ("model knn", ModelKind::Knn, Approach::PerImage, 7),
+        // smartcore's, kept as our own checked data (`ml::extra`).
+        ("model tree", ModelKind::Tree, Approach::PerImage, 8),
+        ("model svr", ModelKind::Svr, Approach::PerMarker, 9),
     ] {
+        let rows = if approach == Approach::PerImage {
+            &images
+        } else {
+            &markers
+        };
         let path = dir.path().join("m.model");
-        let mut m = Model::train(&TrainParams::new(model, Approach::PerImage), &rows).unwrap();
+        let mut m = Model::train(&TrainParams::new(model, approach), rows).unwrap();
         // The one thing in a model file that differs between runs; fixed, so are the mutants.
         m.header.train_seconds = 0.0;
         m.save(&path).unwrap();

@@ -3,6 +3,8 @@
 
 mod common;
 
+use std::path::Path;
+
 use rafsim::ml::dataset::{Dataset, Kind, Spec, generate};
 use rafsim::ml::features::{Layout, MarkerPose, approach2};
 use rafsim::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
@@ -54,6 +56,10 @@ fn datasets_are_deterministic_and_shards_merge_to_the_same_files() {
     whole.save(&dir.path().join("whole")).unwrap();
     let again = generate(&l, &tiny(Kind::A), &|_| {});
     assert_eq!(again.images, whole.images);
+    // Read back from its files, a dataset is the one generated, to the bit: a model trained on
+    // either is the same (it was not: the files keep 6 and 9 decimals, a forest's splits moved).
+    let back = Dataset::load(&dir.path().join("whole")).unwrap();
+    assert_eq!(back.images, whole.images);
     let mut shards = Vec::new();
     for k in 1..=3 {
         let mut s = tiny(Kind::A);
@@ -379,6 +385,15 @@ fn an_interrupted_dataset_run_resumes_from_its_finished_chunks() {
     assert_eq!(ds.images, generate(&l, &other, &|_| {}).images);
 }
 
+/// The MAE of x that `rafsim eval` printed.
+fn eval_mae_x(said: &str) -> f64 {
+    let line = said
+        .lines()
+        .find(|l| l.trim_start().starts_with("x [m]"))
+        .unwrap_or_else(|| panic!("no x row in\n{said}"));
+    line.split_whitespace().nth(2).unwrap().parse().unwrap()
+}
+
 #[test]
 fn train_holds_rows_out_and_eval_scores_only_those_unless_told() {
     let l = common::official();
@@ -451,14 +466,10 @@ fn train_holds_rows_out_and_eval_scores_only_those_unless_told() {
         all.contains(&format!("all {} rows (--all", h.rows)),
         "{all}"
     );
-    let mae_x = |text: &str| -> f64 {
-        let line = text
-            .lines()
-            .find(|l| l.trim_start().starts_with("x [m]"))
-            .unwrap();
-        line.split_whitespace().nth(2).unwrap().parse().unwrap()
-    };
-    assert!(mae_x(&said) > mae_x(&all), "held out {said}\nall {all}");
+    assert!(
+        eval_mae_x(&said) > eval_mae_x(&all),
+        "held out {said}\nall {all}"
+    );
     // --holdout 0: trained on every row, and eval says these are training scores.
     let out = common::run(&[
         "train",
@@ -483,6 +494,88 @@ fn train_holds_rows_out_and_eval_scores_only_those_unless_told() {
     ]);
     let said = String::from_utf8_lossy(&out.stdout).to_string();
     assert!(said.contains("training scores"), "{said}");
+}
+
+#[test]
+fn smartcores_regressors_train_from_the_cli_load_back_checked_and_beat_the_mean() {
+    // Issue #14 §6b: ridge, lasso, a decision tree and SVR, fitted by smartcore and kept as our
+    // own checked data, trained and scored as the paper's five are (approach 1, 15 % held out).
+    let l = common::official();
+    let dir = common::tmp();
+    let data = dir.path().join("a");
+    let mut spec = tiny(Kind::A);
+    // More images than approach 1 has features (343), which the linear models and SVR need.
+    spec.grid = 0.12;
+    spec.headings = 8;
+    generate(&l, &spec, &|_| {}).save(&data).unwrap();
+    let train = |model: &str, holdout: &str, out: &Path| {
+        common::run(&[
+            "train",
+            "--data",
+            common::p(&data),
+            "--approach",
+            "1",
+            "--model",
+            model,
+            "--theta",
+            "sincos",
+            "--holdout",
+            holdout,
+            "--out",
+            common::p(out),
+        ])
+    };
+    let mae_x = |model: &str| -> f64 {
+        let path = dir.path().join(format!("{model}.model"));
+        let out = train(model, "15", &path);
+        assert!(
+            out.status.success(),
+            "{model}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let m = Model::load(&path, Some(l.marker_set_hash())).unwrap();
+        assert_eq!(format!("{:?}", m.header.model).to_lowercase(), model);
+        let out = common::run(&[
+            "eval",
+            "--model",
+            common::p(&path),
+            "--data",
+            common::p(&data),
+        ]);
+        let said = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(out.status.success(), "{model}: {said}");
+        eval_mae_x(&said)
+    };
+    let base = mae_x("baseline");
+    let got: Vec<(&str, f64)> = ["ridge", "lasso", "tree", "svr"]
+        .into_iter()
+        .map(|m| (m, mae_x(m)))
+        .collect();
+    println!("held-out MAE x: baseline {base:.4} {got:.4?}");
+    for &(m, e) in &got {
+        assert!(
+            e.is_finite() && base / e >= 2.0,
+            "{m}: MAE x {e} vs baseline {base}"
+        );
+    }
+    // Too few rows for a linear model of 343 features (90 % held out): refused, naming the
+    // data, exit 2, nothing written.
+    let refused = dir.path().join("refused.model");
+    let out = train("ridge", "90", &refused);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(common::p(&data)) && err.contains("rows"),
+        "{err}"
+    );
+    assert!(!refused.exists());
+    // Table 2 is the paper's five: an extra model is refused there, before any work.
+    let out = common::run(&[
+        "paper", "--scale", "small", "--table", "2", "--model", "svr",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--table models"), "{err}");
 }
 
 #[test]
@@ -803,6 +896,8 @@ fn the_readme_tour_shows_markers_correcting_the_odometrys_drift_and_the_ml_model
         common::p(&dir.path().join("tour.csv")),
         "--localize",
         common::p(&dir.path().join("estimates.csv")),
+        "--plot",
+        common::p(&dir.path().join("tour.png")),
     ]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(
@@ -839,4 +934,17 @@ fn the_readme_tour_shows_markers_correcting_the_odometrys_drift_and_the_ml_model
     );
     assert!(ml2 <= 30.0 && ml2 < odo, "ML approach 2 {ml2} mm");
     assert!(fused <= 15.0 && fused < ml2, "ML fused {fused} mm");
+    // The figure (issue #14 §7): every localizer's path drawn in its colour, labelled with its
+    // mean error as printed.
+    let png = image::open(dir.path().join("tour.png")).unwrap().to_rgb8();
+    assert_eq!(png.dimensions(), (1700, 720));
+    for (name, rgb) in [
+        ("odometry", [150, 150, 150]),
+        ("analytic-ekf", [31, 119, 180]),
+        ("ml2", [255, 127, 14]),
+        ("ml2-ekf", [44, 160, 44]),
+    ] {
+        let n = png.pixels().filter(|p| p.0 == rgb).count();
+        assert!(n > 300, "{name}: {n} pixels of its colour");
+    }
 }

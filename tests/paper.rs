@@ -1,6 +1,6 @@
 //! `rafsim paper --scale small` (the whole report) keeps the paper's ordering, and the fused EKF
 //! beats the per-marker methods it fuses. Runs in the default test run only (not again under
-//! `--features opencv`): about 2 minutes on 2 cores.
+//! `--features opencv`): about 5 minutes on 2 cores (2.5 of them smartcore's models).
 #![cfg(not(feature = "opencv"))]
 
 mod common;
@@ -61,6 +61,7 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
         "table3.md",
         "table4.md",
         "beyond.md",
+        "models.md",
         "datasets.md",
     ] {
         assert!(report.files.iter().any(|(n, _)| n == f), "{f} missing");
@@ -168,7 +169,13 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
 
     // The figures: PNGs of their size with something drawn; the flips figure shows the flipped
     // views (red, the paper's protocol) far above the resolved ones (blue).
-    for (name, w, h) in [("flips.png", 1400, 560), ("field_error.png", 1500, 520)] {
+    for (name, w, h) in [
+        ("flips.png", 1400, 560),
+        ("field_error.png", 1500, 520),
+        ("field_error_per_image.png", 1150, 520),
+        ("field_error_a.png", 1150, 520),
+        ("grid_step.png", 1400, 560),
+    ] {
         let (_, bytes) = report
             .images
             .iter()
@@ -197,4 +204,30 @@ fn small_scale_paper_keeps_the_papers_ordering_and_the_fused_ekf_wins() {
         })
         .count();
     assert!(red_high > 20, "{red_high} red pixels where the flips are");
+
+    // Beyond the paper's models (issue #14 §6b): smartcore's ridge, lasso, tree and SVR on
+    // Table 2's protocol, every one far better than the mean, none better than our forest in
+    // position (measured at small scale: x MAE baseline 356 mm, RF 26, tree 39, SVR 48, ridge
+    // 95, lasso 105).
+    let m = &report.models;
+    assert_eq!(
+        m.len(),
+        6,
+        "{:?}",
+        m.iter().map(|r| &r.0).collect::<Vec<_>>()
+    );
+    let (base, rf) = (&m[0].1, &m[1].1);
+    assert!(m[0].0.starts_with("baseline") && m[1].0.starts_with("random forest"));
+    for (name, e) in &m[2..] {
+        for k in 0..2 {
+            assert!(
+                base[k].mae / e[k].mae >= 2.5 && e[k].mae > rf[k].mae,
+                "{name} target {k}: MAE {} vs baseline {} and RF {}",
+                e[k].mae,
+                base[k].mae,
+                rf[k].mae
+            );
+        }
+        assert!(e[2].mae < 0.2 * base[2].mae, "{name}: θ MAE {}", e[2].mae);
+    }
 }

@@ -37,6 +37,10 @@ pub struct Args {
     /// approach 2 in the EKF) on the camera's detections, and write their estimates here (CSV).
     #[arg(long)]
     pub localize: Option<PathBuf>,
+    /// With --localize: draw every localizer's path over the field and its error against time
+    /// into this PNG.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> CliResult {
@@ -48,6 +52,11 @@ pub fn run(a: Args) -> CliResult {
     if a.localize.is_some() && a.camera_hz == 0 {
         return Err(CliError::input(
             "--localize needs the camera: --camera-hz above 0",
+        ));
+    }
+    if a.plot.is_some() && a.localize.is_none() {
+        return Err(CliError::input(
+            "--plot draws the localizers' paths: it needs --localize",
         ));
     }
     if let Some(dir) = &a.frames {
@@ -89,6 +98,21 @@ pub fn run(a: Args) -> CliResult {
     write_file(&a.out, tel.to_csv().as_bytes())?;
     if let Some(path) = &a.localize {
         write_file(path, world.resource::<EstimateLog>().to_csv().as_bytes())?;
+        if let Some(png) = &a.plot {
+            let title = format!(
+                "{} on {} (seed {})",
+                a.route.display(),
+                level.level.name,
+                a.seed
+            );
+            let bytes = crate::lab::plot::trajectories(
+                &level.level,
+                world.resource::<EstimateLog>(),
+                &title,
+            )
+            .map_err(|e| CliError::failed(format!("{}: {e}", png.display())))?;
+            write_file(png, &bytes)?;
+        }
         let e = world.resource::<Estimates>();
         let log = world.resource::<EstimateLog>();
         // Each localizer's error along the route: every tick where it has an estimate.

@@ -209,7 +209,18 @@ pub fn train(a: TrainArgs) -> CliResult {
             a.holdout
         )));
     }
-    let mut m = Model::train(&params, &rows.subset(&train_idx)).map_err(CliError::failed)?;
+    if a.model == ModelKind::Svr && train_idx.len() > crate::ml::extra::SVR_MAX_ROWS {
+        return Err(CliError::input(format!(
+            "{}: {} training rows; svr trains in time quadratic in the rows and takes at most {} \
+             (a coarser dataset, e.g. --grid 0.1 --headings 8, or another model)",
+            a.data.display(),
+            train_idx.len(),
+            crate::ml::extra::SVR_MAX_ROWS
+        )));
+    }
+    // What training refuses is the data's fault (too few rows for the model, say): exit 2.
+    let mut m = Model::train(&params, &rows.subset(&train_idx))
+        .map_err(|e| CliError::input(format!("{}: {e}", a.data.display())))?;
     if a.holdout > 0 {
         m.header.holdout = Some(crate::ml::model::Holdout {
             dataset: ds.meta.observations_fnv.clone().unwrap_or_default(),
@@ -395,6 +406,13 @@ pub fn paper(a: PaperArgs) -> CliResult {
     cfg.data = a.data;
     if !a.tables.is_empty() {
         cfg.sections = a.tables;
+    }
+    if let Some(k) = a.models.iter().find(|k| !k.in_paper()) {
+        return Err(CliError::input(format!(
+            "--model {}: Table 2 has the paper's five models (baseline, gb, knn, mlp, rf); \
+             smartcore's ridge, lasso, tree and svr are in `--table models`",
+            format!("{k:?}").to_lowercase()
+        )));
     }
     if !a.models.is_empty() {
         cfg.models = a.models;

@@ -1,6 +1,6 @@
 //! The lab: experiments over the simulation, never part of it. The paper's tables ([`paper`]),
 //! the detector's parity set and scores against OpenCV ([`parity`]), benchmarks with a baseline run
-//! side by side ([`bench`]) and scikit-learn on the same split ([`sklearn`]).
+//! side by side ([`bench`]), scikit-learn on the same split ([`sklearn`]) and figures ([`plot`]).
 //!
 //! Everything here may use every module of the crate; nothing in the simulation, the localizers
 //! or the game imports it.
@@ -8,4 +8,5 @@
 pub mod bench;
 pub mod paper;
 pub mod parity;
+pub mod plot;
 pub mod sklearn;

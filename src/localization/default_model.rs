@@ -40,7 +40,7 @@ pub fn cache_dir() -> PathBuf {
 pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlError> {
     let cam = &level.camera;
     let key = format!(
-        "ml2-knn-sincos-v9-{:016x}-{}-{}x{}-{:.1}.model",
+        "ml2-knn-sincos-v10-{:016x}-{}-{}x{}-{:.1}.model",
         level.marker_set_hash(),
         cam.name,
         cam.width,

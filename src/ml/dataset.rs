@@ -96,6 +96,39 @@ pub struct Image {
     pub markers: Vec<MarkerPose>,
 }
 
+/// `v` as `observations.csv` holds it (`decimals` places) and reads it back.
+fn stored(v: f64, decimals: usize) -> f64 {
+    format!("{v:.decimals$}").parse().unwrap_or(v)
+}
+
+impl Image {
+    /// This image with every value as its dataset file holds it (the pose to 6 decimals, θ in
+    /// degrees, the marker poses to 9), exactly as [`Dataset::load`] reads it back. Every
+    /// generated image is made so, so that a dataset used as generated and the same dataset
+    /// read from its files train the same models, to the bit (a forest's splits would move
+    /// with the ninth decimal otherwise).
+    pub fn as_stored(&self) -> Image {
+        let theta = stored(theta_deg(&self.pose), 6);
+        Image {
+            index: self.index,
+            pose: Pose2::new(
+                stored(self.pose.x, 6),
+                stored(self.pose.y, 6),
+                wrap_angle(theta.to_radians()),
+            ),
+            markers: self
+                .markers
+                .iter()
+                .map(|m| MarkerPose {
+                    id: m.id,
+                    rvec: m.rvec.map(|v| stored(v, 9)),
+                    tvec: m.tvec.map(|v| stored(v, 9)),
+                })
+                .collect(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Meta {
     pub format: u32,
@@ -259,10 +292,13 @@ fn render_images(
                 if d.is_multiple_of(64) {
                     progress(before + d);
                 }
-                (!obs.is_empty()).then(|| Image {
-                    index,
-                    pose,
-                    markers: obs.iter().map(MarkerPose::from).collect(),
+                (!obs.is_empty()).then(|| {
+                    Image {
+                        index,
+                        pose,
+                        markers: obs.iter().map(MarkerPose::from).collect(),
+                    }
+                    .as_stored()
                 })
             },
         )

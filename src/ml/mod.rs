@@ -5,6 +5,7 @@
 //! tables (those are experiments, in [`crate::lab`]).
 
 pub mod dataset;
+pub mod extra;
 pub mod features;
 pub mod forest;
 pub mod knn;

@@ -13,6 +13,10 @@
 //!   ([`super::forest::Tree`]); the boosting loop is ours, because smartcore's XGRegressor is
 //!   XGBoost (second-order, regularised), not scikit-learn's GradientBoostingRegressor.
 //!
+//! Beyond the paper's five, fitted by smartcore and kept as plain data ([`super::extra`]):
+//! `ridge` and `lasso` (linear), `tree` (one regression tree grown until pure), `svr` (ε-SVR,
+//! RBF kernel; at most [`super::extra::SVR_MAX_ROWS`] rows).
+//!
 //! smartcore stays as the oracle: `tests/oracle.rs` trains our `knn`, `rf` and `gb` and
 //! smartcore's KNNRegressor, RandomForestRegressor and XGRegressor (set to the same
 //! hyper-parameters) on the same rows and split; held-out MAE agrees within 1 %, 5 % and 10 %
@@ -37,6 +41,7 @@ use serde::{Deserialize, Serialize};
 
 use super::MlError;
 use super::dataset::Rows;
+use super::extra::{Branches, Kernel, Linear};
 use super::forest::{self, Forest, TrainData, Tree};
 use super::knn::Knn;
 use super::mlp::Mlp;
@@ -48,6 +53,37 @@ pub enum ModelKind {
     Knn,
     Mlp,
     Gb,
+    /// Beyond the paper: smartcore's ridge regression.
+    Ridge,
+    /// Beyond the paper: smartcore's lasso.
+    Lasso,
+    /// Beyond the paper: smartcore's decision tree.
+    Tree,
+    /// Beyond the paper: smartcore's ε-SVR (RBF kernel).
+    Svr,
+}
+
+impl ModelKind {
+    /// The paper's five (Table 2's columns).
+    pub const PAPER: [ModelKind; 5] = [
+        ModelKind::Baseline,
+        ModelKind::Gb,
+        ModelKind::Knn,
+        ModelKind::Mlp,
+        ModelKind::Rf,
+    ];
+    /// smartcore's, beyond the paper ([`super::extra`]).
+    pub const EXTRA: [ModelKind; 4] = [
+        ModelKind::Ridge,
+        ModelKind::Lasso,
+        ModelKind::Tree,
+        ModelKind::Svr,
+    ];
+
+    /// Whether the paper's Table 2 has this model.
+    pub fn in_paper(self) -> bool {
+        Self::PAPER.contains(&self)
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -80,6 +116,10 @@ enum Regressor {
     Knn(Knn),
     Mlp(Mlp),
     Gb(Boosted),
+    // Appended, so that the files of the models above keep their variant numbers.
+    Linear(Linear),
+    Branches(Branches),
+    Kernel(Kernel),
 }
 
 /// The header line of a model file.
@@ -198,6 +238,18 @@ impl Regressor {
                 .into_iter()
                 .map(Regressor::Mlp)
                 .collect()),
+            ModelKind::Ridge => seeded
+                .map(|(y, _)| Linear::ridge(x, d, y).map(Regressor::Linear))
+                .collect(),
+            ModelKind::Lasso => seeded
+                .map(|(y, _)| Linear::lasso(x, d, y).map(Regressor::Linear))
+                .collect(),
+            ModelKind::Tree => seeded
+                .map(|(y, s)| Branches::fit(x, d, y, s).map(Regressor::Branches))
+                .collect(),
+            ModelKind::Svr => seeded
+                .map(|(y, _)| Kernel::fit(x, d, y).map(Regressor::Kernel))
+                .collect(),
         }
     }
 
@@ -254,6 +306,9 @@ impl Regressor {
                 b.trees.iter().try_for_each(|t| t.check(n_features))?;
                 Ok(())
             }
+            Regressor::Linear(l) => l.check(n_features),
+            Regressor::Branches(t) => t.check(n_features),
+            Regressor::Kernel(k) => k.check(n_features),
         }
     }
 
@@ -272,6 +327,9 @@ impl Regressor {
                     })
                     .collect(),
             ],
+            Regressor::Linear(l) => vec![l.predict(x)],
+            Regressor::Branches(t) => vec![t.predict(x, d)],
+            Regressor::Kernel(k) => vec![k.predict(x)],
         }
     }
 }

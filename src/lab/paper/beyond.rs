@@ -9,7 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use super::{Part, Report, Run};
+use super::{Part, Report, Run, analytic_mean, field_samples};
 use crate::localization::flips::resolve_images;
 use crate::localization::{
     Ekf, Flips, Localizer, MarkerMap, MlMarkers, MlPerMarker, TickInput, average,
@@ -96,6 +96,8 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
             m[0].mae, m[1].mae, m[2].mae, m[0].rmse, m[1].rmse, m[2].rmse
         );
     };
+    // Per D image (truth x, truth y, position error): the heat maps' samples.
+    let mut rf1_field = Vec::new();
     for theta in [Theta::Deg, Theta::Sincos] {
         let params = TrainParams::new(ModelKind::Rf, Approach::PerImage)
             .theta(theta)
@@ -103,6 +105,13 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
             .seed(cfg.seed);
         let m = Model::train(&params, &on_a)?;
         let pred = m.predict(&on_d.features)?;
+        if theta == Theta::Sincos {
+            rf1_field = pred
+                .iter()
+                .zip(on_d.x.iter().zip(&on_d.y))
+                .map(|(p, (&x, &y))| (x, y, (p.0 - x).hypot(p.1 - y)))
+                .collect();
+        }
         let col = |k: usize| {
             pred.iter()
                 .map(|p| [p.0, p.1, p.2][k])
@@ -130,14 +139,27 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
     let full_map = MarkerMap::new(level);
     push(
         "analytic, per image (mean of markers)",
-        &per_image_avg(&|im| {
-            im.markers
-                .iter()
-                .filter_map(|m| full_map.checked_robot_pose(m))
-                .map(|r| r.pose)
-                .collect()
-        }),
+        &per_image_avg(&|im| analytic_mean(&full_map, im).into_iter().collect()),
     );
+    let analytic_field = field_samples(d.images.iter(), |im| analytic_mean(&full_map, im));
+    let png = super::figures::field(
+        &[
+            (
+                "RF approach 1 (trained on A), θ by sin/cos".into(),
+                rf1_field,
+            ),
+            (
+                "analytic, mean of the image's markers".into(),
+                analytic_field,
+            ),
+        ],
+        level.level.floor.size,
+        "per image of D",
+    )
+    .map_err(|e| format!("figure field_error_per_image.png: {e}"))?;
+    report
+        .images
+        .push(("field_error_per_image.png".into(), png));
     // Approach 2 on 85 % of C; the other 15 % measures its noise for the fused EKF.
     let on_c = per_marker(&resolve_images(&flips, &a.images).0, &|_| true);
     let (tr, va) = split(on_c.len(), cfg.seed);

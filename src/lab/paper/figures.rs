@@ -5,6 +5,8 @@
 
 use plotters::prelude::*;
 
+use crate::lab::plot::{err, legend, png};
+
 /// One floor-marker view of D: where the robot truly was, how the camera saw the marker, and the
 /// position errors (m) of the analytic pose as detected, with flips resolved, and of the RF.
 #[derive(Debug, Clone, Copy)]
@@ -18,40 +20,6 @@ pub(super) struct View {
     /// `None`: dropped as implausible.
     pub resolved: Option<f64>,
     pub rf: f64,
-}
-
-fn font() {
-    // Registering twice is harmless (the later one wins); only the bytes' parse can fail.
-    let _ = plotters::style::register_font(
-        "sans-serif",
-        FontStyle::Normal,
-        epaint_default_fonts::UBUNTU_LIGHT,
-    );
-}
-
-/// Draws into a `w` × `h` RGB image and encodes it as PNG.
-fn png(
-    w: u32,
-    h: u32,
-    draw: impl FnOnce(DrawingArea<BitMapBackend, plotters::coord::Shift>) -> Result<(), String>,
-) -> Result<Vec<u8>, String> {
-    font();
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        draw(root.clone())?;
-        root.present().map_err(|e| e.to_string())?;
-    }
-    let img = image::RgbImage::from_raw(w, h, buf).ok_or("figure buffer size")?;
-    let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png)
-        .map_err(|e| e.to_string())?;
-    Ok(out.into_inner())
-}
-
-fn err<E: std::fmt::Display>(e: E) -> String {
-    e.to_string()
 }
 
 /// Position error against distance and against viewing angle, as detected and flips resolved.
@@ -103,58 +71,61 @@ pub(super) fn flips(views: &[View]) -> Result<Vec<u8>, String> {
                 .map_err(err)?
                 .label("IPPE flips resolved by the camera's mount")
                 .legend(|(x, y)| Circle::new((x, y), 4, BLUE.filled()));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperLeft)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font(("sans-serif", 15))
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         }
         Ok(())
     })
 }
 
-/// Which error of a view a panel shows.
-type Pick = fn(&View) -> Option<f64>;
+/// One panel of a field map: its title and (true x, true y, position error m) samples.
+pub(super) type FieldMap = (String, Vec<(f64, f64, f64)>);
 
-/// Mean position error per 10 cm cell of the field (by the robot's true position): the analytic
-/// pose as detected, with flips resolved, and the RF on approach 2.
-pub(super) fn field(views: &[View], size: (f64, f64)) -> Result<Vec<u8>, String> {
+/// Table 4's panels from its views: the analytic pose as detected, with flips resolved, and
+/// the RF on approach 2.
+pub(super) fn view_maps(views: &[View]) -> Vec<FieldMap> {
+    let pick = |f: fn(&View) -> Option<f64>| -> Vec<(f64, f64, f64)> {
+        views
+            .iter()
+            .filter_map(|v| f(v).map(|e| (v.x, v.y, e)))
+            .collect()
+    };
+    vec![
+        ("analytic, as detected".into(), pick(|v| Some(v.raw))),
+        ("analytic, flips resolved".into(), pick(|v| v.resolved)),
+        ("RF approach 2 (trained on C)".into(), pick(|v| Some(v.rf))),
+    ]
+}
+
+/// Mean position error per 10 cm cell of the field (by the robot's true position), one panel
+/// per map; `what` says under the key what was averaged.
+pub(super) fn field(maps: &[FieldMap], size: (f64, f64), what: &str) -> Result<Vec<u8>, String> {
     let (w, h) = size;
     let cell = 0.1;
     let (nx, ny) = ((w / cell).ceil() as usize, (h / cell).ceil() as usize);
-    let maps: [(&str, Pick); 3] = [
-        ("analytic, as detected", |v| Some(v.raw)),
-        ("analytic, flips resolved", |v| v.resolved),
-        ("RF approach 2 (trained on C)", |v| Some(v.rf)),
-    ];
     // Colour: mean error on a log scale, 3 mm (pale) to 300 mm (dark red).
     let colour = |e: f64| {
         let t = ((e.max(0.003).log10() + 2.5) / 2.0).clamp(0.0, 1.0);
         RGBColor(255, (235.0 * (1.0 - t)) as u8, (200.0 * (1.0 - t)) as u8)
     };
-    png(1500, 520, |root| {
-        let (top, bottom) = root.split_vertically(470);
-        let panels = top.split_evenly((1, 3));
-        for (area, (title, pick)) in panels.iter().zip(&maps) {
+    // Room below for the caption and the colour key side by side.
+    let width = (500 * maps.len() as u32).max(1150);
+    png(width, 520, |root| {
+        let (top, bottom) = root.split_vertically(460);
+        let panels = top.split_evenly((1, maps.len().max(1)));
+        for (area, (title, samples)) in panels.iter().zip(maps) {
             let mut sum = vec![(0.0, 0usize); nx * ny];
-            for v in views {
-                let (Some(e), cx, cy) = (
-                    pick(v),
-                    ((v.x + w / 2.0) / cell) as usize,
-                    ((v.y + h / 2.0) / cell) as usize,
-                ) else {
-                    continue;
-                };
+            for &(x, y, e) in samples {
+                let (cx, cy) = (
+                    ((x + w / 2.0) / cell) as usize,
+                    ((y + h / 2.0) / cell) as usize,
+                );
                 if cx < nx && cy < ny {
                     sum[cy * nx + cx].0 += e;
                     sum[cy * nx + cx].1 += 1;
                 }
             }
             let mut chart = ChartBuilder::on(area)
-                .caption(*title, ("sans-serif", 20))
+                .caption(title.as_str(), ("sans-serif", 20))
                 .margin(10)
                 .x_label_area_size(30)
                 .y_label_area_size(40)
@@ -187,28 +158,120 @@ pub(super) fn field(views: &[View], size: (f64, f64)) -> Result<Vec<u8>, String>
         // The colour key.
         let keys = [0.003, 0.01, 0.03, 0.1, 0.3];
         for (k, e) in keys.iter().enumerate() {
-            let x = 640 + 130 * k as i32;
+            let x = 20 + 130 * k as i32;
             bottom
                 .draw(&Rectangle::new(
-                    [(x, 12), (x + 30, 36)],
+                    [(x, 30), (x + 30, 52)],
                     colour(*e).filled(),
                 ))
                 .map_err(err)?;
             bottom
                 .draw(&Text::new(
                     format!("{:.0} mm", e * 1e3),
-                    (x + 36, 16),
+                    (x + 36, 33),
                     ("sans-serif", 16),
                 ))
                 .map_err(err)?;
         }
         bottom
             .draw(&Text::new(
-                "mean position error per 10 cm cell, floor-marker views of D (blank: none)",
-                (20, 16),
+                format!("mean position error per 10 cm cell, {what} (blank: none)"),
+                (20, 4),
                 ("sans-serif", 16),
             ))
             .map_err(err)?;
+        Ok(())
+    })
+}
+
+/// (step m, MAE x m, MAE y m, MAE θ deg) at each grid step.
+type StepRow = (f64, f64, f64, f64);
+/// A curve of [`grid_step`]: its label, points, colour and which MAE (1 x, 2 y, 3 θ).
+type Series<'a> = (&'a str, &'a [StepRow], RGBColor, usize);
+
+/// Table 3 as a figure (the paper's Figure 12's question): the RF's MAE against the grid step,
+/// ours beside the paper's. `ours` and `paper`: (step m, MAE x m, MAE y m, MAE θ deg).
+pub(super) fn grid_step(
+    ours: &[(f64, f64, f64, f64)],
+    paper: &[(f64, f64, f64, f64)],
+) -> Result<Vec<u8>, String> {
+    let steps = ours.iter().chain(paper).map(|p| p.0 * 1e3);
+    let lo = steps.clone().fold(f64::INFINITY, f64::min) / 1.5;
+    let hi = steps.fold(0.0, f64::max) * 1.5;
+    png(1400, 560, |root| {
+        let panels = root.split_evenly((1, 2));
+        for (k, area) in panels.iter().enumerate() {
+            let (title, unit, range) = if k == 0 {
+                (
+                    "RF approach 1 on B: position MAE against grid step",
+                    "MAE [mm]",
+                    0.1f64..200.0,
+                )
+            } else {
+                ("... and heading MAE", "MAE θ [deg]", 0.001f64..20.0)
+            };
+            let mut chart = ChartBuilder::on(area)
+                .caption(title, ("sans-serif", 20))
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(60)
+                .build_cartesian_2d((lo..hi).log_scale(), range.log_scale())
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_labels(12)
+                .x_label_formatter(&|v| format!("{v:.0}"))
+                .x_desc("grid step [mm]")
+                .y_desc(unit)
+                .draw()
+                .map_err(err)?;
+            let series: Vec<Series> = if k == 0 {
+                // The paper's x and y MAE are equal at every step of its Table 3.
+                vec![
+                    ("x, rafsim", ours, RGBColor(31, 119, 180), 1),
+                    ("y, rafsim", ours, RGBColor(44, 160, 44), 2),
+                    (
+                        "x and y (equal), the paper",
+                        paper,
+                        RGBColor(100, 100, 100),
+                        1,
+                    ),
+                ]
+            } else {
+                vec![
+                    ("θ, rafsim", ours, RGBColor(214, 39, 40), 3),
+                    ("θ, the paper", paper, RGBColor(214, 39, 40), 3),
+                ]
+            };
+            for (name, pts, c, col) in series {
+                let scale = if col == 3 { 1.0 } else { 1e3 };
+                let xy: Vec<(f64, f64)> = pts
+                    .iter()
+                    .map(|p| (p.0 * 1e3, [p.1, p.2, p.3][col - 1] * scale))
+                    .collect();
+                let theirs = name.ends_with("paper");
+                let style = if theirs {
+                    c.mix(0.5).stroke_width(2)
+                } else {
+                    c.stroke_width(3)
+                };
+                chart
+                    .draw_series(LineSeries::new(xy.clone(), style))
+                    .map_err(err)?
+                    .label(name)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], style));
+                if theirs {
+                    chart
+                        .draw_series(xy.iter().map(|&p| Cross::new(p, 5, c.stroke_width(2))))
+                        .map_err(err)?;
+                } else {
+                    chart
+                        .draw_series(xy.iter().map(|&p| Circle::new(p, 4, c.filled())))
+                        .map_err(err)?;
+                }
+            }
+            legend(&mut chart, SeriesLabelPosition::LowerRight)?;
+        }
         Ok(())
     })
 }

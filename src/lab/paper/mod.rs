@@ -6,6 +6,7 @@
 
 mod beyond;
 mod figures;
+mod models;
 mod table2;
 mod table3;
 mod table4;
@@ -62,6 +63,9 @@ pub enum Section {
     Table4,
     /// Trained on A, tested on D; the EKFs along D.
     Beyond,
+    /// smartcore's regressors beyond the paper's five, on Table 2's protocol (by default at
+    /// the small scale only: smartcore's tree and lasso on all of A were not measured).
+    Models,
 }
 
 pub struct Config {
@@ -81,19 +85,17 @@ impl Config {
             scale,
             seed,
             data: None,
-            sections: vec![
+            sections: [
                 Section::Table2,
                 Section::Table3,
                 Section::Table4,
                 Section::Beyond,
-            ],
-            models: vec![
-                ModelKind::Baseline,
-                ModelKind::Gb,
-                ModelKind::Knn,
-                ModelKind::Mlp,
-                ModelKind::Rf,
-            ],
+                Section::Models,
+            ]
+            .into_iter()
+            .filter(|&s| s != Section::Models || scale == Scale::Small)
+            .collect(),
+            models: ModelKind::PAPER.to_vec(),
         }
     }
 
@@ -125,6 +127,8 @@ pub struct Evaluated {
     pub response_ms: f64,
     /// [`Model::training_note`].
     pub note: String,
+    /// The predictions (x m, y m, θ deg) of the test rows, in their order.
+    pub predictions: Vec<(f64, f64, f64)>,
 }
 
 /// Trains with `params` on rows `train` and evaluates on `test`.
@@ -153,6 +157,7 @@ pub fn train_eval(
         train_s: model.header.train_seconds,
         response_ms,
         note: model.training_note(),
+        predictions: pred,
     })
 }
 
@@ -225,6 +230,8 @@ pub struct Report {
     pub table4_resolved: Option<[[Metrics; 3]; 2]>,
     /// The rows of "beyond the paper", by method name.
     pub beyond: Vec<(String, [Metrics; 3])>,
+    /// The rows of "beyond the paper's models", by model name.
+    pub models: Vec<(String, [Metrics; 3])>,
     /// Figures (PNG), by file name.
     pub images: Vec<(String, Vec<u8>)>,
 }
@@ -303,6 +310,39 @@ fn dataset(
     Ok((d, Some(t.elapsed().as_secs_f64())))
 }
 
+/// The analytic pose of an image: the mean of its markers' robot poses, each view's IPPE flip
+/// resolved and implausible views dropped (as the live localizers see them).
+pub(super) fn analytic_mean(
+    map: &crate::localization::MarkerMap,
+    im: &crate::ml::dataset::Image,
+) -> Option<crate::math::Pose2> {
+    let fixes: Vec<crate::math::Pose2> = im
+        .markers
+        .iter()
+        .filter_map(|m| map.checked_robot_pose(m))
+        .map(|f| f.pose)
+        .collect();
+    crate::localization::average(&fixes)
+}
+
+/// (true x, true y, position error) of `pose` for each image that has one: a field map's samples.
+pub(super) fn field_samples<'a>(
+    images: impl Iterator<Item = &'a crate::ml::dataset::Image>,
+    pose: impl Fn(&crate::ml::dataset::Image) -> Option<crate::math::Pose2>,
+) -> Vec<(f64, f64, f64)> {
+    images
+        .filter_map(|im| {
+            pose(im).map(|p| {
+                (
+                    im.pose.x,
+                    im.pose.y,
+                    crate::localization::position_error(&p, &im.pose),
+                )
+            })
+        })
+        .collect()
+}
+
 /// What making one part of the report returns.
 type Part = Result<(), PaperError>;
 
@@ -327,7 +367,10 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     let mut report = Report::default();
     let mut summary = String::new();
     let want = |s: Section| cfg.sections.contains(&s);
-    let need_a = want(Section::Table2) || want(Section::Table4) || want(Section::Beyond);
+    let need_a = want(Section::Table2)
+        || want(Section::Table4)
+        || want(Section::Beyond)
+        || want(Section::Models);
     let a = if need_a {
         let (a, a_secs) = dataset(level, cfg, Kind::A, log)?;
         let how = a_secs.map_or("read from disk".to_string(), |s| {
@@ -340,6 +383,9 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
     };
     if let (true, Some(a)) = (want(Section::Table2), &a) {
         table2::section(&run, a, &mut report)?;
+    }
+    if let (true, Some(a)) = (want(Section::Models), &a) {
+        models::section(&run, a, &mut report)?;
     }
     if want(Section::Table3) {
         table3::section(&run, &mut report)?;
@@ -369,6 +415,7 @@ const README_PARTS: &[&str] = &[
     "table3.md",
     "table4.md",
     "beyond.md",
+    "models.md",
 ];
 
 /// Writes the report's files into `out`, then `README.md` from every part found there.

@@ -152,18 +152,18 @@ pub fn table2(
 /// Table 2's part of the report.
 pub(super) fn section(run: &Run, a: &Dataset, report: &mut Report) -> Part {
     let Run { hash, cfg, log, .. } = *run;
+    if let Some(k) = cfg.models.iter().find(|k| !k.in_paper()) {
+        return Err(PaperError::Input(format!(
+            "Table 2 has the paper's five models; {k:?} is beyond them: `--table models`"
+        )));
+    }
     log(&format!("table 2: training {:?} on A (85/15)", cfg.models));
     let t2 = table2(a, hash, cfg.seed, &cfg.models)?;
     for e in t2.iter().filter(|e| !e.note.is_empty()) {
         log(&format!("table 2: {}: {}", e.name, e.note));
     }
-    let names = |k: &ModelKind| match k {
-        ModelKind::Baseline => 0,
-        ModelKind::Gb => 1,
-        ModelKind::Knn => 2,
-        ModelKind::Mlp => 3,
-        ModelKind::Rf => 4,
-    };
+    // The paper's column of each model (`ModelKind::PAPER` is in `T2_COLS`'s order).
+    let names = |k: &ModelKind| ModelKind::PAPER.iter().position(|p| p == k).unwrap_or(0);
     let rows = PAPER_T2.len();
     report.table2_cols = cfg
         .models
@@ -178,7 +178,43 @@ pub(super) fn section(run: &Run, a: &Dataset, report: &mut Report) -> Part {
     let (md, csv) = table2_files(&report.table2_cols, &[]);
     report.files.push(("table2.csv".into(), csv));
     report.files.push(("table2.md".into(), md));
+    if let Some(rf) = cfg.models.iter().position(|k| *k == ModelKind::Rf) {
+        let png = field_figure(run, a, &report.table2[rf])
+            .map_err(|e| format!("figure field_error_a.png: {e}"))?;
+        report.images.push(("field_error_a.png".into(), png));
+    }
     Ok(())
+}
+
+/// Where on the field RF approach 1 is weak, and the analytic pose beside it: the mean position
+/// error per cell over A's held-out images (Table 2's test split, spread over the whole field).
+fn field_figure(run: &Run, a: &Dataset, rf: &Evaluated) -> Result<Vec<u8>, String> {
+    let (_, test) = split(a.images.len(), run.cfg.seed);
+    let images: Vec<&crate::ml::dataset::Image> = test.iter().map(|&i| &a.images[i]).collect();
+    let rf_samples = images
+        .iter()
+        .zip(&rf.predictions)
+        .map(|(im, p)| {
+            (
+                im.pose.x,
+                im.pose.y,
+                (p.0 - im.pose.x).hypot(p.1 - im.pose.y),
+            )
+        })
+        .collect();
+    let map = crate::localization::MarkerMap::new(run.level);
+    let analytic = super::field_samples(images.into_iter(), |im| super::analytic_mean(&map, im));
+    super::figures::field(
+        &[
+            ("RF approach 1 (Table 2, θ in degrees)".into(), rf_samples),
+            (
+                "analytic, mean of the image's markers (flips resolved)".into(),
+                analytic,
+            ),
+        ],
+        run.level.level.floor.size,
+        "A's held-out images (Table 2's test split)",
+    )
 }
 
 #[cfg(test)]
@@ -192,10 +228,7 @@ mod tests {
             files: vec![("table2.csv".into(), csv), ("table2.md".into(), md)],
             table2: Vec::new(),
             table2_cols: cols,
-            table4: None,
-            table4_resolved: None,
-            beyond: Vec::new(),
-            images: Vec::new(),
+            ..Report::default()
         }
     }
 

@@ -29,10 +29,12 @@ pub(super) fn section(run: &Run, report: &mut Report) -> Part {
     log("table 3: RF on B1..B4");
     let mut t3_ours = Vec::new();
     let mut t3_cols = Vec::new();
+    let mut steps = Vec::new();
     for kind in [Kind::B1, Kind::B2, Kind::B3, Kind::B4] {
         let (b, _) = super::dataset(level, cfg, kind, log)?;
         let e = table2(&b, hash, cfg.seed, &[ModelKind::Rf])?.remove(0);
         t3_cols.push(format!("{kind:?} ({} mm)", b.meta.grid_m * 1000.0));
+        steps.push(b.meta.grid_m);
         t3_ours.push(
             (0..12)
                 .map(|r| row_value(&e, r))
@@ -59,6 +61,19 @@ pub(super) fn section(run: &Run, report: &mut Report) -> Part {
         "\nThe paper's columns are at 10, 5, 2.5 and 1 mm, a quarter of this scale's steps: \
          compare the trend (smaller steps, smaller errors in x and y).\n"
     };
+    let ours: Vec<(f64, f64, f64, f64)> = steps
+        .iter()
+        .zip(&t3_ours)
+        .map(|(s, c)| (*s, c[0], c[1], c[2]))
+        .collect();
+    let paper: Vec<(f64, f64, f64, f64)> = [0.010, 0.005, 0.0025, 0.001]
+        .iter()
+        .zip(&PAPER_T3)
+        .map(|(s, c)| (*s, c[0], c[1], c[2]))
+        .collect();
+    let png = super::figures::grid_step(&ours, &paper)
+        .map_err(|e| format!("figure grid_step.png: {e}"))?;
+    report.images.push(("grid_step.png".into(), png));
     report.files.push(("table3.csv".into(), csv));
     report.files.push(("table3.md".into(), md + note));
     Ok(())

@@ -238,7 +238,14 @@ fn resolved(
     let size = level.level.floor.size;
     for (name, png) in [
         ("flips.png", super::figures::flips(&views)),
-        ("field_error.png", super::figures::field(&views, size)),
+        (
+            "field_error.png",
+            super::figures::field(
+                &super::figures::view_maps(&views),
+                size,
+                "floor-marker views of D",
+            ),
+        ),
     ] {
         report
             .images

@@ -21,8 +21,17 @@ fn have_xvfb() -> bool {
     found
 }
 
+/// One `xvfb-run` at a time: `-a` picks the first free display number by looking at the lock
+/// files, so two started together can pick the same one, and the second's program then fails to
+/// open it (`XOpenDisplayFailed`: seen once in CI, this file's tests run in parallel).
+static XVFB: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// `PROGRAM ARGS` in a fresh virtual display of 1280 × 800, on Mesa's lavapipe where it is.
 fn in_xvfb(program: &str, args: &[&str]) -> Output {
+    // A test that failed while holding the lock leaves it poisoned; the display is free again.
+    let _one = XVFB
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let mut cmd = Command::new("xvfb-run");
     cmd.args(["-a", "-s", "-screen 0 1280x800x24", program])
         .args(args)

@@ -48,10 +48,15 @@ use super::mlp::Mlp;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum ModelKind {
+    /// The training mean (the paper's baseline).
     Baseline,
+    /// Random forest, scikit-learn's defaults (ours; the paper's best).
     Rf,
+    /// k = 5 nearest neighbours (ours).
     Knn,
+    /// Multi-layer perceptron (ours).
     Mlp,
+    /// Gradient boosting, 100 depth-3 trees (ours).
     Gb,
     /// Beyond the paper: smartcore's ridge regression.
     Ridge,

@@ -152,17 +152,19 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
                 .iter()
                 .filter_map(|r| r.estimates[k].map(|e| (e.pose.x, e.pose.y)))
                 .collect();
+            // (t, position error) at every tick where both it and the truth have an estimate.
+            let errs: Vec<(f64, f64)> = log
+                .records
+                .iter()
+                .filter_map(|r| {
+                    let e = position_error(&r.estimates[k]?.pose, &r.estimates[t]?.pose);
+                    Some((r.time, e))
+                })
+                .collect();
             let label = if k == t {
                 name.clone()
             } else {
-                let errs: Vec<f64> = log
-                    .records
-                    .iter()
-                    .filter_map(|r| {
-                        Some(position_error(&r.estimates[k]?.pose, &r.estimates[t]?.pose))
-                    })
-                    .collect();
-                let mean = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
+                let mean = errs.iter().map(|p| p.1).sum::<f64>() / errs.len().max(1) as f64;
                 format!("{name}: mean {:.1} mm", mean * 1e3)
             };
             if dotted(name) {
@@ -186,13 +188,9 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
                     });
             }
             if k != t {
-                let series: Vec<(f64, f64)> = log
-                    .records
+                let series: Vec<(f64, f64)> = errs
                     .iter()
-                    .filter_map(|r| {
-                        let e = position_error(&r.estimates[k]?.pose, &r.estimates[t]?.pose);
-                        Some((r.time, e.clamp(0.00031, 0.99)))
-                    })
+                    .map(|&(time, e)| (time, e.clamp(0.00031, 0.99)))
                     .collect();
                 if dotted(name) {
                     errors

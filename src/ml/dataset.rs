@@ -96,6 +96,11 @@ pub struct Image {
     pub markers: Vec<MarkerPose>,
 }
 
+/// Decimal places of a pose (x, y m; θ deg) in the dataset's files.
+const POSE_DECIMALS: usize = 6;
+/// Decimal places of a marker pose (rvec, tvec) and of approach 1's features in the files.
+const VIEW_DECIMALS: usize = 9;
+
 /// `v` as `observations.csv` holds it (`decimals` places) and reads it back.
 fn stored(v: f64, decimals: usize) -> f64 {
     format!("{v:.decimals$}").parse().unwrap_or(v)
@@ -108,12 +113,12 @@ impl Image {
     /// read from its files train the same models, to the bit (a forest's splits would move
     /// with the ninth decimal otherwise).
     pub fn as_stored(&self) -> Image {
-        let theta = stored(theta_deg(&self.pose), 6);
+        let theta = stored(theta_deg(&self.pose), POSE_DECIMALS);
         Image {
             index: self.index,
             pose: Pose2::new(
-                stored(self.pose.x, 6),
-                stored(self.pose.y, 6),
+                stored(self.pose.x, POSE_DECIMALS),
+                stored(self.pose.y, POSE_DECIMALS),
                 wrap_angle(theta.to_radians()),
             ),
             markers: self
@@ -121,8 +126,8 @@ impl Image {
                 .iter()
                 .map(|m| MarkerPose {
                     id: m.id,
-                    rvec: m.rvec.map(|v| stored(v, 9)),
-                    tvec: m.tvec.map(|v| stored(v, 9)),
+                    rvec: m.rvec.map(|v| stored(v, VIEW_DECIMALS)),
+                    tvec: m.tvec.map(|v| stored(v, VIEW_DECIMALS)),
                 })
                 .collect(),
         }
@@ -418,7 +423,7 @@ impl Dataset {
             for m in &im.markers {
                 let _ = writeln!(
                     s,
-                    "{},{:.6},{:.6},{:.6},{},{:.9},{:.9},{:.9},{:.9},{:.9},{:.9}",
+                    "{},{:.p$},{:.p$},{:.p$},{},{:.v$},{:.v$},{:.v$},{:.v$},{:.v$},{:.v$}",
                     im.index,
                     im.pose.x,
                     im.pose.y,
@@ -429,7 +434,9 @@ impl Dataset {
                     m.rvec[2],
                     m.tvec[0],
                     m.tvec[1],
-                    m.tvec[2]
+                    m.tvec[2],
+                    p = POSE_DECIMALS,
+                    v = VIEW_DECIMALS
                 );
             }
         }
@@ -448,17 +455,18 @@ impl Dataset {
         for im in &self.images {
             let _ = write!(
                 s,
-                "{},{:.6},{:.6},{:.6}",
+                "{},{:.p$},{:.p$},{:.p$}",
                 im.index,
                 im.pose.x,
                 im.pose.y,
-                theta_deg(&im.pose)
+                theta_deg(&im.pose),
+                p = POSE_DECIMALS
             );
             for v in layout.approach1(&im.markers) {
                 if v == 0.0 {
                     s.push_str(",0");
                 } else {
-                    let _ = write!(s, ",{v:.9}");
+                    let _ = write!(s, ",{v:.VIEW_DECIMALS$}");
                 }
             }
             s.push('\n');

@@ -364,9 +364,18 @@ pub fn run(level: &LoadedLevel, cfg: &Config, log: &dyn Fn(&str)) -> Result<Repo
         cfg,
         log,
     };
+    let want = |s: Section| cfg.sections.contains(&s);
+    // Before any dataset is made: Table 2's columns are the paper's five.
+    if let (true, Some(k)) = (
+        want(Section::Table2),
+        cfg.models.iter().find(|k| !k.in_paper()),
+    ) {
+        return Err(PaperError::Input(format!(
+            "Table 2 has the paper's five models; {k:?} is beyond them: `--table models`"
+        )));
+    }
     let mut report = Report::default();
     let mut summary = String::new();
-    let want = |s: Section| cfg.sections.contains(&s);
     let need_a = want(Section::Table2)
         || want(Section::Table4)
         || want(Section::Beyond)

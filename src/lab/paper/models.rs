@@ -28,7 +28,7 @@ const ROWS: [(ModelKind, &str); 6] = [
 ];
 
 /// At most `max` of `train`, a seeded random choice, in dataset order.
-pub(super) fn at_most(train: &[usize], max: usize, seed: u64) -> Vec<usize> {
+fn at_most(train: &[usize], max: usize, seed: u64) -> Vec<usize> {
     if train.len() <= max {
         return train.to_vec();
     }

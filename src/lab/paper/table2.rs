@@ -152,11 +152,6 @@ pub fn table2(
 /// Table 2's part of the report.
 pub(super) fn section(run: &Run, a: &Dataset, report: &mut Report) -> Part {
     let Run { hash, cfg, log, .. } = *run;
-    if let Some(k) = cfg.models.iter().find(|k| !k.in_paper()) {
-        return Err(PaperError::Input(format!(
-            "Table 2 has the paper's five models; {k:?} is beyond them: `--table models`"
-        )));
-    }
     log(&format!("table 2: training {:?} on A (85/15)", cfg.models));
     let t2 = table2(a, hash, cfg.seed, &cfg.models)?;
     for e in t2.iter().filter(|e| !e.note.is_empty()) {

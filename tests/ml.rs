@@ -609,8 +609,8 @@ fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_
     let seen = Mutex::new(Vec::new());
     let quick = |kind| {
         let how = Ml2Training {
-            grid: 0.4,
-            headings: 4,
+            grid: 0.2,
+            headings: 8,
             kind,
         };
         train_ml2(&level, &how, &|p| seen.lock().unwrap().push(p))
@@ -662,6 +662,41 @@ fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_
     let on_b = run(&mut Roster::new(&specs(&b), &level, start));
     assert_eq!(run(&mut swapped), on_b, "the swapped model, noise and all");
     assert_ne!(run(&mut Roster::new(&specs(&a), &level, start)), on_b);
+}
+
+/// Every regressor the window's jobs panel offers trains the default model's recipe on a
+/// coarse dataset A (20 cm × 8 headings: 1,232 views, 1,047 trained on) without an error, and
+/// its model localizes the held-out views better than the mean in x and y (measured: the
+/// linear models by 4–10 %, the forest by 46 % in x).
+#[cfg(feature = "gui")]
+#[test]
+fn every_regressor_the_jobs_panel_offers_trains_a_model_that_beats_the_mean() {
+    use rafsim::gui::jobs::Jobs;
+    use rafsim::localization::default_model::{Ml2Training, train_ml2};
+    let level = common::official();
+    let train = |kind| {
+        let how = Ml2Training {
+            grid: 0.2,
+            headings: 8,
+            kind,
+        };
+        let (m, rows, trained) =
+            train_ml2(&level, &how, &|_| {}).unwrap_or_else(|e| panic!("{kind:?}: {e}"));
+        assert!(
+            trained < rows && trained > 100,
+            "{kind:?}: {trained} of {rows}"
+        );
+        m.header.residual_sigma.unwrap()
+    };
+    let mean = train(ModelKind::Baseline);
+    assert!(Jobs::KINDS.contains(&ModelKind::Tree) && Jobs::KINDS.contains(&ModelKind::Ridge));
+    for kind in Jobs::KINDS {
+        let s = train(kind);
+        assert!(
+            s[0] < mean[0] && s[1] < mean[1],
+            "{kind:?}: held-out RMS {s:?}, the mean's {mean:?}"
+        );
+    }
 }
 
 /// Views of dataset D (`rafsim dataset --kind d`, the official field, seed 0) as

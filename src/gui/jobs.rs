@@ -105,9 +105,18 @@ impl Jobs {
         self.job.as_ref().map(Background::progress)
     }
 
-    /// The regressors a job may train.
-    pub const KINDS: [ModelKind; 4] =
-        [ModelKind::Rf, ModelKind::Knn, ModelKind::Mlp, ModelKind::Gb];
+    /// The regressors a job may train: the paper's four and smartcore's (the SVR refuses
+    /// datasets of more than `ml::extra::SVR_MAX_ROWS` rows, and says so in the panel).
+    pub const KINDS: [ModelKind; 8] = [
+        ModelKind::Rf,
+        ModelKind::Knn,
+        ModelKind::Mlp,
+        ModelKind::Gb,
+        ModelKind::Ridge,
+        ModelKind::Lasso,
+        ModelKind::Tree,
+        ModelKind::Svr,
+    ];
 }
 
 /// Starts the job asked for; takes a finished job's model.

@@ -105,8 +105,8 @@ impl Jobs {
         self.job.as_ref().map(Background::progress)
     }
 
-    /// The regressors a job may train: the paper's four and smartcore's (the SVR refuses
-    /// datasets of more than `ml::extra::SVR_MAX_ROWS` rows, and says so in the panel).
+    /// The regressors a job may train: the paper's four and smartcore's (the SVR on at most
+    /// `ml::extra::SVR_MAX_ROWS` of the rows, a seeded subset; the status line says how many).
     pub const KINDS: [ModelKind; 8] = [
         ModelKind::Rf,
         ModelKind::Knn,

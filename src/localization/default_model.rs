@@ -20,7 +20,7 @@ use std::path::PathBuf;
 
 use crate::level::LoadedLevel;
 use crate::ml::MlError;
-use crate::ml::dataset::{Kind, Spec, generate, per_marker, split};
+use crate::ml::dataset::{Kind, Spec, at_most, generate, per_marker, split};
 use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
 
 pub fn cache_dir() -> PathBuf {
@@ -104,7 +104,8 @@ pub const ML2_DEFAULT: Ml2Training = Ml2Training {
 /// Trains an ML approach 2 model on dataset A of `level` as `how` says: 85 % of the rows, its
 /// residuals measured on the other 15 % (the fused EKF's noise). `progress` gets the share of
 /// the dataset's images done (0 to 1; training follows). Returns the model and how many rows
-/// there were and how many it was trained on.
+/// there were and how many it was trained on (the SVR on at most
+/// [`crate::ml::extra::SVR_MAX_ROWS`] of the 85 %).
 pub fn train_ml2(
     level: &LoadedLevel,
     how: &Ml2Training,
@@ -118,7 +119,11 @@ pub fn train_ml2(
     // Trained on the views as the localizers are given them at run time: flips resolved.
     let (images, _) = super::flips::resolve_images(&super::Flips::new(level), &ds.images);
     let rows = per_marker(&images, &|_| true);
-    let (train, test) = split(rows.len(), 0);
+    let (mut train, test) = split(rows.len(), 0);
+    if how.kind == ModelKind::Svr {
+        // Its training is quadratic in the rows: a seeded subset, as the paper's models table.
+        train = at_most(&train, crate::ml::extra::SVR_MAX_ROWS, 0);
+    }
     let params = TrainParams::new(how.kind, Approach::PerMarker)
         .theta(Theta::Sincos)
         .marker_set_hash(level.marker_set_hash());

@@ -719,6 +719,21 @@ pub fn split_percent(n: usize, seed: u64, percent: u32) -> (Vec<usize>, Vec<usiz
     (idx, test)
 }
 
+/// At most `max` of the indices `train`, a seeded random choice, in dataset order (all of them
+/// when there are no more than `max`): how a model whose training grows faster than its rows
+/// (the SVR: `ml::extra::SVR_MAX_ROWS`) is trained on a large dataset.
+pub fn at_most(train: &[usize], max: usize, seed: u64) -> Vec<usize> {
+    use rand::seq::SliceRandom;
+    if train.len() <= max {
+        return train.to_vec();
+    }
+    let mut pick = train.to_vec();
+    pick.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5F5));
+    pick.truncate(max);
+    pick.sort_unstable();
+    pick
+}
+
 /// The values at `idx`.
 pub fn take(v: &[f64], idx: &[usize]) -> Vec<f64> {
     idx.iter().map(|&i| v[i]).collect()
@@ -729,4 +744,32 @@ pub fn take_rows(f: &[f64], d: usize, idx: &[usize]) -> Vec<f64> {
     idx.iter()
         .flat_map(|&i| f[i * d..(i + 1) * d].iter().copied())
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn at_most_picks_a_seeded_subset_in_dataset_order_and_all_when_few() {
+        let (train, _) = split(10_000, 3);
+        let a = at_most(&train, 4000, 0);
+        assert_eq!(a.len(), 4000);
+        assert!(
+            a.windows(2).all(|w| w[0] < w[1]),
+            "in dataset order, no repeats"
+        );
+        assert!(
+            a.iter().all(|i| train.binary_search(i).is_ok()),
+            "only training rows"
+        );
+        assert_eq!(a, at_most(&train, 4000, 0), "seeded");
+        assert_ne!(a, at_most(&train, 4000, 1));
+        assert_ne!(
+            a,
+            train[..4000].to_vec(),
+            "a random choice, not the first rows"
+        );
+        assert_eq!(at_most(&train[..100], 4000, 0), train[..100].to_vec());
+    }
 }

@@ -5,12 +5,8 @@
 
 use std::fmt::Write as _;
 
-use rand::SeedableRng;
-use rand::seq::SliceRandom;
-use rand_chacha::ChaCha8Rng;
-
 use super::{Part, Report, Run, train_eval};
-use crate::ml::dataset::{Dataset, per_image, split};
+use crate::ml::dataset::{Dataset, at_most, per_image, split};
 use crate::ml::extra::SVR_MAX_ROWS;
 use crate::ml::model::{Approach, ModelKind, Theta, TrainParams};
 
@@ -26,18 +22,6 @@ const ROWS: [(ModelKind, &str); 6] = [
     ),
     (ModelKind::Svr, "ε-SVR, RBF kernel (smartcore)"),
 ];
-
-/// At most `max` of `train`, a seeded random choice, in dataset order.
-fn at_most(train: &[usize], max: usize, seed: u64) -> Vec<usize> {
-    if train.len() <= max {
-        return train.to_vec();
-    }
-    let mut pick = train.to_vec();
-    pick.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5F5));
-    pick.truncate(max);
-    pick.sort_unstable();
-    pick
-}
 
 /// The "beyond the paper's models" part of the report.
 pub(super) fn section(run: &Run, a: &Dataset, report: &mut Report) -> Part {

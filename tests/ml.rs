@@ -609,8 +609,8 @@ fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_
     let seen = Mutex::new(Vec::new());
     let quick = |kind| {
         let how = Ml2Training {
-            grid: 0.2,
-            headings: 8,
+            grid: 0.4,
+            headings: 4,
             kind,
         };
         train_ml2(&level, &how, &|p| seen.lock().unwrap().push(p))

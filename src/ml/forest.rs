@@ -206,7 +206,23 @@ pub struct Forest {
 
 impl Forest {
     /// Fits forests for several targets at once (trees of all targets are parallel tasks).
+    /// Target `t`'s random streams are `t`'s: [`Forest::fit_streams`] with streams 0, 1, ….
     pub fn fit_many(data: &TrainData, ys: &[&[f64]], p: &Params) -> Vec<Forest> {
+        let streams: Vec<u64> = (0..ys.len() as u64).collect();
+        Self::fit_streams(data, ys, &streams, p)
+    }
+
+    /// [`Forest::fit_many`] with target `t`'s random streams those of target `streams[t]`
+    /// (its bootstrap samples and split candidates): a forest fitted here on a column is the one
+    /// `fit_many` fits on that column at index `streams[t]`, so models that share a target can
+    /// train it once.
+    pub fn fit_streams(
+        data: &TrainData,
+        ys: &[&[f64]],
+        streams: &[u64],
+        p: &Params,
+    ) -> Vec<Forest> {
+        assert_eq!(ys.len(), streams.len(), "one stream per target");
         let jobs: Vec<(usize, usize)> = (0..ys.len())
             .flat_map(|t| (0..p.n_trees).map(move |k| (t, k)))
             .collect();
@@ -214,7 +230,7 @@ impl Forest {
             .par_iter()
             .map_init(Scratch::default, |scratch, &(t, k)| {
                 let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
-                rng.set_stream(((t as u64) << 32) | k as u64);
+                rng.set_stream((streams[t] << 32) | k as u64);
                 let w = if p.bootstrap {
                     bootstrap_counts(data.n, &mut rng)
                 } else {
@@ -716,6 +732,8 @@ mod tests {
         let a = Forest::fit_many(&data, &[&y, &y], &p);
         assert_eq!(a, Forest::fit_many(&data, &[&y, &y], &p));
         assert_ne!(a[0], a[1], "each target's trees have their own streams");
+        let b = Forest::fit_streams(&data, &[&y], &[1], &p);
+        assert_eq!(b[0], a[1], "stream 1 alone grows target 1's forest");
         for t in &a[0].trees {
             assert!(t.nodes.iter().all(|n| n.feature != 2));
         }

@@ -199,6 +199,61 @@ fn blanked(line: &str, sum: &str) -> Option<String> {
         .then(|| line.replacen(&field, &format!("\"checksum\":\"{BLANK_CHECKSUM}\""), 1))
 }
 
+/// At least one row, and a whole number of rows of features.
+fn check_rows(rows: &Rows) -> Result<(), MlError> {
+    if rows.is_empty() {
+        return Err("no training rows".into());
+    }
+    let n = rows.len();
+    if rows.width == 0
+        || rows.features.len() != n * rows.width
+        || rows.y.len() != n
+        || rows.theta_deg.len() != n
+    {
+        return Err(format!(
+            "{} feature values and {}/{}/{} targets do not make {n} rows of {} features",
+            rows.features.len(),
+            rows.x.len(),
+            rows.y.len(),
+            rows.theta_deg.len(),
+            rows.width
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// The target columns: x, y, then θ in degrees or sin θ and cos θ.
+fn target_columns(rows: &Rows, theta: Theta) -> Vec<Vec<f64>> {
+    let mut cols: Vec<Vec<f64>> = vec![rows.x.clone(), rows.y.clone()];
+    match theta {
+        Theta::Deg => cols.push(rows.theta_deg.clone()),
+        Theta::Sincos => {
+            cols.push(
+                rows.theta_deg
+                    .iter()
+                    .map(|d| d.to_radians().sin())
+                    .collect(),
+            );
+            cols.push(
+                rows.theta_deg
+                    .iter()
+                    .map(|d| d.to_radians().cos())
+                    .collect(),
+            );
+        }
+    }
+    cols
+}
+
+/// The forest's hyper-parameters: scikit-learn's defaults, seeded.
+fn rf_params(seed: u64) -> forest::Params {
+    forest::Params {
+        seed,
+        ..forest::Params::default()
+    }
+}
+
 fn mean(y: &[f64]) -> f64 {
     y.iter().sum::<f64>() / y.len().max(1) as f64
 }
@@ -224,11 +279,7 @@ impl Regressor {
             ModelKind::Rf => {
                 let data = TrainData::new(x, d);
                 let cols: Vec<&[f64]> = ys.iter().map(Vec::as_slice).collect();
-                let p = forest::Params {
-                    seed,
-                    ..forest::Params::default()
-                };
-                Ok(Forest::fit_many(&data, &cols, &p)
+                Ok(Forest::fit_many(&data, &cols, &rf_params(seed))
                     .into_iter()
                     .map(Regressor::Rf)
                     .collect())
@@ -383,62 +434,82 @@ impl Model {
     /// and a whole number of rows of features.
     pub fn train(params: &TrainParams, rows: &Rows) -> Result<Model, MlError> {
         let start = std::time::Instant::now();
-        if rows.is_empty() {
-            return Err("no training rows".into());
-        }
-        let n = rows.len();
-        if rows.width == 0
-            || rows.features.len() != n * rows.width
-            || rows.y.len() != n
-            || rows.theta_deg.len() != n
-        {
-            return Err(format!(
-                "{} feature values and {}/{}/{} targets do not make {n} rows of {} features",
-                rows.features.len(),
-                rows.x.len(),
-                rows.y.len(),
-                rows.theta_deg.len(),
-                rows.width
-            )
-            .into());
-        }
-        let mut cols: Vec<Vec<f64>> = vec![rows.x.clone(), rows.y.clone()];
-        match params.theta {
-            Theta::Deg => cols.push(rows.theta_deg.clone()),
-            Theta::Sincos => {
-                cols.push(
-                    rows.theta_deg
-                        .iter()
-                        .map(|d| d.to_radians().sin())
-                        .collect(),
-                );
-                cols.push(
-                    rows.theta_deg
-                        .iter()
-                        .map(|d| d.to_radians().cos())
-                        .collect(),
-                );
-            }
-        }
+        check_rows(rows)?;
+        let cols = target_columns(rows, params.theta);
         let targets =
-            Regressor::fit_all(params.kind, &rows.features, rows.width, &cols, params.seed);
-        Ok(Model {
+            Regressor::fit_all(params.kind, &rows.features, rows.width, &cols, params.seed)?;
+        Ok(Model::assemble(params, params.theta, rows, targets, start))
+    }
+
+    /// The model [`Model::train`] gives with θ in degrees, then the one with θ by (sin, cos)
+    /// (`params.theta` is not read), each handed to `each` and dropped before the next is made.
+    /// For a random forest they cost three targets' training instead of five: x's and y's
+    /// forests are the same in both (target `i`'s random streams are `i`'s either way,
+    /// [`Forest::fit_streams`]), so they are grown once and handed on. Each model's
+    /// `train_seconds` is the shared training's. Other kinds are trained twice. Both models
+    /// are never held at once: at the paper's scale one forest takes gigabytes.
+    pub fn train_each_theta(
+        params: &TrainParams,
+        rows: &Rows,
+        each: &mut dyn FnMut(&Model) -> Result<(), MlError>,
+    ) -> Result<(), MlError> {
+        if params.kind != ModelKind::Rf {
+            for theta in [Theta::Deg, Theta::Sincos] {
+                each(&Model::train(&params.theta(theta), rows)?)?;
+            }
+            return Ok(());
+        }
+        let start = std::time::Instant::now();
+        check_rows(rows)?;
+        // x, y, θ (streams 0, 1, 2 as in the θ-in-degrees model), sin, cos (2, 3 as in the
+        // sin/cos model).
+        let mut cols = target_columns(rows, Theta::Deg);
+        cols.extend(target_columns(rows, Theta::Sincos).into_iter().skip(2));
+        let ys: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
+        let data = TrainData::new(&rows.features, rows.width);
+        let mut forests =
+            Forest::fit_streams(&data, &ys, &[0, 1, 2, 2, 3], &rf_params(params.seed))
+                .into_iter()
+                .map(Regressor::Rf);
+        let mut targets: Vec<Regressor> = forests.by_ref().take(3).collect();
+        let deg = Model::assemble(params, Theta::Deg, rows, targets, start);
+        each(&deg)?;
+        targets = deg.targets;
+        targets.truncate(2);
+        targets.extend(forests);
+        each(&Model::assemble(
+            params,
+            Theta::Sincos,
+            rows,
+            targets,
+            start,
+        ))
+    }
+
+    fn assemble(
+        params: &TrainParams,
+        theta: Theta,
+        rows: &Rows,
+        targets: Vec<Regressor>,
+        start: std::time::Instant,
+    ) -> Model {
+        Model {
             header: Header {
                 format: FORMAT,
                 approach: params.approach,
                 model: params.kind,
-                theta: params.theta,
+                theta,
                 marker_set_hash: format!("{:016x}", params.marker_set_hash),
                 n_features: rows.width,
-                train_rows: n,
+                train_rows: rows.len(),
                 train_seconds: start.elapsed().as_secs_f64(),
                 payload_len: 0,
                 checksum: String::new(),
                 residual_sigma: None,
                 holdout: None,
             },
-            targets: targets?,
-        })
+            targets,
+        }
     }
 
     /// What training did beyond its time, for the user: an MLP's epochs per target ("" for
@@ -663,6 +734,37 @@ mod tests {
             e.contains("cyclic.model") && e.contains("tree node 1"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn training_each_theta_gives_the_two_models_trained_alone() {
+        let n = 300;
+        let u = |i: usize, k: usize| ((i * 7919 + k * 104_729) % 1000) as f64 / 1000.0;
+        let rows = Rows {
+            features: (0..n).flat_map(|i| (0..3).map(move |k| u(i, k))).collect(),
+            width: 3,
+            x: (0..n).map(|i| u(i, 0) + 0.3 * u(i, 1)).collect(),
+            y: (0..n).map(|i| u(i, 2) - u(i, 0) * u(i, 1)).collect(),
+            theta_deg: (0..n).map(|i| 360.0 * u(i, 1)).collect(),
+        };
+        let queries: Vec<f64> = (0..60).map(|i| u(i + 5000, i % 3)).collect();
+        for kind in [ModelKind::Rf, ModelKind::Gb] {
+            let params = TrainParams::new(kind, Approach::PerImage).seed(3);
+            let mut got = Vec::new();
+            Model::train_each_theta(&params, &rows, &mut |m| {
+                got.push((m.header.theta, m.predict(&queries)?));
+                Ok(())
+            })
+            .unwrap();
+            let alone: Vec<_> = [Theta::Deg, Theta::Sincos]
+                .into_iter()
+                .map(|t| {
+                    let m = Model::train(&params.theta(t), &rows).unwrap();
+                    (t, m.predict(&queries).unwrap())
+                })
+                .collect();
+            assert_eq!(got, alone, "{kind:?}");
+        }
     }
 
     #[test]

@@ -98,12 +98,12 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
     };
     // Per D image (truth x, truth y, position error): the heat maps' samples.
     let mut rf1_field = Vec::new();
-    for theta in [Theta::Deg, Theta::Sincos] {
-        let params = TrainParams::new(ModelKind::Rf, Approach::PerImage)
-            .theta(theta)
-            .marker_set_hash(hash)
-            .seed(cfg.seed);
-        let m = Model::train(&params, &on_a)?;
+    // Both θ encodings; x's and y's forests are grown once for the two.
+    let params = TrainParams::new(ModelKind::Rf, Approach::PerImage)
+        .marker_set_hash(hash)
+        .seed(cfg.seed);
+    Model::train_each_theta(&params, &on_a, &mut |m| {
+        let theta = m.header.theta;
         let pred = m.predict(&on_d.features)?;
         if theta == Theta::Sincos {
             rf1_field = pred
@@ -125,7 +125,8 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
                 metrics(&on_d.theta_deg, &col(2), true),
             ],
         );
-    }
+        Ok(())
+    })?;
     let per_image_avg = |preds: &dyn Fn(&Image) -> Vec<Pose2>| {
         let pairs: Vec<(Pose2, Pose2)> = d
             .images

@@ -223,27 +223,28 @@ fn check_rows(rows: &Rows) -> Result<(), MlError> {
     Ok(())
 }
 
-/// The target columns: x, y, then θ in degrees or sin θ and cos θ.
+/// The target columns: x, y, then θ's ([`theta_columns`]).
 fn target_columns(rows: &Rows, theta: Theta) -> Vec<Vec<f64>> {
     let mut cols: Vec<Vec<f64>> = vec![rows.x.clone(), rows.y.clone()];
-    match theta {
-        Theta::Deg => cols.push(rows.theta_deg.clone()),
-        Theta::Sincos => {
-            cols.push(
-                rows.theta_deg
-                    .iter()
-                    .map(|d| d.to_radians().sin())
-                    .collect(),
-            );
-            cols.push(
-                rows.theta_deg
-                    .iter()
-                    .map(|d| d.to_radians().cos())
-                    .collect(),
-            );
-        }
-    }
+    cols.extend(theta_columns(rows, theta));
     cols
+}
+
+/// θ's target columns: θ in degrees, or sin θ and cos θ.
+fn theta_columns(rows: &Rows, theta: Theta) -> Vec<Vec<f64>> {
+    match theta {
+        Theta::Deg => vec![rows.theta_deg.clone()],
+        Theta::Sincos => vec![
+            rows.theta_deg
+                .iter()
+                .map(|d| d.to_radians().sin())
+                .collect(),
+            rows.theta_deg
+                .iter()
+                .map(|d| d.to_radians().cos())
+                .collect(),
+        ],
+    }
 }
 
 /// The forest's hyper-parameters: scikit-learn's defaults, seeded.
@@ -438,7 +439,14 @@ impl Model {
         let cols = target_columns(rows, params.theta);
         let targets =
             Regressor::fit_all(params.kind, &rows.features, rows.width, &cols, params.seed)?;
-        Ok(Model::assemble(params, params.theta, rows, targets, start))
+        let seconds = start.elapsed().as_secs_f64();
+        Ok(Model::assemble(
+            params,
+            params.theta,
+            rows,
+            targets,
+            seconds,
+        ))
     }
 
     /// The model [`Model::train`] gives with θ in degrees, then the one with θ by (sin, cos)
@@ -464,15 +472,16 @@ impl Model {
         // x, y, θ (streams 0, 1, 2 as in the θ-in-degrees model), sin, cos (2, 3 as in the
         // sin/cos model).
         let mut cols = target_columns(rows, Theta::Deg);
-        cols.extend(target_columns(rows, Theta::Sincos).into_iter().skip(2));
+        cols.extend(theta_columns(rows, Theta::Sincos));
         let ys: Vec<&[f64]> = cols.iter().map(Vec::as_slice).collect();
         let data = TrainData::new(&rows.features, rows.width);
         let mut forests =
             Forest::fit_streams(&data, &ys, &[0, 1, 2, 2, 3], &rf_params(params.seed))
                 .into_iter()
                 .map(Regressor::Rf);
+        let seconds = start.elapsed().as_secs_f64();
         let mut targets: Vec<Regressor> = forests.by_ref().take(3).collect();
-        let deg = Model::assemble(params, Theta::Deg, rows, targets, start);
+        let deg = Model::assemble(params, Theta::Deg, rows, targets, seconds);
         each(&deg)?;
         targets = deg.targets;
         targets.truncate(2);
@@ -482,7 +491,7 @@ impl Model {
             Theta::Sincos,
             rows,
             targets,
-            start,
+            seconds,
         ))
     }
 
@@ -491,7 +500,7 @@ impl Model {
         theta: Theta,
         rows: &Rows,
         targets: Vec<Regressor>,
-        start: std::time::Instant,
+        train_seconds: f64,
     ) -> Model {
         Model {
             header: Header {
@@ -502,7 +511,7 @@ impl Model {
                 marker_set_hash: format!("{:016x}", params.marker_set_hash),
                 n_features: rows.width,
                 train_rows: rows.len(),
-                train_seconds: start.elapsed().as_secs_f64(),
+                train_seconds,
                 payload_len: 0,
                 checksum: String::new(),
                 residual_sigma: None,

@@ -669,3 +669,145 @@ fn the_windows_settings_are_checked_overrides_that_change_the_run_and_its_report
     let loaded = scenario::load(&scenario_path("round1_analytic.ron"), &opencv);
     assert_eq!(loaded.is_ok(), cfg!(feature = "opencv"));
 }
+
+/// `rafsim match --seeds … --localizer A,B --csv`: one row per (seed, driver), each what the
+/// single `rafsim match --seed s --localizer L` reports; shards (by flag and as a Slurm array
+/// task) merge into the unsharded CSV byte for byte; a camera run's rows are the same on one
+/// thread and on two.
+#[test]
+fn a_sweep_gives_each_single_match_and_shards_merge_to_its_bytes() {
+    let dir = common::tmp();
+    let out = |n: &str| common::p(&dir.path().join(n)).to_string();
+    let scenario = "levels/scenarios/round1_truth.ron";
+    let sweep = |extra: &[&str], csv: &str, env: &[(&str, &str)]| {
+        let mut cmd = std::process::Command::new(common::bin());
+        cmd.args([
+            "match",
+            scenario,
+            "--seeds",
+            "1..3",
+            "--localizer",
+            "truth,odometry",
+        ])
+        .args(["--csv", &out(csv)])
+        .args(extra)
+        .current_dir(common::root());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let o = cmd.output().unwrap();
+        assert!(
+            matches!(o.status.code(), Some(0 | 1)),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).to_string(),
+        )
+    };
+    let (code, table) = sweep(&[], "all.csv", &[]);
+    // Odometry alone scores nothing: the sweep says so in its exit code, after its CSV.
+    assert_eq!(code, Some(1));
+    assert!(table.contains("over seeds (mean ± sd)"), "{table}");
+    let all = std::fs::read_to_string(out("all.csv")).unwrap();
+    let lines: Vec<&str> = all.lines().collect();
+    assert_eq!(lines.len(), 7, "{all}");
+    assert!(lines[0].starts_with("seed,localizer,score,max_score,run_time,"));
+    for line in &lines[1..] {
+        let f: Vec<&str> = line.split(',').collect();
+        let o = common::run(&[
+            "match",
+            scenario,
+            "--seed",
+            f[0],
+            "--localizer",
+            f[1],
+            "--report",
+            &out("one.json"),
+        ]);
+        assert!(o.status.code().is_some());
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out("one.json")).unwrap()).unwrap();
+        let best = &r["attempts"][r["best_attempt"].as_u64().unwrap() as usize];
+        assert_eq!(f[2], r["score"].to_string(), "{line}");
+        assert_eq!(
+            f[4],
+            format!("{:.3}", best["run_time"].as_f64().unwrap()),
+            "{line}"
+        );
+        let odo = best["localizers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|l| l["name"] == "odometry")
+            .unwrap();
+        let mm = 1000.0 * odo["mean_position_error_m"].as_f64().unwrap();
+        assert_eq!(f[9], format!("{mm:.3}"), "{line}");
+    }
+    // Two shards: one by the flag, one as Slurm's array task 2 of 2; merged, the same bytes.
+    sweep(&["--shard", "1/2"], "s1.csv", &[]);
+    sweep(
+        &[],
+        "s2.csv",
+        &[
+            ("SLURM_ARRAY_TASK_ID", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "2"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+        ],
+    );
+    let s2 = std::fs::read_to_string(out("s2.csv")).unwrap();
+    assert_eq!(s2.lines().count(), 4, "{s2}");
+    let merge = |files: &[&str]| {
+        let mut args = vec![
+            "match",
+            scenario,
+            "--seeds",
+            "1..3",
+            "--localizer",
+            "truth,odometry",
+        ];
+        let merged = out("merged.csv");
+        args.extend(["--csv", &merged, "--merge"]);
+        let files: Vec<String> = files.iter().map(|f| out(f)).collect();
+        args.extend(files.iter().map(String::as_str));
+        common::run(&args)
+    };
+    let o = merge(&["s2.csv", "s1.csv"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(out("merged.csv")).unwrap(), all);
+    // A shard missing, or given twice: refused, naming what is wrong.
+    let o = merge(&["s1.csv"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("in no shard"));
+    let o = merge(&["s1.csv", "s1.csv", "s2.csv"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("in two shards"));
+
+    // With the camera, the detector and the analytic EKF driving (a short slot): one thread and
+    // two give the same rows.
+    let mut csvs = Vec::new();
+    for threads in ["1", "2"] {
+        let name = format!("cam{threads}.csv");
+        let o = std::process::Command::new(common::bin())
+            .args([
+                "match",
+                "levels/scenarios/round1_analytic.ron",
+                "--seeds",
+                "1..2",
+            ])
+            .args(["--time-limit", "4", "--csv", &out(&name)])
+            .env("RAYON_NUM_THREADS", threads)
+            .current_dir(common::root())
+            .output()
+            .unwrap();
+        assert!(
+            o.status.code().is_some(),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        csvs.push(std::fs::read_to_string(out(&name)).unwrap());
+    }
+    assert!(csvs[0].contains("analytic-ekf_mean_mm"), "{}", csvs[0]);
+    assert_eq!(csvs[0], csvs[1]);
+}

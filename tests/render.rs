@@ -4,7 +4,8 @@ mod common;
 
 use glam::{DVec2, DVec3};
 use rafsim::camera::CameraConfig;
-use rafsim::camera::render::{Frame, RenderOptions, Renderer};
+use rafsim::camera::render::{Frame, ReferenceRenderer, RenderOptions, Renderer};
+use rafsim::camera::scene::PartBox;
 use rafsim::camera::truth::{FrameTruth, truth};
 use rafsim::math::Pose2;
 
@@ -266,5 +267,104 @@ fn truth_pose_matches_the_marker_geometry() {
     assert!(
         (up_in_cam.y + 30f64.to_radians().cos()).abs() < 1e-9,
         "{up_in_cam}"
+    );
+}
+
+/// Views a match takes: the robot in front of every slot, facing it, near and far, a part
+/// before the camera as the magnet holds it, tilted and fallen parts; and poses across the
+/// field at every heading. Seeded.
+fn match_like_views(level: &rafsim::level::LoadedLevel) -> Vec<(Pose2, Vec<PartBox>)> {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(26);
+    let rest = rafsim::field::parts_at_rest(level);
+    let (fw, fh) = level.level.floor.size;
+    let mut views = Vec::new();
+    for s in &level.level.slots {
+        let (cx, cy) = s.centre;
+        // Towards the slot from the field's centre side.
+        let away = DVec2::new(-cx, -cy).normalize_or_zero();
+        for dist in [0.09, 0.14, 0.22, 0.4] {
+            let p = DVec2::new(cx, cy) + away * dist;
+            let heading = (-away).to_angle() + rng.random_range(-0.3..0.3);
+            let mut parts = rest.clone();
+            // One part in front of the camera, turned a little, as the magnet holds it.
+            if let Some(first) = parts.first_mut() {
+                let fwd = DVec2::from_angle(heading);
+                let c = p + fwd * 0.07;
+                first.centre = DVec3::new(c.x, c.y, first.half.z + 0.01);
+                first.rotation =
+                    glam::DMat3::from_rotation_z(heading + rng.random_range(-0.2..0.2));
+            }
+            // Another fallen over.
+            if let Some(second) = parts.get_mut(1) {
+                second.rotation = glam::DMat3::from_rotation_x(1.2) * second.rotation;
+            }
+            views.push((Pose2::new(p.x, p.y, heading), parts));
+        }
+    }
+    for _ in 0..40 {
+        let x = rng.random_range(-fw / 2.0 + 0.1..fw / 2.0 - 0.1);
+        let y = rng.random_range(-fh / 2.0 + 0.1..fh / 2.0 - 0.1);
+        let heading = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        views.push((Pose2::new(x, y, heading), rest.clone()));
+    }
+    views
+}
+
+/// The renderer fills tiles and blocks it proves to have one value and leaves the rest to a ray
+/// per pixel (`camera::render::blocks`); every frame must still be the reference ray caster's,
+/// byte for byte, with both cameras and with gain, blur and noise.
+#[test]
+fn renderer_gives_the_reference_ray_casters_bytes() {
+    let level = common::official();
+    let scene = rafsim::field::render_scene(&level);
+    let views = match_like_views(&level);
+    let rpi = rafsim::camera::config_io::load(&common::root().join("levels/cameras/rpi_v2.ron"))
+        .expect("rpi camera");
+    let opts = [
+        RenderOptions::default(),
+        RenderOptions {
+            gain: 0.7,
+            blur_sigma: 0.8,
+            noise_sigma: 3.0,
+            noise_seed: 5,
+            antialias: true,
+        },
+        RenderOptions {
+            antialias: false,
+            ..RenderOptions::default()
+        },
+    ];
+    let mut differ = Vec::new();
+    for (ci, cam) in [&level.camera, &rpi].into_iter().enumerate() {
+        let mut fast = Renderer::new(cam);
+        let mut reference = ReferenceRenderer::new(cam);
+        for (i, (pose, parts)) in views.iter().enumerate() {
+            // Every view with the first options, every fourth with the others.
+            for (k, o) in opts.iter().enumerate() {
+                if k > 0 && i % 4 != k {
+                    continue;
+                }
+                let a = fast.render(&scene, parts, pose, o);
+                let b = reference.render(&scene, parts, pose, o);
+                if a != b {
+                    let n = a
+                        .pixels
+                        .iter()
+                        .zip(&b.pixels)
+                        .filter(|(x, y)| x != y)
+                        .count();
+                    differ.push(format!(
+                        "camera {ci} view {i} {pose:?} options {k}: {n} pixels"
+                    ));
+                }
+            }
+        }
+    }
+    assert!(views.len() > 100);
+    assert!(
+        differ.is_empty(),
+        "frames differ from the reference:\n{}",
+        differ.join("\n")
     );
 }

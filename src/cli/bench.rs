@@ -58,15 +58,23 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 5.0)]
         secs: f64,
     },
-    /// Render time per frame: median over poses across the field, one core.
+    /// Render time per frame, one core, beside the reference ray caster on the same views: the
+    /// median over poses across the field, and over the frames a match takes (every 10th frame
+    /// of the scenario's first attempt).
     Render {
-        #[arg(long, default_value = "levels/robotatfactory4.ron")]
-        level: PathBuf,
-        /// Camera config instead of the level's.
+        /// The match whose frames are the second pose set; its level is the one rendered.
+        #[arg(long, default_value = "levels/scenarios/round3_analytic.ron")]
+        scenario: PathBuf,
+        /// Camera config instead of the level's (the match's frames are taken with the level's
+        /// camera's poses, rendered with this one).
         #[arg(long)]
         camera: Option<PathBuf>,
+        /// Poses across the field.
         #[arg(long, default_value_t = 120)]
         poses: usize,
+        /// Every how many camera frames of the match one is kept (0: no match frames).
+        #[arg(long, default_value_t = 10)]
+        every: usize,
         #[arg(long, default_value_t = 3)]
         repeats: usize,
     },
@@ -116,16 +124,28 @@ pub fn run(c: BenchCommand) -> CliResult {
             Ok(())
         }
         BenchCommand::Render {
-            level,
+            scenario,
             camera,
             poses,
+            every,
             repeats,
         } => {
-            let mut l = load_level(&level)?;
+            use crate::lab::bench::PoseSet;
+            let prep = crate::contest::scenario::load(&scenario, &Default::default())
+                .map_err(super::CliError::input)?;
+            let mut level = (*prep.level).clone();
             if let Some(p) = camera {
-                l.camera = crate::camera::config_io::load(&p).map_err(super::CliError::input)?;
+                level.camera =
+                    crate::camera::config_io::load(&p).map_err(super::CliError::input)?;
             }
-            println!("{}", crate::lab::bench::render(&l, poses, repeats));
+            let mut sets = vec![PoseSet::field(&level, poses)];
+            if every > 0 {
+                eprintln!("playing {} for its frames...", prep.scenario.name);
+                let set = PoseSet::match_frames(&prep, every, &|s| eprintln!("{s}"))
+                    .map_err(|e| super::CliError::failed(e.to_string()))?;
+                sets.push(set);
+            }
+            println!("{}", crate::lab::bench::render(&level, &sets, repeats));
             Ok(())
         }
     }

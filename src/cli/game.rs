@@ -7,7 +7,6 @@ use super::{CliError, CliResult, write_file};
 use crate::contest::report::MatchReport;
 use crate::contest::scenario::{self, Overrides, Prepared};
 use crate::contest::{self, Options, Outcome, Record};
-use crate::headless_app_with;
 
 #[derive(clap::Args, Debug)]
 pub struct MatchArgs {
@@ -21,9 +20,27 @@ pub struct MatchArgs {
     /// Play this round (1, 2 or 3) with its usual parts.
     #[arg(long)]
     pub round: Option<u8>,
-    /// The localizer the autopilot steers on (truth, odometry, analytic-ekf, ml2, ml2-ekf).
+    /// The localizer the autopilot steers on (truth, odometry, analytic-ekf, ml2, ml2-ekf);
+    /// with --seeds, a comma-separated list: each is a driver of the sweep.
     #[arg(long)]
     pub localizer: Option<String>,
+    /// A sweep: the match for every seed (`1..50`, both ends included, or a list `1,4,9`) and
+    /// every driving localizer of --localizer, one match per core; a table of every pair and
+    /// the mean and spread over seeds, and with --csv one row per pair.
+    #[arg(long)]
+    pub seeds: Option<String>,
+    /// The sweep's rows as CSV (seed, localizer, score, max_score, run_time, total_time,
+    /// attempts, parts_in_outgoing, passed, and each localizer's mean errors in mm and deg).
+    #[arg(long, requires = "seeds")]
+    pub csv: Option<PathBuf>,
+    /// This machine's share of the sweep's pairs: K/N (every N-th pair from the K-th). Without
+    /// it, a Slurm array task or a Kubernetes Indexed Job says (docs/scale-out.md).
+    #[arg(long, requires = "seeds")]
+    pub shard: Option<String>,
+    /// Join these shards' CSVs into --csv (the unsharded file, byte for byte) instead of
+    /// playing: the same scenario, --seeds and --localizer as the shards were given.
+    #[arg(long, requires = "csv", num_args = 1..)]
+    pub merge: Vec<PathBuf>,
     /// The slot's time (s).
     #[arg(long)]
     pub time_limit: Option<f64>,
@@ -84,6 +101,9 @@ fn udp_addr(text: &str) -> Result<std::net::SocketAddr, CliError> {
 }
 
 pub fn run_match(a: MatchArgs) -> CliResult {
+    if a.seeds.is_some() {
+        return run_sweep(a);
+    }
     let overrides = Overrides {
         seed: a.seed,
         round: a.round,
@@ -118,6 +138,131 @@ pub fn run_match(a: MatchArgs) -> CliResult {
     )
 }
 
+/// `rafsim match SCENARIO --seeds … [--localizer A,B] [--csv F] [--shard K/N | --merge …]`.
+fn run_sweep(a: MatchArgs) -> CliResult {
+    use crate::contest::sweep::{Sweep, parse_seeds, shard_of};
+    for (given, flag) in [
+        (a.report.is_some(), "--report"),
+        (a.trajectories.is_some(), "--trajectories"),
+        (a.record.is_some(), "--record"),
+        (a.factory_udp.is_some(), "--factory-udp"),
+        (a.speed.is_some(), "--speed"),
+        (a.seed.is_some(), "--seed"),
+    ] {
+        if given {
+            return Err(CliError::input(format!(
+                "{flag} is for one match; a sweep (--seeds) writes --csv"
+            )));
+        }
+    }
+    let seeds = parse_seeds(a.seeds.as_deref().unwrap_or("")).map_err(CliError::input)?;
+    let base = Overrides {
+        round: a.round,
+        time_limit: a.time_limit,
+        ..Default::default()
+    };
+    let localizers: Vec<String> = match &a.localizer {
+        Some(l) => l.split(',').map(|s| s.trim().to_string()).collect(),
+        None => vec![
+            scenario::load(&a.scenario, &base)
+                .map_err(CliError::input)?
+                .scenario
+                .driver,
+        ],
+    };
+    let sweep = Sweep::new(&a.scenario, base, seeds, localizers).map_err(CliError::input)?;
+    if !a.merge.is_empty() {
+        let mut shards = Vec::new();
+        for p in &a.merge {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| CliError::input(crate::io::FileError::io(p, &e)))?;
+            shards.push((p.display().to_string(), text));
+        }
+        let merged = sweep.merge(&shards).map_err(CliError::input)?;
+        if let Some(out) = &a.csv {
+            write_file(out, merged.as_bytes())?;
+            println!(
+                "{}: {} pairs from {} shards",
+                out.display(),
+                merged.lines().count() - 1,
+                shards.len()
+            );
+        }
+        return Ok(());
+    }
+    let shard = super::shard::resolve(a.shard.as_deref(), &|k| std::env::var(k).ok())?;
+    let pairs = shard_of(&sweep.pairs(), shard);
+    if shard.1 > 1 {
+        eprintln!(
+            "shard {}/{}: {} of {} pairs",
+            shard.0,
+            shard.1,
+            pairs.len(),
+            sweep.seeds.len() * sweep.localizers.len()
+        );
+    }
+    let log = |s: &str| eprintln!("{s}");
+    // The default ML model is made (or read) once, before the matches share it.
+    if let Some((s, l)) = pairs.first() {
+        let prep = sweep.prepare(*s, l).map_err(CliError::input)?;
+        contest::localizer_specs(&prep, &log).map_err(|e| CliError::failed(e.to_string()))?;
+    }
+    let started = std::time::Instant::now();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let play_one = |(seed, loc): &(u64, String)| -> Result<crate::contest::sweep::Row, CliError> {
+        let prep = sweep.prepare(*seed, loc).map_err(CliError::input)?;
+        let quiet = |_: &str| {};
+        let outcome = contest::play(
+            &prep,
+            &Options {
+                speed: None,
+                progress: &|_, _, _| {},
+                trajectories: false,
+                replay: None,
+                log: &quiet,
+            },
+            |_| {},
+        )
+        .map_err(|e| CliError::failed(e.to_string()))?;
+        let row = sweep.row(*seed, loc, &outcome.report);
+        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        eprintln!(
+            "[{n}/{}] seed {seed}, {loc}: {}/{} in {:.2} s",
+            pairs.len(),
+            row.score,
+            row.max_score,
+            row.run_time
+        );
+        Ok(row)
+    };
+    #[cfg(not(target_arch = "wasm32"))]
+    let rows: Vec<_> = {
+        use rayon::prelude::*;
+        pairs.par_iter().map(play_one).collect()
+    };
+    #[cfg(target_arch = "wasm32")]
+    let rows: Vec<_> = pairs.iter().map(play_one).collect();
+    let rows: Vec<crate::contest::sweep::Row> = rows.into_iter().collect::<Result<_, _>>()?;
+    print!("{}", sweep.table(&rows));
+    println!(
+        "{} matches in {:.1} s on {} threads",
+        rows.len(),
+        started.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
+    );
+    if let Some(out) = &a.csv {
+        write_file(out, sweep.csv(&rows).as_bytes())?;
+    }
+    let failed = rows.iter().filter(|r| !r.passed).count();
+    if failed > 0 {
+        return Err(CliError::failed(format!(
+            "expectations failed in {failed} of {} matches",
+            rows.len()
+        )));
+    }
+    Ok(())
+}
+
 pub fn run_replay(a: ReplayArgs) -> CliResult {
     let rec = contest::read_record(&a.record).map_err(CliError::input)?;
     let prep = contest::prepare_replay(&rec).map_err(CliError::input)?;
@@ -138,20 +283,6 @@ fn play(
     replay: Option<&Record>,
 ) -> Result<Outcome, CliError> {
     let log = |s: &str| eprintln!("{s}");
-    let specs =
-        contest::localizer_specs(prep, &log).map_err(|e| CliError::failed(e.to_string()))?;
-    let first = contest::attempt_setup(
-        prep,
-        &specs,
-        0,
-        prep.scenario.rules.time_limit,
-        replay.and_then(|r| r.attempts.first()),
-    );
-    let mut app = headless_app_with(first, |app| {
-        if let Some(u) = udp {
-            app.insert_resource(u);
-        }
-    });
     let bar = indicatif::ProgressBar::new_spinner();
     bar.set_style(
         indicatif::ProgressStyle::with_template("{spinner} {msg}")
@@ -165,10 +296,8 @@ fn play(
         bar.tick();
     };
     let started = std::time::Instant::now();
-    let outcome = contest::run(
-        &mut app,
+    let outcome = contest::play(
         prep,
-        &specs,
         &Options {
             speed,
             progress: &progress,
@@ -176,7 +305,13 @@ fn play(
             replay,
             log: &log,
         },
-    );
+        |app| {
+            if let Some(u) = udp {
+                app.insert_resource(u);
+            }
+        },
+    )
+    .map_err(|e| CliError::failed(e.to_string()))?;
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let simulated: f64 = outcome

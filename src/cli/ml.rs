@@ -26,9 +26,10 @@ pub struct DatasetArgs {
     pub headings: u32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// This machine's share: K/N.
-    #[arg(long, default_value = "1/1")]
-    pub shard: String,
+    /// This machine's share: K/N. Without it, a Slurm array task or a Kubernetes Indexed Job
+    /// says (docs/scale-out.md); else all of it.
+    #[arg(long)]
+    pub shard: Option<String>,
     /// Images on D's route.
     #[arg(long, default_value_t = 500)]
     pub route_images: usize,
@@ -44,19 +45,6 @@ pub enum DatasetCommand {
         out: PathBuf,
         shards: Vec<PathBuf>,
     },
-}
-
-fn parse_shard(s: &str) -> Result<(u32, u32), CliError> {
-    let bad = || CliError::input(format!("--shard `{s}`: expected K/N with 1 <= K <= N"));
-    let (k, n) = s.split_once('/').ok_or_else(bad)?;
-    let (k, n): (u32, u32) = (
-        k.trim().parse().map_err(|_| bad())?,
-        n.trim().parse().map_err(|_| bad())?,
-    );
-    if k == 0 || n == 0 || k > n {
-        return Err(bad());
-    }
-    Ok((k, n))
 }
 
 pub fn dataset(a: DatasetArgs) -> CliResult {
@@ -90,7 +78,7 @@ pub fn dataset(a: DatasetArgs) -> CliResult {
         grid: a.grid,
         headings: a.headings,
         seed: a.seed,
-        shard: parse_shard(&a.shard)?,
+        shard: super::shard::resolve(a.shard.as_deref(), &|k| std::env::var(k).ok())?,
         route_images: a.route_images,
         b_step_factor: 1.0,
     };

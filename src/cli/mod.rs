@@ -10,6 +10,7 @@ mod level;
 mod ml;
 mod play;
 mod render;
+mod shard;
 
 use clap::{Parser, Subcommand};
 

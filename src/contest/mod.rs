@@ -4,6 +4,7 @@
 
 pub mod report;
 pub mod scenario;
+pub mod sweep;
 
 use std::sync::Arc;
 
@@ -436,6 +437,25 @@ fn judge_match(world: &mut World) {
 
 /// Runs every attempt of the scenario in `app` (a headless app started on any setup) and
 /// judges: the [`MatchRun`] driven one update (one tick) at a time.
+/// A prepared scenario's match in a fresh headless app (`extra` adds to the app before it
+/// starts: a UDP factory server): what `rafsim match` and each pair of a sweep play.
+pub fn play(
+    prep: &Prepared,
+    opts: &Options,
+    extra: impl FnOnce(&mut App),
+) -> Result<Outcome, MlError> {
+    let specs = localizer_specs(prep, opts.log)?;
+    let first = attempt_setup(
+        prep,
+        &specs,
+        0,
+        prep.scenario.rules.time_limit,
+        opts.replay.and_then(|r| r.attempts.first()),
+    );
+    let mut app = crate::headless_app_with(first, extra);
+    Ok(run(&mut app, prep, &specs, opts))
+}
+
 pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {
     install_judge(app);
     let (run, setup) = MatchRun::new(

@@ -3,8 +3,10 @@
 
 use std::time::Instant;
 
-use crate::camera::render::{RenderOptions, Renderer};
+use crate::camera::render::{Frame, ReferenceRenderer, RenderOptions, Renderer};
+use crate::camera::scene::PartBox;
 use crate::level::LoadedLevel;
+use crate::math::Pose2;
 
 /// Median and 90th percentile of a sample (ms).
 #[derive(Debug, Clone, Copy)]
@@ -22,51 +24,184 @@ fn stats(mut v: Vec<f64>) -> Stats {
     }
 }
 
+/// The views a benchmark renders: robot poses, each with the parts where they stood.
 #[derive(Debug, Clone)]
-pub struct RenderReport {
-    pub poses: usize,
-    pub width: u32,
-    pub height: u32,
-    /// What the simulator renders: adaptive 4 × 4 supersampling.
-    pub full: Stats,
-    /// Baseline: one sample per pixel, no anti-aliasing.
-    pub single: Stats,
+pub struct PoseSet {
+    pub name: String,
+    pub views: Vec<(Pose2, Vec<PartBox>)>,
 }
 
-/// Times the renderer over `count` poses across the field, on the calling thread.
-pub fn render(level: &LoadedLevel, count: usize, repeats: usize) -> RenderReport {
+impl PoseSet {
+    /// `count` poses spread over the field where the robot stands clear of every solid, the
+    /// parts at rest in the incoming warehouse.
+    pub fn field(level: &LoadedLevel, count: usize) -> Self {
+        let parts = crate::field::parts_at_rest(level);
+        Self {
+            name: "field poses".into(),
+            views: super::parity::field_poses(level, count)
+                .into_iter()
+                .map(|p| (p, parts.clone()))
+                .collect(),
+        }
+    }
+
+    /// Every `every`-th frame the camera takes in the scenario's first attempt, driven as the
+    /// scenario says (the autopilot on its localizer), until the attempt ends: close to walls,
+    /// dividers and parts, the parts where the physics had them.
+    pub fn match_frames(
+        prep: &crate::contest::scenario::Prepared,
+        every: usize,
+        log: &dyn Fn(&str),
+    ) -> Result<Self, crate::ml::MlError> {
+        let specs = crate::contest::localizer_specs(prep, log)?;
+        let setup =
+            crate::contest::attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
+        let mut sim = crate::sim::Sim::new(&setup);
+        let mut views = Vec::new();
+        let mut taken = 0usize;
+        while !sim.finished() {
+            if let Some(f) = sim.step() {
+                if taken.is_multiple_of(every.max(1)) {
+                    views.push((f.robot_pose, crate::field::part_boxes(&sim.physics)));
+                }
+                taken += 1;
+            }
+        }
+        Ok(Self {
+            name: format!("match frames ({}, every {every})", prep.scenario.name),
+            views,
+        })
+    }
+}
+
+/// A 64-bit FNV-1a digest of frames' bytes: two builds render the same frames when their
+/// digests agree.
+pub fn digest<'a>(frames: impl IntoIterator<Item = &'a Frame>) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for f in frames {
+        for &b in f
+            .width
+            .to_le_bytes()
+            .iter()
+            .chain(&f.height.to_le_bytes())
+            .chain(&f.pixels)
+        {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// One pose set's timings.
+#[derive(Debug, Clone)]
+pub struct RenderSetReport {
+    pub name: String,
+    pub poses: usize,
+    /// What the simulator renders: [`Renderer`], adaptive 4 × 4 supersampling.
+    pub full: Stats,
+    /// Baseline: the reference ray caster ([`ReferenceRenderer`]), the same frames.
+    pub reference: Stats,
+    /// Another baseline: [`Renderer`] with one sample per pixel, no anti-aliasing.
+    pub single: Stats,
+    /// [`Renderer`] on every rayon thread (the others are timed on one).
+    pub threaded: Stats,
+    pub threads: usize,
+    /// Digest of the frames [`Renderer`] made (see [`digest`]).
+    pub digest: u64,
+    /// Whether every frame equals the reference's, byte for byte.
+    pub same_as_reference: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct RenderReport {
+    pub width: u32,
+    pub height: u32,
+    pub sets: Vec<RenderSetReport>,
+}
+
+/// Times the renderer over each pose set on one thread, beside the reference ray caster on the
+/// same views, and then on every rayon thread.
+pub fn render(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> RenderReport {
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build();
+    let mut report = match one {
+        Ok(pool) => pool.install(|| render_timed(level, sets, repeats)),
+        Err(_) => render_timed(level, sets, repeats),
+    };
     let scene = crate::field::render_scene(level);
-    let parts = crate::field::parts_at_rest(level);
     let mut renderer = Renderer::new(&level.camera);
-    let poses = super::parity::field_poses(level, count);
+    let opts = RenderOptions::default();
+    for (set, r) in sets.iter().zip(&mut report.sets) {
+        let mut t = Vec::new();
+        for (p, parts) in &set.views {
+            for _ in 0..repeats.max(1) {
+                let t0 = Instant::now();
+                std::hint::black_box(renderer.render(&scene, parts, p, &opts));
+                t.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        r.threaded = stats(t);
+        r.threads = rayon::current_num_threads();
+    }
+    report
+}
+
+fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> RenderReport {
+    let scene = crate::field::render_scene(level);
+    let mut renderer = Renderer::new(&level.camera);
+    let mut reference = ReferenceRenderer::new(&level.camera);
     let full_opts = RenderOptions::default();
     let single_opts = RenderOptions {
         antialias: false,
         ..RenderOptions::default()
     };
-    let mut full = Vec::new();
-    let mut single = Vec::new();
-    // Warm-up: caches and page faults out of the way.
-    if let Some(p) = poses.first() {
-        renderer.render(&scene, &parts, p, &full_opts);
-    }
-    for p in &poses {
-        // Interleaved, so both see the same machine state.
-        for _ in 0..repeats.max(1) {
-            let t = Instant::now();
-            std::hint::black_box(renderer.render(&scene, &parts, p, &full_opts));
-            full.push(t.elapsed().as_secs_f64() * 1e3);
-            let t = Instant::now();
-            std::hint::black_box(renderer.render(&scene, &parts, p, &single_opts));
-            single.push(t.elapsed().as_secs_f64() * 1e3);
+    let mut out = Vec::new();
+    for set in sets {
+        let (mut full, mut single, mut refr) = (Vec::new(), Vec::new(), Vec::new());
+        let mut frames = Vec::with_capacity(set.views.len());
+        let mut same = true;
+        // Warm-up: caches and page faults out of the way.
+        if let Some((p, parts)) = set.views.first() {
+            renderer.render(&scene, parts, p, &full_opts);
+            reference.render(&scene, parts, p, &full_opts);
         }
+        for (p, parts) in &set.views {
+            // Interleaved, so all three see the same machine state.
+            for k in 0..repeats.max(1) {
+                let t = Instant::now();
+                let f = std::hint::black_box(renderer.render(&scene, parts, p, &full_opts));
+                full.push(t.elapsed().as_secs_f64() * 1e3);
+                let t = Instant::now();
+                let r = std::hint::black_box(reference.render(&scene, parts, p, &full_opts));
+                refr.push(t.elapsed().as_secs_f64() * 1e3);
+                let t = Instant::now();
+                std::hint::black_box(renderer.render(&scene, parts, p, &single_opts));
+                single.push(t.elapsed().as_secs_f64() * 1e3);
+                if k == 0 {
+                    same &= f == r;
+                    frames.push(f);
+                }
+            }
+        }
+        out.push(RenderSetReport {
+            name: set.name.clone(),
+            poses: set.views.len(),
+            full: stats(full),
+            reference: stats(refr),
+            single: stats(single),
+            digest: digest(&frames),
+            same_as_reference: same,
+            threaded: Stats {
+                median: f64::NAN,
+                p90: f64::NAN,
+            },
+            threads: 1,
+        });
     }
     RenderReport {
-        poses: poses.len(),
         width: level.camera.width,
         height: level.camera.height,
-        full: stats(full),
-        single: stats(single),
+        sets: out,
     }
 }
 
@@ -74,30 +209,38 @@ impl std::fmt::Display for RenderReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "render {}x{} over {} poses across the field, one core",
-            self.width, self.height, self.poses
+            "render {}x{}, one thread (the last row: every rayon thread)",
+            self.width, self.height
         )?;
-        writeln!(f, "  {:<38} {:>9} {:>9}", "", "median ms", "p90 ms")?;
-        writeln!(
-            f,
-            "  {:<38} {:>9.3} {:>9.3}",
-            "baseline: 1 sample/pixel, no AA", self.single.median, self.single.p90
-        )?;
-        writeln!(
-            f,
-            "  {:<38} {:>9.3} {:>9.3}",
-            "rafsim: adaptive 4x4 AA (the sim's)", self.full.median, self.full.p90
-        )?;
-        writeln!(
-            f,
-            "  ratio full / baseline          {:.2}x",
-            self.full.median / self.single.median
-        )?;
-        write!(
-            f,
-            "  ratio full / 1 ms target       {:.2}x",
-            self.full.median / 1.0
-        )
+        for s in &self.sets {
+            writeln!(f, "{} ({} views)", s.name, s.poses)?;
+            writeln!(f, "  {:<44} {:>9} {:>9}", "", "median ms", "p90 ms")?;
+            for (label, st) in [
+                ("baseline: reference ray caster, 4x4 AA", &s.reference),
+                ("rafsim: 1 sample/pixel, no AA", &s.single),
+                ("rafsim: adaptive 4x4 AA (the sim's)", &s.full),
+            ] {
+                writeln!(f, "  {label:<44} {:>9.3} {:>9.3}", st.median, st.p90)?;
+            }
+            let label = format!("rafsim: the same on {} threads", s.threads);
+            writeln!(
+                f,
+                "  {label:<44} {:>9.3} {:>9.3}",
+                s.threaded.median, s.threaded.p90
+            )?;
+            writeln!(
+                f,
+                "  ratio full / reference   {:.3}x   frames {} the reference's (digest {:016x})",
+                s.full.median / s.reference.median,
+                if s.same_as_reference {
+                    "identical to"
+                } else {
+                    "DIFFER from"
+                },
+                s.digest
+            )?;
+        }
+        Ok(())
     }
 }
 

@@ -13,12 +13,27 @@
 //! Several targets share one search (scikit-learn's multi-output `y`): the neighbours do not
 //! depend on the target, so this is exactly the paper's three separate regressors, searched once.
 //! Ties (equal distances) go to the lower training row, so predictions are deterministic.
+//!
+//! Approach 2's rows are dense and short (7 features), and a live localizer asks a few queries
+//! a frame: there brute force spends its time on the whole training set per query (0.2 ms at
+//! 32 k rows). Models of at most [`TREE_MAX_FEATURES`] features search a k-d tree instead
+//! ([`KdTree`], built at first use, not stored in the model file), which only prunes: every
+//! candidate it reaches is scored with the very floats of the brute-force search (the same dot
+//! product in the same order), and a subtree is skipped only when its bounding box is farther
+//! than the k-th best by a margin far above rounding, so the neighbours, their order and the
+//! predictions are the same bits (tested against the brute-force search). A hand-written tree
+//! rather than a crate (kiddo, kd-tree) because of that: their distances are not ours.
 
 use super::MlError;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Models of at most this many features search a k-d tree.
+pub const TREE_MAX_FEATURES: usize = 16;
+/// Training rows per leaf of the k-d tree.
+const LEAF: usize = 16;
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Knn {
     k: usize,
     n_features: usize,
@@ -31,6 +46,49 @@ pub struct Knn {
     norms: Vec<f64>,
     /// Per target, per training row.
     ys: Vec<Vec<f64>>,
+    /// The k-d tree of a model with few features, built at its first query.
+    #[serde(skip)]
+    tree: std::sync::OnceLock<KdTree>,
+}
+
+impl PartialEq for Knn {
+    /// The model, not whether its search tree has been built yet.
+    fn eq(&self, o: &Self) -> bool {
+        (
+            self.k,
+            self.n_features,
+            &self.col_ptr,
+            &self.rows,
+            &self.vals,
+            &self.norms,
+            &self.ys,
+        ) == (
+            o.k,
+            o.n_features,
+            &o.col_ptr,
+            &o.rows,
+            &o.vals,
+            &o.norms,
+            &o.ys,
+        )
+    }
+}
+
+/// A k-d tree over the training rows (dense copies, in tree order).
+#[derive(Debug, Clone)]
+struct KdTree {
+    d: usize,
+    /// Training row of each point, in tree order.
+    order: Vec<u32>,
+    /// The points' features, `d` per point, in tree order.
+    points: Vec<f64>,
+    /// Nodes: (first point, end point, left child, right child); children 0 for a leaf.
+    nodes: Vec<(u32, u32, u32, u32)>,
+    /// Per node, the bounding box's lower and upper corner, `d` values each.
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// The largest ‖b‖², for the pruning margin.
+    max_norm: f64,
 }
 
 impl Knn {
@@ -82,6 +140,26 @@ impl Knn {
             vals,
             norms,
             ys: ys.to_vec(),
+            tree: Default::default(),
+        })
+    }
+
+    /// The training rows as dense rows, from the sparse columns.
+    fn dense(&self) -> Vec<f64> {
+        let d = self.n_features;
+        let mut x = vec![0.0; self.norms.len() * d];
+        for f in 0..d {
+            for j in self.col_ptr[f]..self.col_ptr[f + 1] {
+                x[self.rows[j] as usize * d + f] = self.vals[j];
+            }
+        }
+        x
+    }
+
+    fn tree(&self) -> Option<&KdTree> {
+        (self.n_features <= TREE_MAX_FEATURES).then(|| {
+            self.tree
+                .get_or_init(|| KdTree::build(&self.dense(), self.n_features, &self.norms))
         })
     }
 
@@ -89,24 +167,31 @@ impl Knn {
         self.ys.len()
     }
 
-    /// Per target, the mean of each row's k nearest training rows' values; rows in parallel.
+    /// Per target, the mean of each row's k nearest training rows' values; rows in parallel
+    /// (a few rows, as a live localizer asks, on the calling thread).
     pub fn predict(&self, x: &[f64]) -> Vec<Vec<f64>> {
         let n = self.norms.len();
-        let per_row: Vec<Vec<f64>> = x
-            .par_chunks(self.n_features)
-            .map_init(
-                || vec![0.0f64; n],
-                |dot, q| {
-                    let nb = self.neighbours(q, dot);
-                    self.ys
-                        .iter()
-                        .map(|y| {
-                            nb.iter().map(|&(_, i)| y[i as usize]).sum::<f64>() / self.k as f64
-                        })
-                        .collect()
-                },
-            )
-            .collect();
+        let mean = |nb: Vec<(f64, u32)>| -> Vec<f64> {
+            self.ys
+                .iter()
+                .map(|y| nb.iter().map(|&(_, i)| y[i as usize]).sum::<f64>() / self.k as f64)
+                .collect()
+        };
+        let rows = x.len() / self.n_features.max(1);
+        let per_row: Vec<Vec<f64>> = match self.tree() {
+            Some(tree) if rows < 64 => x
+                .chunks(self.n_features)
+                .map(|q| mean(self.tree_neighbours(tree, q)))
+                .collect(),
+            Some(tree) => x
+                .par_chunks(self.n_features)
+                .map(|q| mean(self.tree_neighbours(tree, q)))
+                .collect(),
+            None => x
+                .par_chunks(self.n_features)
+                .map_init(|| vec![0.0f64; n], |dot, q| mean(self.neighbours(q, dot)))
+                .collect(),
+        };
         (0..self.ys.len())
             .map(|t| per_row.iter().map(|r| r[t]).collect())
             .collect()
@@ -144,6 +229,71 @@ impl Knn {
         Ok(())
     }
 
+    /// [`Knn::neighbours`] through the tree: the same list, the same floats.
+    fn tree_neighbours(&self, tree: &KdTree, q: &[f64]) -> Vec<(f64, u32)> {
+        let d = tree.d;
+        let qn: f64 = q.iter().map(|v| v * v).sum();
+        // Far above the rounding of ‖b‖² − 2 a·b against the true ‖a − b‖² − ‖a‖².
+        let margin = 1e-9 * (qn + tree.max_norm) + 1e-300;
+        let mut best: Vec<(f64, u32)> = Vec::with_capacity(self.k + 1);
+        let mut stack = vec![0u32];
+        while let Some(node) = stack.pop() {
+            let ni = node as usize;
+            if best.len() == self.k {
+                let lb: f64 = (0..d)
+                    .map(|f| {
+                        let (lo, hi) = (tree.lo[ni * d + f], tree.hi[ni * d + f]);
+                        let gap = (lo - q[f]).max(q[f] - hi).max(0.0);
+                        gap * gap
+                    })
+                    .sum();
+                if lb - qn > best[self.k - 1].0 + margin {
+                    continue;
+                }
+            }
+            let (start, end, left, right) = tree.nodes[ni];
+            if left == 0 {
+                for p in start as usize..end as usize {
+                    let row = tree.order[p];
+                    let b = &tree.points[p * d..(p + 1) * d];
+                    // As `neighbours` accumulates it: feature by feature, stored values only.
+                    let mut dot = 0.0;
+                    for (&a, &v) in q.iter().zip(b) {
+                        if a != 0.0 && v != 0.0 {
+                            dot += a * v;
+                        }
+                    }
+                    let s = self.norms[row as usize] - 2.0 * dot;
+                    let key = (s, row);
+                    if best.len() < self.k || key < best[self.k - 1] {
+                        let at = best.partition_point(|&b| b < key);
+                        best.insert(at, key);
+                        best.truncate(self.k);
+                    }
+                }
+                continue;
+            }
+            // The nearer child last, so it is searched first.
+            let gap = |c: u32| -> f64 {
+                let ci = c as usize;
+                (0..d)
+                    .map(|f| {
+                        let g = (tree.lo[ci * d + f] - q[f])
+                            .max(q[f] - tree.hi[ci * d + f])
+                            .max(0.0);
+                        g * g
+                    })
+                    .sum()
+            };
+            if gap(left) <= gap(right) {
+                stack.extend([right, left]);
+            } else {
+                stack.extend([left, right]);
+            }
+        }
+        best
+    }
+
     /// The k nearest training rows of `q`, nearest first, as (‖b‖² − 2 a·b, row). `dot` is
     /// zeroed working space of one value per training row, zeroed again on return.
     fn neighbours(&self, q: &[f64], dot: &mut [f64]) -> Vec<(f64, u32)> {
@@ -171,6 +321,62 @@ impl Knn {
             }
         }
         best
+    }
+}
+
+impl KdTree {
+    /// Splits at the median of the widest dimension down to leaves of [`LEAF`] points.
+    fn build(x: &[f64], d: usize, norms: &[f64]) -> Self {
+        let n = norms.len();
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        let mut t = KdTree {
+            d,
+            order: Vec::new(),
+            points: Vec::new(),
+            nodes: Vec::new(),
+            lo: Vec::new(),
+            hi: Vec::new(),
+            max_norm: norms.iter().copied().fold(0.0, f64::max),
+        };
+        t.node(x, &mut order, 0, n);
+        t.points = order
+            .iter()
+            .flat_map(|&r| x[r as usize * d..(r as usize + 1) * d].iter().copied())
+            .collect();
+        t.order = order;
+        t
+    }
+
+    fn node(&mut self, x: &[f64], order: &mut [u32], start: usize, end: usize) -> u32 {
+        let d = self.d;
+        let id = self.nodes.len();
+        self.nodes.push((start as u32, end as u32, 0, 0));
+        let (mut lo, mut hi) = (vec![f64::INFINITY; d], vec![f64::NEG_INFINITY; d]);
+        for &r in &order[start..end] {
+            for f in 0..d {
+                let v = x[r as usize * d + f];
+                lo[f] = lo[f].min(v);
+                hi[f] = hi[f].max(v);
+            }
+        }
+        let widest = (0..d)
+            .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+            .unwrap_or(0);
+        self.lo.extend_from_slice(&lo);
+        self.hi.extend_from_slice(&hi);
+        if end - start > LEAF && hi[widest] > lo[widest] {
+            let mid = (start + end) / 2;
+            order[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
+                x[a as usize * d + widest]
+                    .total_cmp(&x[b as usize * d + widest])
+                    .then(a.cmp(&b))
+            });
+            let left = self.node(x, order, start, mid);
+            let right = self.node(x, order, mid, end);
+            self.nodes[id].2 = left;
+            self.nodes[id].3 = right;
+        }
+        id as u32
     }
 }
 
@@ -242,6 +448,51 @@ mod tests {
                 assert!((got[t][k] - want).abs() < 1e-12, "{} vs {want}", got[t][k]);
             }
         }
+    }
+
+    /// Dense rows of few features: the tree's neighbours and predictions are the brute-force
+    /// search's, bit for bit, with ties (repeated rows) and zeros among the features.
+    #[test]
+    fn tree_search_gives_the_brute_force_predictions_bit_for_bit() {
+        let (d, n) = (7, 3000);
+        let mut s = 11u64;
+        let mut rnd = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 33) as f64 / (1u64 << 31) as f64
+        };
+        let mut x = Vec::new();
+        for i in 0..n + 200 {
+            for f in 0..d {
+                // Coarse values repeat (ties); some features zero.
+                let v = if f == 0 {
+                    (i % 9) as f64
+                } else {
+                    (rnd() * 40.0).round() / 10.0 - 2.0
+                };
+                x.push(if rnd() < 0.05 { 0.0 } else { v });
+            }
+        }
+        let y: Vec<f64> = (0..n).map(|_| rnd()).collect();
+        let (train, test) = x.split_at(n * d);
+        let m = Knn::fit(train, d, std::slice::from_ref(&y), 5).expect("fits");
+        let tree = m.tree().expect("a tree for 7 features");
+        let mut dot = vec![0.0; n];
+        let mut rows = 0;
+        for q in test.chunks(d).chain(train.chunks(d).take(100)) {
+            assert_eq!(m.tree_neighbours(tree, q), m.neighbours(q, &mut dot));
+            rows += 1;
+        }
+        // And through predict, in a batch (parallel) and one by one.
+        let batch = m.predict(test);
+        for (i, q) in test.chunks(d).enumerate() {
+            let nb = m.neighbours(q, &mut dot);
+            let want = nb.iter().map(|&(_, r)| y[r as usize]).sum::<f64>() / 5.0;
+            assert_eq!(batch[0][i].to_bits(), want.to_bits());
+            assert_eq!(m.predict(q)[0][0].to_bits(), want.to_bits());
+        }
+        assert_eq!(rows, 300);
     }
 
     #[test]

@@ -15,6 +15,10 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
+mod blocks;
+mod reference;
+pub use reference::ReferenceRenderer;
+
 use super::CameraConfig;
 use super::scene::{PartBox, Scene, SceneBox};
 use crate::math::Pose2;
@@ -85,6 +89,8 @@ const HALL_RADIUS: f32 = 4.0;
 /// Light direction for box shading (floor and tops get full light).
 const LIGHT: Vec3 = Vec3::new(0.3, -0.4, 0.866);
 const TILE: usize = 16;
+/// Side of the blocks a tile is split into where it does not have one value as a whole.
+const BLOCK: usize = 4;
 /// Neighbouring first-pass values further apart than this (in 0..1 units) get supersampled.
 const EDGE_THRESHOLD: f32 = 0.01;
 const SUBSAMPLES: usize = 4;
@@ -105,7 +111,11 @@ pub struct Renderer {
     /// including the neighbouring pixels that supersampling reaches into.
     tile_bounds: Vec<[f32; 4]>,
     tiles_x: usize,
-    tiles_y: usize,
+    /// Per block of BLOCK × BLOCK pixels: the bounds of its own rays' coordinates.
+    block_bounds: Vec<[f32; 4]>,
+    blocks_x: usize,
+    /// This frame's boxes' projected bounds (x min, y min, x max, y max), as binned.
+    box_bounds: Vec<[f32; 4]>,
 }
 
 impl Renderer {
@@ -138,6 +148,25 @@ impl Renderer {
                 tile_bounds.push(b);
             }
         }
+        let (blocks_x, blocks_y) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
+        let mut block_bounds = Vec::with_capacity(blocks_x * blocks_y);
+        for by in 0..blocks_y {
+            for bx in 0..blocks_x {
+                let mut b = [
+                    f32::INFINITY,
+                    f32::INFINITY,
+                    f32::NEG_INFINITY,
+                    f32::NEG_INFINITY,
+                ];
+                for v in by * BLOCK..((by + 1) * BLOCK).min(h) {
+                    for u in bx * BLOCK..((bx + 1) * BLOCK).min(w) {
+                        let [x, y] = rays[v * w + u];
+                        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+                    }
+                }
+                block_bounds.push(b);
+            }
+        }
         Self {
             camera: camera.clone(),
             rays,
@@ -146,7 +175,9 @@ impl Renderer {
             tiles: vec![Vec::new(); tiles_x * tiles_y],
             tile_bounds,
             tiles_x,
-            tiles_y,
+            block_bounds,
+            blocks_x,
+            box_bounds: Vec::new(),
         }
     }
 
@@ -192,71 +223,201 @@ impl Renderer {
             cz: r_wc.z_axis.as_vec3(),
         };
 
-        // Pass 1: one sample at each pixel centre; whole tiles at once where nothing varies.
-        for ty in 0..self.tiles_y {
-            for tx in 0..self.tiles_x {
-                let t = ty * self.tiles_x + tx;
-                let list = &self.tiles[t];
-                let constant = if list.is_empty() {
-                    constant_tile(scene, &view, &self.tile_bounds[t])
-                } else {
-                    None
-                };
-                for v in ty * TILE..((ty + 1) * TILE).min(h) {
-                    let row = v * w;
-                    let (u0, u1) = (tx * TILE, ((tx + 1) * TILE).min(w));
-                    match constant {
-                        Some(c) => self.base[row + u0..row + u1].fill(c),
-                        None => {
-                            for u in u0..u1 {
-                                let [x, y] = self.rays[row + u];
-                                self.base[row + u] = shade(scene, &boxes, list, &view, x, y);
+        let pass = Pass {
+            scene,
+            boxes: &boxes,
+            view: &view,
+            rays: &self.rays,
+            tiles: &self.tiles,
+            tile_bounds: &self.tile_bounds,
+            tiles_x: self.tiles_x,
+            block_bounds: &self.block_bounds,
+            blocks_x: self.blocks_x,
+            box_bounds: &self.box_bounds,
+            w,
+            h,
+        };
+        let mut base = std::mem::take(&mut self.base);
+        let mut out = std::mem::take(&mut self.out);
+        // Pass 1 by rows of tiles, pass 2 by rows of pixels: each pixel depends on nothing
+        // else, so the frame is the same whatever the threads.
+        #[cfg(not(target_arch = "wasm32"))]
+        {
+            use rayon::prelude::*;
+            base.par_chunks_mut(w * TILE).enumerate().for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(sub, items), (ty, rows)| pass.tile_row(ty, rows, sub, items),
+            );
+            out.copy_from_slice(&base);
+            if opts.antialias {
+                out.par_chunks_mut(w)
+                    .enumerate()
+                    .for_each(|(v, row)| pass.edge_row(&base, v, row));
+            }
+        }
+        #[cfg(target_arch = "wasm32")]
+        {
+            let (mut sub, mut items) = (Vec::new(), Vec::new());
+            for (ty, rows) in base.chunks_mut(w * TILE).enumerate() {
+                pass.tile_row(ty, rows, &mut sub, &mut items);
+            }
+            out.copy_from_slice(&base);
+            if opts.antialias {
+                for (v, row) in out.chunks_mut(w).enumerate() {
+                    pass.edge_row(&base, v, row);
+                }
+            }
+        }
+        let frame = finish(&mut out, w, h, opts);
+        self.base = base;
+        self.out = out;
+        frame
+    }
+
+    /// Lists, per screen tile, the boxes whose projection may cover it. Works in undistorted
+    /// normalised coordinates, where box edges stay straight: the box, clipped to the near plane,
+    /// projects inside the bounds of its clipped vertices; tiles know their own bounds.
+    fn bin_boxes(&mut self, boxes: &[FrameBox], r_wc: &DMat3, c: DVec3) {
+        const NEAR: f64 = 1e-3;
+        for t in &mut self.tiles {
+            t.clear();
+        }
+        let r_cw = r_wc.transpose();
+        self.box_bounds.clear();
+        for (bi, b) in boxes.iter().enumerate() {
+            let cam: Vec<DVec3> = b
+                .corners
+                .iter()
+                .map(|p| r_cw * (p.as_dvec3() - c))
+                .collect();
+            let mut lo = [f64::INFINITY; 2];
+            let mut hi = [f64::NEG_INFINITY; 2];
+            let mut add = |p: DVec3| {
+                let (x, y) = (p.x / p.z, p.y / p.z);
+                lo = [lo[0].min(x), lo[1].min(y)];
+                hi = [hi[0].max(x), hi[1].max(y)];
+            };
+            for (i, p) in cam.iter().enumerate() {
+                if p.z >= NEAR {
+                    add(*p);
+                }
+                for bit in [1usize, 2, 4] {
+                    let q = cam[i | bit];
+                    if i & bit == 0 && (p.z >= NEAR) != (q.z >= NEAR) {
+                        let t = (NEAR - p.z) / (q.z - p.z);
+                        add(p.lerp(q, t));
+                    }
+                }
+            }
+            let (lo, hi) = ([lo[0] as f32, lo[1] as f32], [hi[0] as f32, hi[1] as f32]);
+            self.box_bounds.push([lo[0], lo[1], hi[0], hi[1]]);
+            if lo[0] > hi[0] {
+                continue; // wholly behind the camera
+            }
+            for (t, tb) in self.tiles.iter_mut().zip(&self.tile_bounds) {
+                if lo[0] <= tb[2] && hi[0] >= tb[0] && lo[1] <= tb[3] && hi[1] >= tb[1] {
+                    t.push(bi as u16);
+                }
+            }
+        }
+    }
+}
+
+/// What one frame's passes read: the scene, this frame's boxes and view, the renderer's tables.
+struct Pass<'a> {
+    scene: &'a Scene,
+    boxes: &'a [FrameBox<'a>],
+    view: &'a View,
+    rays: &'a [[f32; 2]],
+    tiles: &'a [Vec<u16>],
+    tile_bounds: &'a [[f32; 4]],
+    tiles_x: usize,
+    block_bounds: &'a [[f32; 4]],
+    blocks_x: usize,
+    box_bounds: &'a [[f32; 4]],
+    w: usize,
+    h: usize,
+}
+
+impl Pass<'_> {
+    /// Pass 1 over tile row `ty` (`rows`: its pixel rows of the first-pass image): one sample
+    /// at each pixel centre; whole tiles, then blocks, at once where they provably have one
+    /// value (`blocks`). `sub` and `items` are scratch.
+    fn tile_row(&self, ty: usize, rows: &mut [f32], sub: &mut Vec<u16>, items: &mut Vec<u32>) {
+        let (scene, boxes, view, w) = (self.scene, self.boxes, self.view, self.w);
+        let v_top = ty * TILE;
+        let v_end = v_top + rows.len() / w;
+        for tx in 0..self.tiles_x {
+            let t = ty * self.tiles_x + tx;
+            let list = &self.tiles[t];
+            let tb = &self.tile_bounds[t];
+            let constant = if list.is_empty() {
+                constant_tile(scene, view, tb)
+            } else {
+                None
+            }
+            .or_else(|| blocks::uniform(scene, boxes, list, view, tb, items));
+            let (u0, u1) = (tx * TILE, ((tx + 1) * TILE).min(w));
+            if let Some(c) = constant {
+                for v in v_top..v_end {
+                    let r = (v - v_top) * w;
+                    rows[r + u0..r + u1].fill(c);
+                }
+                continue;
+            }
+            for bv in (v_top..v_end).step_by(BLOCK) {
+                for bu in (u0..u1).step_by(BLOCK) {
+                    let bb = &self.block_bounds[(bv / BLOCK) * self.blocks_x + bu / BLOCK];
+                    sub.clear();
+                    sub.extend(list.iter().copied().filter(|&bi| {
+                        let o = &self.box_bounds[usize::from(bi)];
+                        o[0] <= bb[2] && o[2] >= bb[0] && o[1] <= bb[3] && o[3] >= bb[1]
+                    }));
+                    let (bu1, bv1) = ((bu + BLOCK).min(u1), (bv + BLOCK).min(v_end));
+                    let uniform = blocks::uniform(scene, boxes, sub, view, bb, items);
+                    for v in bv..bv1 {
+                        let r = (v - v_top) * w;
+                        match uniform {
+                            Some(c) => rows[r + bu..r + bu1].fill(c),
+                            None => {
+                                for u in bu..bu1 {
+                                    let [x, y] = self.rays[v * w + u];
+                                    rows[r + u] = shade(scene, boxes, sub, view, x, y);
+                                }
                             }
                         }
                     }
                 }
             }
         }
+    }
 
-        // Pass 2: supersample pixels on edges.
-        let mut out = std::mem::take(&mut self.out);
-        out.copy_from_slice(&self.base);
-        if opts.antialias {
-            for v in 0..h {
-                let row = v * w;
-                for u in 0..w {
-                    let i = row + u;
-                    let b = self.base[i];
-                    let differs = |j: usize| (self.base[j] - b).abs() > EDGE_THRESHOLD;
-                    let edge = (u > 0 && differs(i - 1))
-                        || (u + 1 < w && differs(i + 1))
-                        || (v > 0 && differs(i - w))
-                        || (v + 1 < h && differs(i + w));
-                    if edge {
-                        let list = &self.tiles[(v / TILE) * self.tiles_x + u / TILE];
-                        out[i] = self.supersample(scene, &boxes, list, &view, u, v);
-                    }
-                }
+    /// Pass 2 over pixel row `v`: pixels whose first-pass value differs from a neighbour's in
+    /// `base` are supersampled into `row`.
+    fn edge_row(&self, base: &[f32], v: usize, row: &mut [f32]) {
+        let (w, h) = (self.w, self.h);
+        let r = v * w;
+        for (u, px) in row.iter_mut().enumerate() {
+            let i = r + u;
+            let b = base[i];
+            let differs = |j: usize| (base[j] - b).abs() > EDGE_THRESHOLD;
+            let edge = (u > 0 && differs(i - 1))
+                || (u + 1 < w && differs(i + 1))
+                || (v > 0 && differs(i - w))
+                || (v + 1 < h && differs(i + w));
+            if edge {
+                let list = &self.tiles[(v / TILE) * self.tiles_x + u / TILE];
+                *px = self.supersample(list, u, v);
             }
         }
-        let frame = finish(&mut out, w, h, opts);
-        self.out = out;
-        frame
     }
 
     /// The mean of a 4 × 4 grid of samples over pixel (u, v). Its four corner samples go first;
     /// when they agree the pixel is taken as uniform (the edge that flagged it lies in the
     /// neighbour), which halves the cost of anti-aliasing.
-    fn supersample(
-        &self,
-        scene: &Scene,
-        boxes: &[FrameBox],
-        list: &[u16],
-        view: &View,
-        u: usize,
-        v: usize,
-    ) -> f32 {
-        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+    fn supersample(&self, list: &[u16], u: usize, v: usize) -> f32 {
+        let (scene, boxes, view) = (self.scene, self.boxes, self.view);
+        let (w, h) = (self.w, self.h);
         let i = v * w + u;
         // Ray derivatives across the pixel from the neighbours' table entries.
         let at = |uu: usize, vv: usize| self.rays[vv * w + uu];
@@ -301,52 +462,6 @@ impl Renderer {
             }
         }
         sum / (n * n) as f32
-    }
-
-    /// Lists, per screen tile, the boxes whose projection may cover it. Works in undistorted
-    /// normalised coordinates, where box edges stay straight: the box, clipped to the near plane,
-    /// projects inside the bounds of its clipped vertices; tiles know their own bounds.
-    fn bin_boxes(&mut self, boxes: &[FrameBox], r_wc: &DMat3, c: DVec3) {
-        const NEAR: f64 = 1e-3;
-        for t in &mut self.tiles {
-            t.clear();
-        }
-        let r_cw = r_wc.transpose();
-        for (bi, b) in boxes.iter().enumerate() {
-            let cam: Vec<DVec3> = b
-                .corners
-                .iter()
-                .map(|p| r_cw * (p.as_dvec3() - c))
-                .collect();
-            let mut lo = [f64::INFINITY; 2];
-            let mut hi = [f64::NEG_INFINITY; 2];
-            let mut add = |p: DVec3| {
-                let (x, y) = (p.x / p.z, p.y / p.z);
-                lo = [lo[0].min(x), lo[1].min(y)];
-                hi = [hi[0].max(x), hi[1].max(y)];
-            };
-            for (i, p) in cam.iter().enumerate() {
-                if p.z >= NEAR {
-                    add(*p);
-                }
-                for bit in [1usize, 2, 4] {
-                    let q = cam[i | bit];
-                    if i & bit == 0 && (p.z >= NEAR) != (q.z >= NEAR) {
-                        let t = (NEAR - p.z) / (q.z - p.z);
-                        add(p.lerp(q, t));
-                    }
-                }
-            }
-            if lo[0] > hi[0] {
-                continue; // wholly behind the camera
-            }
-            let (lo, hi) = ([lo[0] as f32, lo[1] as f32], [hi[0] as f32, hi[1] as f32]);
-            for (t, tb) in self.tiles.iter_mut().zip(&self.tile_bounds) {
-                if lo[0] <= tb[2] && hi[0] >= tb[0] && lo[1] <= tb[3] && hi[1] >= tb[1] {
-                    t.push(bi as u16);
-                }
-            }
-        }
     }
 }
 
@@ -416,39 +531,43 @@ struct View {
 }
 
 /// Brightness (0..1 at gain 1) seen along the ray through normalised coordinates (x, y).
+/// The same value as the reference's `shade`, in another order: the boxes are tested against
+/// the floor's distance first, and the floor's print is looked up only where no box is in front.
 #[inline]
 fn shade(scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, x: f32, y: f32) -> f32 {
     let d = view.cz + view.cx * x + view.cy * y;
     let mut best_t = f32::INFINITY;
-    let mut value = HALL_LEVEL;
+    let mut floor = None;
     if d.z < 0.0 {
         let t = -view.o.z / d.z;
         let px = view.o.x + t * d.x;
         let py = view.o.y + t * d.y;
         if px.abs() < HALL_RADIUS && py.abs() < HALL_RADIUS {
             best_t = t;
-            value = scene.floor_albedo_at(px, py);
+            floor = Some((px, py));
         }
     }
-    if list.is_empty() {
-        return value;
-    }
-    let inv = d.recip();
-    let mut hit: Option<(&FrameBox, usize)> = None;
-    for &bi in list {
-        let b = &boxes[bi as usize];
-        if let Some((t, face)) = b.hit(d, inv)
-            && t < best_t
-        {
-            best_t = t;
-            hit = Some((b, face));
+    if !list.is_empty() {
+        let inv = d.recip();
+        let mut hit: Option<(&FrameBox, usize)> = None;
+        for &bi in list {
+            let b = &boxes[bi as usize];
+            if let Some((t, face)) = b.hit(d, inv)
+                && t < best_t
+            {
+                best_t = t;
+                hit = Some((b, face));
+            }
+        }
+        if let Some((b, face)) = hit {
+            let p = view.o + d * best_t;
+            return Scene::face_albedo_at(b.src, face, p) * face_shade(b.src.face_normal(face));
         }
     }
-    if let Some((b, face)) = hit {
-        let p = view.o + d * best_t;
-        value = Scene::face_albedo_at(b.src, face, p) * face_shade(b.src.face_normal(face));
+    match floor {
+        Some((px, py)) => scene.floor_albedo_at(px, py),
+        None => HALL_LEVEL,
     }
-    value
 }
 
 /// The value of every pixel of a tile without boxes when it provably has one: all its rays leave
@@ -497,10 +616,22 @@ fn finish(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame
     Frame {
         width: w as u32,
         height: h as u32,
-        pixels: img
-            .iter()
-            .map(|&v| v.round().clamp(0.0, 255.0) as u8)
-            .collect(),
+        pixels: img.iter().map(|&v| quantise(v)).collect(),
+    }
+}
+
+/// `v.round().clamp(0.0, 255.0) as u8` without libm's `roundf` (a call per pixel on baseline
+/// x86-64): below 2^23 a float's fraction `v - trunc(v)` is exact, so comparing it with 0.5
+/// rounds half away from zero as `round` does. NaN gives 0, as the cast does.
+#[inline(always)]
+fn quantise(v: f32) -> u8 {
+    if v >= 254.5 {
+        255
+    } else if v > 0.0 {
+        let i = v as u32;
+        (i + u32::from(v - i as f32 >= 0.5)) as u8
+    } else {
+        0
     }
 }
 

@@ -983,3 +983,69 @@ fn the_readme_tour_shows_markers_correcting_the_odometrys_drift_and_the_ml_model
         assert!(n > 300, "{name}: {n} pixels of its colour");
     }
 }
+
+/// `rafsim dataset` takes its share from a Kubernetes Indexed Job (`JOB_COMPLETION_INDEX`, and
+/// the count the job file sets) when no `--shard` is given; `dataset merge` joins the shares
+/// into the unsharded files, byte for byte.
+#[test]
+fn dataset_shards_from_an_indexed_job_merge_to_the_unsharded_files() {
+    let dir = common::tmp();
+    let out = |n: &str| common::p(&dir.path().join(n)).to_string();
+    let level = common::p(&common::official_path()).to_string();
+    let make = |name: &str, env: &[(&str, &str)]| {
+        let mut cmd = std::process::Command::new(common::bin());
+        cmd.args(["dataset", "--level", &level, "--kind", "a"])
+            .args(["--grid", "0.25", "--headings", "3", "--out", &out(name)])
+            .current_dir(common::root());
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    make("whole", &[]);
+    make(
+        "k0",
+        &[("JOB_COMPLETION_INDEX", "0"), ("RAFSIM_SHARD_COUNT", "2")],
+    );
+    make(
+        "k1",
+        &[("JOB_COMPLETION_INDEX", "1"), ("RAFSIM_SHARD_COUNT", "2")],
+    );
+    let o = common::run(&[
+        "dataset",
+        "merge",
+        "--out",
+        &out("merged"),
+        &out("k1"),
+        &out("k0"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["observations.csv", "images.csv", "meta.json"] {
+        let a = std::fs::read(dir.path().join("whole").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("merged").join(f)).unwrap();
+        assert!(a == b, "{f} differs after merging the job's shards");
+    }
+    // One share alone is not the dataset; an index past the count is refused as input.
+    let k0 = std::fs::read(dir.path().join("k0").join("images.csv")).unwrap();
+    assert_ne!(
+        k0,
+        std::fs::read(dir.path().join("whole").join("images.csv")).unwrap()
+    );
+    let o = std::process::Command::new(common::bin())
+        .args([
+            "dataset",
+            "--level",
+            &level,
+            "--kind",
+            "a",
+            "--out",
+            &out("bad"),
+        ])
+        .env("JOB_COMPLETION_INDEX", "2")
+        .env("RAFSIM_SHARD_COUNT", "2")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("JOB_COMPLETION_INDEX"));
+}

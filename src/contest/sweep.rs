@@ -121,7 +121,7 @@ impl Sweep {
             .collect()
     }
 
-    /// Pair `i`'s scenario, as `rafsim match --seed s --localizer L` prepares it.
+    /// A pair's scenario, as `rafsim match --seed s --localizer L` prepares it.
     pub fn prepare(&self, seed: u64, localizer: &str) -> Result<Prepared, FileError> {
         scenario::prepare(
             &self.text,

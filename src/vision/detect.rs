@@ -1,5 +1,4 @@
-//! The ArUco detector in pure Rust (no C: it builds for wasm32; its three threshold windows run
-//! in parallel on native, one after another on wasm32, with the same result). It follows OpenCV
+//! The ArUco detector in pure Rust (no threads, no C: it builds for wasm32). It follows OpenCV
 //! 4.6's `aruco::detectMarkers` step by step, with OpenCV's default parameters, so the two can
 //! be compared candidate for candidate:
 //!
@@ -276,17 +275,9 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
         return out;
     }
     let sums = BoxSums::new(img, p.adaptive_thresh_win_size_max as usize / 2);
-    let mut wins = Vec::new();
     let mut win = p.adaptive_thresh_win_size_min.max(3) | 1;
     while win <= p.adaptive_thresh_win_size_max {
-        wins.push(win);
-        win += p.adaptive_thresh_win_size_step.max(1);
-    }
-    // Each window's candidates depend on nothing else: on native, the windows in parallel,
-    // gathered in window order (the same list whatever the threads).
-    let per_window = |&win: &u32| -> Vec<Candidate> {
         let binary = sums.threshold_bits(img, win as usize, p.adaptive_thresh_constant);
-        let mut found = Vec::new();
         // Markers are dark squares on light ground: their outline is an outer border.
         for border in outer_borders(&binary, min_perimeter, max_perimeter) {
             let points: Vec<Point<i32>> = border.iter().map(|&(x, y)| Point::new(x, y)).collect();
@@ -297,22 +288,14 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
             }
             let approx = polish(&points, &approx);
             if let Some(corners) = quad(&approx, n, w, h, p) {
-                found.push(Candidate {
+                out.push(Candidate {
                     corners,
                     perimeter: n,
                 });
             }
         }
-        found
-    };
-    #[cfg(not(target_arch = "wasm32"))]
-    let found: Vec<Vec<Candidate>> = {
-        use rayon::prelude::*;
-        wins.par_iter().map(per_window).collect()
-    };
-    #[cfg(target_arch = "wasm32")]
-    let found: Vec<Vec<Candidate>> = wins.iter().map(per_window).collect();
-    out.extend(found.into_iter().flatten());
+        win += p.adaptive_thresh_win_size_step.max(1);
+    }
     out
 }
 

@@ -7,8 +7,10 @@
 //! wall) are convex, so where the four corner rays land in one region, every ray of the block
 //! does. Which surface a ray meets first is proved the same way: the corner rays all enter one
 //! face of one box, and every other box is farther from the camera than the farthest of those
-//! four hits. Each test keeps a margin (a micrometre, a thousandth of a marker cell) so that the
-//! per-pixel floats of [`super::shade`] cannot land elsewhere; the result is then the very value
+//! four hits. Each test keeps a margin (a tenth of a millimetre for a face's edges and the floor,
+//! a millimetre or a thousandth of a marker cell for regions of the print, a relative 1e-5 on
+//! distances: thousands of times the floats' rounding) so that the per-pixel floats of
+//! [`super::shade`] cannot land elsewhere; the result is then the very value
 //! `shade` computes, and the frames stay byte-identical to the reference ray caster's (tested).
 
 use glam::{Vec2, Vec3};

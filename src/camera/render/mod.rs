@@ -379,6 +379,14 @@ impl Pass<'_> {
                         let r = (v - v_top) * w;
                         match uniform {
                             Some(c) => rows[r + bu..r + bu1].fill(c),
+                            None if bu1 - bu == 4 => {
+                                let at = v * w + bu;
+                                let rays = &self.rays[at..at + 4];
+                                let xs = [rays[0][0], rays[1][0], rays[2][0], rays[3][0]];
+                                let ys = [rays[0][1], rays[1][1], rays[2][1], rays[3][1]];
+                                rows[r + bu..r + bu1]
+                                    .copy_from_slice(&shade4(scene, boxes, sub, view, &xs, &ys));
+                            }
                             None => {
                                 for u in bu..bu1 {
                                     let [x, y] = self.rays[v * w + u];
@@ -432,34 +440,49 @@ impl Pass<'_> {
         let [x0, y0] = self.rays[i];
         let n = SUBSAMPLES;
         let offset = |k: usize| (k as f32 + 0.5) / n as f32 - 0.5;
-        let sample = |sx: usize, sy: usize| {
-            let (du, dv) = (offset(sx), offset(sy));
-            shade(
-                scene,
-                boxes,
-                list,
-                view,
-                x0 + du * ddu[0] + dv * ddv[0],
-                y0 + du * ddu[1] + dv * ddv[1],
-            )
+        let at_offsets = |pts: [(usize, usize); 4]| {
+            let mut xs = [0.0; 4];
+            let mut ys = [0.0; 4];
+            for (k, (sx, sy)) in pts.into_iter().enumerate() {
+                let (du, dv) = (offset(sx), offset(sy));
+                xs[k] = x0 + du * ddu[0] + dv * ddv[0];
+                ys[k] = y0 + du * ddu[1] + dv * ddv[1];
+            }
+            shade4(scene, boxes, list, view, &xs, &ys)
         };
-        let corners = [
-            sample(0, 0),
-            sample(n - 1, 0),
-            sample(0, n - 1),
-            sample(n - 1, n - 1),
-        ];
+        let corners = at_offsets([(0, 0), (n - 1, 0), (0, n - 1), (n - 1, n - 1)]);
         if corners.iter().all(|&c| c == corners[0]) {
             return corners[0];
         }
+        // The other twelve, four at a time, summed in the reference's order.
+        const _: () = assert!(SUBSAMPLES == 4);
+        const INNER: [(usize, usize); 12] = [
+            (1, 0),
+            (2, 0),
+            (0, 1),
+            (1, 1),
+            (2, 1),
+            (3, 1),
+            (0, 2),
+            (1, 2),
+            (2, 2),
+            (3, 2),
+            (1, 3),
+            (2, 3),
+        ];
+        let mut inner = [0.0f32; 12];
+        for g in 0..3 {
+            let pts = [
+                INNER[4 * g],
+                INNER[4 * g + 1],
+                INNER[4 * g + 2],
+                INNER[4 * g + 3],
+            ];
+            inner[4 * g..4 * g + 4].copy_from_slice(&at_offsets(pts));
+        }
         let mut sum: f32 = corners.iter().sum();
-        for sy in 0..n {
-            for sx in 0..n {
-                let corner = (sx == 0 || sx == n - 1) && (sy == 0 || sy == n - 1);
-                if !corner {
-                    sum += sample(sx, sy);
-                }
-            }
+        for v in inner {
+            sum += v;
         }
         sum / (n * n) as f32
     }
@@ -570,6 +593,83 @@ fn shade(scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, x: f32, y
     }
 }
 
+/// [`shade`] for four rays at once: the same floats lane by lane (every operation is the
+/// scalar one, written over arrays so that the compiler can run the four lanes side by side:
+/// the divisions and slab tests are most of a ray's cost).
+#[inline]
+fn shade4(
+    scene: &Scene,
+    boxes: &[FrameBox],
+    list: &[u16],
+    view: &View,
+    xs: &[f32; 4],
+    ys: &[f32; 4],
+) -> [f32; 4] {
+    let (o, cx, cy, cz) = (view.o, view.cx, view.cy, view.cz);
+    let mut dx = [0.0f32; 4];
+    let mut dy = [0.0f32; 4];
+    let mut dz = [0.0f32; 4];
+    for k in 0..4 {
+        dx[k] = cz.x + cx.x * xs[k] + cy.x * ys[k];
+        dy[k] = cz.y + cx.y * xs[k] + cy.y * ys[k];
+        dz[k] = cz.z + cx.z * xs[k] + cy.z * ys[k];
+    }
+    let mut best_t = [f32::INFINITY; 4];
+    let mut on_floor = [false; 4];
+    let mut fx = [0.0f32; 4];
+    let mut fy = [0.0f32; 4];
+    for k in 0..4 {
+        let t = -o.z / dz[k];
+        let px = o.x + t * dx[k];
+        let py = o.y + t * dy[k];
+        let ok = dz[k] < 0.0 && px.abs() < HALL_RADIUS && py.abs() < HALL_RADIUS;
+        on_floor[k] = ok;
+        best_t[k] = if ok { t } else { f32::INFINITY };
+        fx[k] = px;
+        fy[k] = py;
+    }
+    let mut hit_box = [u16::MAX; 4];
+    let mut hit_face = [0usize; 4];
+    if !list.is_empty() {
+        let mut ix = [0.0f32; 4];
+        let mut iy = [0.0f32; 4];
+        let mut iz = [0.0f32; 4];
+        for k in 0..4 {
+            ix[k] = 1.0 / dx[k];
+            iy[k] = 1.0 / dy[k];
+            iz[k] = 1.0 / dz[k];
+        }
+        for &bi in list {
+            let b = &boxes[usize::from(bi)];
+            for k in 0..4 {
+                let d = Vec3::new(dx[k], dy[k], dz[k]);
+                if let Some((t, face)) = b.hit(d, Vec3::new(ix[k], iy[k], iz[k]))
+                    && t < best_t[k]
+                {
+                    best_t[k] = t;
+                    hit_box[k] = bi;
+                    hit_face[k] = face;
+                }
+            }
+        }
+    }
+    let mut out = [0.0f32; 4];
+    for k in 0..4 {
+        out[k] = if hit_box[k] != u16::MAX {
+            let b = &boxes[usize::from(hit_box[k])];
+            let d = Vec3::new(dx[k], dy[k], dz[k]);
+            let p = o + d * best_t[k];
+            let face = hit_face[k];
+            Scene::face_albedo_at(b.src, face, p) * face_shade(b.src.face_normal(face))
+        } else if on_floor[k] {
+            scene.floor_albedo_at(fx[k], fy[k])
+        } else {
+            HALL_LEVEL
+        };
+    }
+    out
+}
+
 /// The value of every pixel of a tile without boxes when it provably has one: all its rays leave
 /// upwards (the hall), or all land on the sheet in floor buckets with nothing printed. Exact: the
 /// tile's rays lie in the rectangle `b` of normalised coordinates, whose floor footprint is the
@@ -599,6 +699,14 @@ fn constant_tile(scene: &Scene, view: &View, b: &[f32; 4]) -> Option<f32> {
 /// Gain, blur, noise and quantisation.
 fn finish(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame {
     let scale = WHITE_LEVEL * opts.gain;
+    if opts.blur_sigma <= 0.0 && opts.noise_sigma <= 0.0 {
+        // Gain and quantisation in one pass (the same floats).
+        return Frame {
+            width: w as u32,
+            height: h as u32,
+            pixels: img.iter().map(|&v| quantise(v * scale)).collect(),
+        };
+    }
     for p in img.iter_mut() {
         *p *= scale;
     }
@@ -666,4 +774,33 @@ fn gaussian_blur(img: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::quantise;
+
+    /// `quantise` is `round`, clamp and cast, on every value a frame can hold and beyond:
+    /// each step of a quarter grey level, the halves and their neighbouring floats, negative
+    /// values, the bounds, infinities and NaN.
+    #[test]
+    fn quantise_is_round_clamp_and_cast() {
+        let reference = |v: f32| v.round().clamp(0.0, 255.0) as u8;
+        let mut values: Vec<f32> = (-40..1200).map(|i| i as f32 * 0.25).collect();
+        for k in -2..260 {
+            let half = k as f32 + 0.5;
+            values.extend([half, half.next_down(), half.next_up()]);
+        }
+        values.extend([
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::MAX,
+            -0.0,
+            1e-30,
+        ]);
+        for v in values {
+            assert_eq!(quantise(v), reference(v), "{v}");
+        }
+    }
 }

@@ -4,9 +4,13 @@
 //! through every box of its screen tile, then 4 × 4 supersampling where neighbours differ.
 
 use glam::{DMat3, DVec2, DVec3, Mat3, Vec3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 
 use super::{
-    EDGE_THRESHOLD, Frame, HALL_LEVEL, HALL_RADIUS, LIGHT, RenderOptions, SUBSAMPLES, TILE, finish,
+    EDGE_THRESHOLD, Frame, HALL_LEVEL, HALL_RADIUS, LIGHT, RenderOptions, SUBSAMPLES, TILE,
+    WHITE_LEVEL, gaussian_blur,
 };
 use crate::camera::CameraConfig;
 use crate::camera::scene::{PartBox, Scene, SceneBox};
@@ -398,4 +402,31 @@ fn constant_tile(scene: &Scene, view: &View, b: &[f32; 4]) -> Option<f32> {
         hi = hi.max(p);
     }
     scene.floor_is_plain(lo, hi).then_some(scene.floor_albedo)
+}
+
+/// Gain, blur, noise and quantisation, as the renderer did them (libm's `round`).
+fn finish(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame {
+    let scale = WHITE_LEVEL * opts.gain;
+    for p in img.iter_mut() {
+        *p *= scale;
+    }
+    if opts.blur_sigma > 0.0 {
+        *img = gaussian_blur(img, w, h, opts.blur_sigma);
+    }
+    if opts.noise_sigma > 0.0 {
+        let mut rng = ChaCha8Rng::seed_from_u64(opts.noise_seed);
+        if let Ok(n) = Normal::new(0.0f32, opts.noise_sigma) {
+            for p in img.iter_mut() {
+                *p += n.sample(&mut rng);
+            }
+        }
+    }
+    Frame {
+        width: w as u32,
+        height: h as u32,
+        pixels: img
+            .iter()
+            .map(|&v| v.round().clamp(0.0, 255.0) as u8)
+            .collect(),
+    }
 }

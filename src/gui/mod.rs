@@ -411,10 +411,15 @@ pub struct FrameStats {
     /// Seconds, summed over the frames counted.
     pub frame: f64,
     pub sim: f64,
+    /// The simulation's wall time: the CPU of its thread and whatever its rayon helpers take
+    /// while it waits for them (the render's rows run on every core).
+    pub sim_wall: f64,
+    /// Simulated seconds of the ticks counted.
+    pub simulated: f64,
     pub ours: f64,
     pub ticks: u64,
     last_tick: u64,
-    sim_mark: Option<f64>,
+    sim_mark: Option<(f64, bevy::platform::time::Instant)>,
 }
 
 impl FrameStats {
@@ -428,12 +433,15 @@ impl FrameStats {
     pub fn summary(&self) -> String {
         let n = self.frames.saturating_sub(Self::WARMUP).max(1) as f64;
         format!(
-            "frames {} (after {} warm-up): frame {:.2} ms (wall), simulation {:.2} ms CPU ({:.1} ticks), our systems and UI {:.2} ms CPU",
+            "frames {} (after {} warm-up): frame {:.2} ms (wall), simulation {:.2} ms CPU on its thread, {:.2} ms wall ({:.1} ticks, {:.1} % of the {:.1} ms they simulate), our systems and UI {:.2} ms CPU",
             self.frames.saturating_sub(Self::WARMUP),
             Self::WARMUP,
             1000.0 * self.frame / n,
             1000.0 * self.sim / n,
+            1000.0 * self.sim_wall / n,
             self.ticks as f64 / n,
+            100.0 * self.sim_wall / self.simulated.max(1e-9),
+            1000.0 * self.simulated / n,
             1000.0 * self.ours / n
         )
     }
@@ -478,17 +486,23 @@ impl Drop for Span {
 
 // Exclusive: they run on the thread that runs the fixed loop, so the thread clock is its own.
 fn sim_begin(world: &mut World) {
-    world.resource_mut::<FrameStats>().sim_mark = Some(thread_cpu());
+    world.resource_mut::<FrameStats>().sim_mark =
+        Some((thread_cpu(), bevy::platform::time::Instant::now()));
 }
 
 fn sim_end(world: &mut World) {
-    let tick = world.get_resource::<Clock>().map_or(0, |c| c.tick);
+    let (tick, hz) = world
+        .get_resource::<Clock>()
+        .map_or((0, 1), |c| (c.tick, c.tick_hz.max(1)));
     let mut s = world.resource_mut::<FrameStats>();
-    if let Some(m) = s.sim_mark.take()
+    if let Some((cpu, wall)) = s.sim_mark.take()
         && s.counting()
     {
-        s.sim += thread_cpu() - m;
-        s.ticks += tick.saturating_sub(s.last_tick);
+        s.sim += thread_cpu() - cpu;
+        s.sim_wall += wall.elapsed().as_secs_f64();
+        let ticks = tick.saturating_sub(s.last_tick);
+        s.ticks += ticks;
+        s.simulated += ticks as f64 / f64::from(hz);
     }
     s.last_tick = tick;
 }

@@ -10,7 +10,7 @@
 //! four hits. Each test keeps a margin (a tenth of a millimetre for a face's edges and the floor,
 //! a millimetre or a thousandth of a marker cell for regions of the print, a relative 1e-5 on
 //! distances: thousands of times the floats' rounding) so that the per-pixel floats of
-//! [`super::shade`] cannot land elsewhere; the result is then the very value
+//! [`super::shade4`] cannot land elsewhere; the result is then the very value
 //! `shade` computes, and the frames stay byte-identical to the reference ray caster's (tested).
 
 use glam::{Vec2, Vec3};
@@ -40,7 +40,7 @@ enum Fit {
 }
 
 /// The one value every ray in the rectangle `b` (x min, y min, x max, y max of normalised
-/// coordinates) would be shaded with by [`super::shade`] over the boxes `list`, when provable.
+/// coordinates) would be shaded with by [`super::shade4`] over the boxes `list`, when provable.
 /// `items` is scratch space.
 pub(super) fn uniform(
     scene: &Scene,

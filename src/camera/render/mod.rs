@@ -1,6 +1,6 @@
 //! CPU renderer of the robot's camera: the level's floor, markers, walls and parts, drawn into
-//! an 8-bit grayscale frame. Deterministic (same inputs → identical bytes): single-threaded,
-//! fixed evaluation order, seeded noise.
+//! an 8-bit grayscale frame. Deterministic (same inputs → identical bytes, whatever the threads:
+//! each pixel is computed from its own rays alone), seeded noise.
 //!
 //! Written here rather than on a GPU so that headless runs, CI and datasets get bit-identical
 //! frames on any machine. The scene is small (one floor plane, a few dozen boxes), so it is a ray
@@ -9,19 +9,21 @@
 //! tiles their projected bounds cover, and anti-aliasing by adaptive supersampling (4 × 4
 //! samples where neighbouring pixels differ).
 
-use glam::{DMat3, DVec2, DVec3, Mat3, Vec3};
+use glam::{DMat3, DVec3, Vec3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 mod blocks;
+mod geometry;
 mod reference;
 pub use reference::ReferenceRenderer;
 
 use super::CameraConfig;
-use super::scene::{PartBox, Scene, SceneBox};
+use super::scene::{PartBox, Scene};
 use crate::math::Pose2;
+use geometry::{FrameBox, Grid, View, constant_tile, face_shade, overlaps, ray_bounds};
 
 /// An 8-bit grayscale image, row-major.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -95,89 +97,40 @@ const BLOCK: usize = 4;
 const EDGE_THRESHOLD: f32 = 0.01;
 const SUBSAMPLES: usize = 4;
 
-fn face_shade(n: Vec3) -> f32 {
-    0.75 + 0.29 * n.dot(LIGHT)
-}
-
 /// A renderer for one camera: owns the ray table and scratch buffers (reused across frames).
 pub struct Renderer {
     camera: CameraConfig,
-    /// Undistorted normalised coordinates (x/z, y/z) of each pixel centre.
-    rays: Vec<[f32; 2]>,
+    grid: Grid,
     base: Vec<f32>,
     out: Vec<f32>,
-    tiles: Vec<Vec<u16>>,
-    /// Per tile: bounds (x min, y min, x max, y max) of its rays' normalised coordinates,
-    /// including the neighbouring pixels that supersampling reaches into.
-    tile_bounds: Vec<[f32; 4]>,
-    tiles_x: usize,
     /// Per block of BLOCK × BLOCK pixels: the bounds of its own rays' coordinates.
     block_bounds: Vec<[f32; 4]>,
     blocks_x: usize,
-    /// This frame's boxes' projected bounds (x min, y min, x max, y max), as binned.
-    box_bounds: Vec<[f32; 4]>,
 }
 
 impl Renderer {
     pub fn new(camera: &CameraConfig) -> Self {
-        let (w, h) = (camera.width as usize, camera.height as usize);
-        let mut rays = Vec::with_capacity(w * h);
-        for v in 0..h {
-            for u in 0..w {
-                let p = camera.undistort_pixel(DVec2::new(u as f64, v as f64));
-                rays.push([p.x as f32, p.y as f32]);
-            }
-        }
-        let tiles_x = w.div_ceil(TILE);
-        let tiles_y = h.div_ceil(TILE);
-        let mut tile_bounds = Vec::with_capacity(tiles_x * tiles_y);
-        for ty in 0..tiles_y {
-            for tx in 0..tiles_x {
-                let mut b = [
-                    f32::INFINITY,
-                    f32::INFINITY,
-                    f32::NEG_INFINITY,
-                    f32::NEG_INFINITY,
-                ];
-                for v in (ty * TILE).saturating_sub(1)..((ty + 1) * TILE + 1).min(h) {
-                    for u in (tx * TILE).saturating_sub(1)..((tx + 1) * TILE + 1).min(w) {
-                        let [x, y] = rays[v * w + u];
-                        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
-                    }
-                }
-                tile_bounds.push(b);
-            }
-        }
+        let grid = Grid::new(camera);
+        let (w, h) = (grid.w, grid.h);
         let (blocks_x, blocks_y) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
         let mut block_bounds = Vec::with_capacity(blocks_x * blocks_y);
         for by in 0..blocks_y {
             for bx in 0..blocks_x {
-                let mut b = [
-                    f32::INFINITY,
-                    f32::INFINITY,
-                    f32::NEG_INFINITY,
-                    f32::NEG_INFINITY,
-                ];
-                for v in by * BLOCK..((by + 1) * BLOCK).min(h) {
-                    for u in bx * BLOCK..((bx + 1) * BLOCK).min(w) {
-                        let [x, y] = rays[v * w + u];
-                        b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
-                    }
-                }
-                block_bounds.push(b);
+                block_bounds.push(ray_bounds(
+                    &grid.rays,
+                    w,
+                    bx * BLOCK..((bx + 1) * BLOCK).min(w),
+                    by * BLOCK..((by + 1) * BLOCK).min(h),
+                ));
             }
         }
         Self {
             camera: camera.clone(),
-            rays,
+            grid,
             base: vec![0.0; w * h],
             out: vec![0.0; w * h],
-            tiles: vec![Vec::new(); tiles_x * tiles_y],
-            tile_bounds,
-            tiles_x,
             block_bounds,
             blocks_x,
-            box_bounds: Vec::new(),
         }
     }
 
@@ -214,28 +167,16 @@ impl Renderer {
             .chain(part_boxes.iter())
             .map(|b| FrameBox::new(b, o))
             .collect();
-        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        self.bin_boxes(&boxes, r_wc, c);
-        let view = View {
-            o: c.as_vec3(),
-            cx: r_wc.x_axis.as_vec3(),
-            cy: r_wc.y_axis.as_vec3(),
-            cz: r_wc.z_axis.as_vec3(),
-        };
-
+        let (w, h) = (self.grid.w, self.grid.h);
+        self.grid.bin_boxes(&boxes, r_wc, c);
+        let view = View::new(r_wc, c);
         let pass = Pass {
             scene,
             boxes: &boxes,
             view: &view,
-            rays: &self.rays,
-            tiles: &self.tiles,
-            tile_bounds: &self.tile_bounds,
-            tiles_x: self.tiles_x,
+            grid: &self.grid,
             block_bounds: &self.block_bounds,
             blocks_x: self.blocks_x,
-            box_bounds: &self.box_bounds,
-            w,
-            h,
         };
         let mut base = std::mem::take(&mut self.base);
         let mut out = std::mem::take(&mut self.out);
@@ -273,54 +214,6 @@ impl Renderer {
         self.out = out;
         frame
     }
-
-    /// Lists, per screen tile, the boxes whose projection may cover it. Works in undistorted
-    /// normalised coordinates, where box edges stay straight: the box, clipped to the near plane,
-    /// projects inside the bounds of its clipped vertices; tiles know their own bounds.
-    fn bin_boxes(&mut self, boxes: &[FrameBox], r_wc: &DMat3, c: DVec3) {
-        const NEAR: f64 = 1e-3;
-        for t in &mut self.tiles {
-            t.clear();
-        }
-        let r_cw = r_wc.transpose();
-        self.box_bounds.clear();
-        for (bi, b) in boxes.iter().enumerate() {
-            let cam: Vec<DVec3> = b
-                .corners
-                .iter()
-                .map(|p| r_cw * (p.as_dvec3() - c))
-                .collect();
-            let mut lo = [f64::INFINITY; 2];
-            let mut hi = [f64::NEG_INFINITY; 2];
-            let mut add = |p: DVec3| {
-                let (x, y) = (p.x / p.z, p.y / p.z);
-                lo = [lo[0].min(x), lo[1].min(y)];
-                hi = [hi[0].max(x), hi[1].max(y)];
-            };
-            for (i, p) in cam.iter().enumerate() {
-                if p.z >= NEAR {
-                    add(*p);
-                }
-                for bit in [1usize, 2, 4] {
-                    let q = cam[i | bit];
-                    if i & bit == 0 && (p.z >= NEAR) != (q.z >= NEAR) {
-                        let t = (NEAR - p.z) / (q.z - p.z);
-                        add(p.lerp(q, t));
-                    }
-                }
-            }
-            let (lo, hi) = ([lo[0] as f32, lo[1] as f32], [hi[0] as f32, hi[1] as f32]);
-            self.box_bounds.push([lo[0], lo[1], hi[0], hi[1]]);
-            if lo[0] > hi[0] {
-                continue; // wholly behind the camera
-            }
-            for (t, tb) in self.tiles.iter_mut().zip(&self.tile_bounds) {
-                if lo[0] <= tb[2] && hi[0] >= tb[0] && lo[1] <= tb[3] && hi[1] >= tb[1] {
-                    t.push(bi as u16);
-                }
-            }
-        }
-    }
 }
 
 /// What one frame's passes read: the scene, this frame's boxes and view, the renderer's tables.
@@ -328,15 +221,9 @@ struct Pass<'a> {
     scene: &'a Scene,
     boxes: &'a [FrameBox<'a>],
     view: &'a View,
-    rays: &'a [[f32; 2]],
-    tiles: &'a [Vec<u16>],
-    tile_bounds: &'a [[f32; 4]],
-    tiles_x: usize,
+    grid: &'a Grid,
     block_bounds: &'a [[f32; 4]],
     blocks_x: usize,
-    box_bounds: &'a [[f32; 4]],
-    w: usize,
-    h: usize,
 }
 
 impl Pass<'_> {
@@ -344,13 +231,14 @@ impl Pass<'_> {
     /// at each pixel centre; whole tiles, then blocks, at once where they provably have one
     /// value (`blocks`). `sub` and `items` are scratch.
     fn tile_row(&self, ty: usize, rows: &mut [f32], sub: &mut Vec<u16>, items: &mut Vec<u32>) {
-        let (scene, boxes, view, w) = (self.scene, self.boxes, self.view, self.w);
+        let (scene, boxes, view, g) = (self.scene, self.boxes, self.view, self.grid);
+        let w = g.w;
         let v_top = ty * TILE;
         let v_end = v_top + rows.len() / w;
-        for tx in 0..self.tiles_x {
-            let t = ty * self.tiles_x + tx;
-            let list = &self.tiles[t];
-            let tb = &self.tile_bounds[t];
+        for tx in 0..g.tiles_x {
+            let t = ty * g.tiles_x + tx;
+            let list = &g.tiles[t];
+            let tb = &g.tile_bounds[t];
             let constant = if list.is_empty() {
                 constant_tile(scene, view, tb)
             } else {
@@ -369,29 +257,28 @@ impl Pass<'_> {
                 for bu in (u0..u1).step_by(BLOCK) {
                     let bb = &self.block_bounds[(bv / BLOCK) * self.blocks_x + bu / BLOCK];
                     sub.clear();
-                    sub.extend(list.iter().copied().filter(|&bi| {
-                        let o = &self.box_bounds[usize::from(bi)];
-                        o[0] <= bb[2] && o[2] >= bb[0] && o[1] <= bb[3] && o[3] >= bb[1]
-                    }));
+                    sub.extend(
+                        list.iter()
+                            .copied()
+                            .filter(|&bi| overlaps(&g.box_bounds[usize::from(bi)], bb)),
+                    );
                     let (bu1, bv1) = ((bu + BLOCK).min(u1), (bv + BLOCK).min(v_end));
                     let uniform = blocks::uniform(scene, boxes, sub, view, bb, items);
                     for v in bv..bv1 {
                         let r = (v - v_top) * w;
                         match uniform {
                             Some(c) => rows[r + bu..r + bu1].fill(c),
-                            None if bu1 - bu == 4 => {
-                                let at = v * w + bu;
-                                let rays = &self.rays[at..at + 4];
-                                let xs = [rays[0][0], rays[1][0], rays[2][0], rays[3][0]];
-                                let ys = [rays[0][1], rays[1][1], rays[2][1], rays[3][1]];
-                                rows[r + bu..r + bu1]
-                                    .copy_from_slice(&shade4(scene, boxes, sub, view, &xs, &ys));
-                            }
                             None => {
-                                for u in bu..bu1 {
-                                    let [x, y] = self.rays[v * w + u];
-                                    rows[r + u] = shade(scene, boxes, sub, view, x, y);
+                                // Four lanes; a narrower block at the frame's edge repeats its
+                                // last pixel's ray and keeps only its own lanes.
+                                let (mut xs, mut ys) = ([0.0; 4], [0.0; 4]);
+                                for k in 0..4 {
+                                    let [x, y] = g.rays[v * w + (bu + k).min(bu1 - 1)];
+                                    xs[k] = x;
+                                    ys[k] = y;
                                 }
+                                let vals = shade4(scene, boxes, sub, view, &xs, &ys);
+                                rows[r + bu..r + bu1].copy_from_slice(&vals[..bu1 - bu]);
                             }
                         }
                     }
@@ -403,7 +290,7 @@ impl Pass<'_> {
     /// Pass 2 over pixel row `v`: pixels whose first-pass value differs from a neighbour's in
     /// `base` are supersampled into `row`.
     fn edge_row(&self, base: &[f32], v: usize, row: &mut [f32]) {
-        let (w, h) = (self.w, self.h);
+        let (w, h) = (self.grid.w, self.grid.h);
         let r = v * w;
         for (u, px) in row.iter_mut().enumerate() {
             let i = r + u;
@@ -414,8 +301,7 @@ impl Pass<'_> {
                 || (v > 0 && differs(i - w))
                 || (v + 1 < h && differs(i + w));
             if edge {
-                let list = &self.tiles[(v / TILE) * self.tiles_x + u / TILE];
-                *px = self.supersample(list, u, v);
+                *px = self.supersample(self.grid.list(u, v), u, v);
             }
         }
     }
@@ -425,10 +311,10 @@ impl Pass<'_> {
     /// neighbour), which halves the cost of anti-aliasing.
     fn supersample(&self, list: &[u16], u: usize, v: usize) -> f32 {
         let (scene, boxes, view) = (self.scene, self.boxes, self.view);
-        let (w, h) = (self.w, self.h);
+        let (w, h) = (self.grid.w, self.grid.h);
         let i = v * w + u;
         // Ray derivatives across the pixel from the neighbours' table entries.
-        let at = |uu: usize, vv: usize| self.rays[vv * w + uu];
+        let at = |uu: usize, vv: usize| self.grid.rays[vv * w + uu];
         let (ul, ur) = (u.saturating_sub(1), (u + 1).min(w - 1));
         let (vu, vd) = (v.saturating_sub(1), (v + 1).min(h - 1));
         let (a, b) = (at(ur, v), at(ul, v));
@@ -437,7 +323,7 @@ impl Pass<'_> {
         let (a, b) = (at(u, vd), at(u, vu));
         let span_v = (vd - vu) as f32;
         let ddv = [(a[0] - b[0]) / span_v, (a[1] - b[1]) / span_v];
-        let [x0, y0] = self.rays[i];
+        let [x0, y0] = self.grid.rays[i];
         let n = SUBSAMPLES;
         let offset = |k: usize| (k as f32 + 0.5) / n as f32 - 0.5;
         let at_offsets = |pts: [(usize, usize); 4]| {
@@ -470,132 +356,21 @@ impl Pass<'_> {
             (1, 3),
             (2, 3),
         ];
-        let mut inner = [0.0f32; 12];
-        for g in 0..3 {
-            let pts = [
-                INNER[4 * g],
-                INNER[4 * g + 1],
-                INNER[4 * g + 2],
-                INNER[4 * g + 3],
-            ];
-            inner[4 * g..4 * g + 4].copy_from_slice(&at_offsets(pts));
-        }
         let mut sum: f32 = corners.iter().sum();
-        for v in inner {
-            sum += v;
+        for g in INNER.chunks_exact(4) {
+            for s in at_offsets([g[0], g[1], g[2], g[3]]) {
+                sum += s;
+            }
         }
         sum / (n * n) as f32
     }
 }
 
-/// A box prepared for one frame: its bounds relative to the camera, in its own frame.
-struct FrameBox<'a> {
-    src: &'a SceneBox,
-    corners: [Vec3; 8],
-    /// Box-from-world rotation; `None` for axis-aligned boxes (most of the level).
-    rot_t: Option<Mat3>,
-    /// Box min and max corners minus the camera centre, in the box frame.
-    rel_min: Vec3,
-    rel_max: Vec3,
-}
-
-impl<'a> FrameBox<'a> {
-    fn new(src: &'a SceneBox, o: Vec3) -> Self {
-        let aligned = src.axes == Mat3::IDENTITY;
-        let rot_t = (!aligned).then(|| src.axes.transpose());
-        let ol = match rot_t {
-            Some(r) => r * (o - src.centre),
-            None => o - src.centre,
-        };
-        Self {
-            src,
-            corners: src.corners(),
-            rot_t,
-            rel_min: -src.half - ol,
-            rel_max: src.half - ol,
-        }
-    }
-
-    /// Entry distance and face for the ray `o + t·d` (`inv` = 1/d, for aligned boxes).
-    #[inline(always)]
-    fn hit(&self, d: Vec3, inv: Vec3) -> Option<(f32, usize)> {
-        let (inv, neg) = match self.rot_t {
-            Some(r) => {
-                let dl = r * d;
-                (dl.recip(), dl.cmplt(Vec3::ZERO))
-            }
-            None => (inv, d.cmplt(Vec3::ZERO)),
-        };
-        let t1 = self.rel_min * inv;
-        let t2 = self.rel_max * inv;
-        let near = t1.min(t2);
-        let far = t1.max(t2);
-        let tmin = near.max_element();
-        let tmax = far.min_element();
-        if !(tmin <= tmax && tmin > 0.0) {
-            return None;
-        }
-        let axis = if near.x == tmin {
-            0
-        } else if near.y == tmin {
-            1
-        } else {
-            2
-        };
-        Some((tmin, 2 * axis + usize::from(neg.test(axis))))
-    }
-}
-
-struct View {
-    o: Vec3,
-    cx: Vec3,
-    cy: Vec3,
-    cz: Vec3,
-}
-
-/// Brightness (0..1 at gain 1) seen along the ray through normalised coordinates (x, y).
-/// The same value as the reference's `shade`, in another order: the boxes are tested against
-/// the floor's distance first, and the floor's print is looked up only where no box is in front.
-#[inline]
-fn shade(scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, x: f32, y: f32) -> f32 {
-    let d = view.cz + view.cx * x + view.cy * y;
-    let mut best_t = f32::INFINITY;
-    let mut floor = None;
-    if d.z < 0.0 {
-        let t = -view.o.z / d.z;
-        let px = view.o.x + t * d.x;
-        let py = view.o.y + t * d.y;
-        if px.abs() < HALL_RADIUS && py.abs() < HALL_RADIUS {
-            best_t = t;
-            floor = Some((px, py));
-        }
-    }
-    if !list.is_empty() {
-        let inv = d.recip();
-        let mut hit: Option<(&FrameBox, usize)> = None;
-        for &bi in list {
-            let b = &boxes[bi as usize];
-            if let Some((t, face)) = b.hit(d, inv)
-                && t < best_t
-            {
-                best_t = t;
-                hit = Some((b, face));
-            }
-        }
-        if let Some((b, face)) = hit {
-            let p = view.o + d * best_t;
-            return Scene::face_albedo_at(b.src, face, p) * face_shade(b.src.face_normal(face));
-        }
-    }
-    match floor {
-        Some((px, py)) => scene.floor_albedo_at(px, py),
-        None => HALL_LEVEL,
-    }
-}
-
-/// [`shade`] for four rays at once: the same floats lane by lane (every operation is the
-/// scalar one, written over arrays so that the compiler can run the four lanes side by side:
-/// the divisions and slab tests are most of a ray's cost).
+/// Brightness (0..1 at gain 1) seen along four rays through normalised coordinates (xs, ys):
+/// lane by lane the reference's `shade`, the same floats in another order (the boxes are tested
+/// against the floor's distance first, and the floor's print is looked up only where no box is
+/// in front), written over arrays so that the compiler can run the four lanes side by side (the
+/// divisions and slab tests are most of a ray's cost).
 #[inline]
 fn shade4(
     scene: &Scene,
@@ -668,32 +443,6 @@ fn shade4(
         };
     }
     out
-}
-
-/// The value of every pixel of a tile without boxes when it provably has one: all its rays leave
-/// upwards (the hall), or all land on the sheet in floor buckets with nothing printed. Exact: the
-/// tile's rays lie in the rectangle `b` of normalised coordinates, whose floor footprint is the
-/// convex quad of its corners' hits.
-fn constant_tile(scene: &Scene, view: &View, b: &[f32; 4]) -> Option<f32> {
-    let corners = [(b[0], b[1]), (b[2], b[1]), (b[2], b[3]), (b[0], b[3])];
-    let dirs = corners.map(|(x, y)| view.cz + view.cx * x + view.cy * y);
-    if dirs.iter().all(|d| d.z >= 0.0) {
-        return Some(HALL_LEVEL);
-    }
-    if !dirs.iter().all(|d| d.z < 0.0) {
-        return None;
-    }
-    let (mut lo, mut hi) = (
-        glam::Vec2::splat(f32::INFINITY),
-        glam::Vec2::splat(f32::NEG_INFINITY),
-    );
-    for d in dirs {
-        let t = -view.o.z / d.z;
-        let p = glam::Vec2::new(view.o.x + t * d.x, view.o.y + t * d.y);
-        lo = lo.min(p);
-        hi = hi.max(p);
-    }
-    scene.floor_is_plain(lo, hi).then_some(scene.floor_albedo)
 }
 
 /// Gain, blur, noise and quantisation.

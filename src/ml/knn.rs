@@ -236,20 +236,12 @@ impl Knn {
         // Far above the rounding of ‖b‖² − 2 a·b against the true ‖a − b‖² − ‖a‖².
         let margin = 1e-9 * (qn + tree.max_norm) + 1e-300;
         let mut best: Vec<(f64, u32)> = Vec::with_capacity(self.k + 1);
-        let mut stack = vec![0u32];
-        while let Some(node) = stack.pop() {
+        // Nodes to visit with the squared distance from q to their bounding box, taken once.
+        let mut stack = vec![(0u32, tree.box_gap(0, q))];
+        while let Some((node, lb)) = stack.pop() {
             let ni = node as usize;
-            if best.len() == self.k {
-                let lb: f64 = (0..d)
-                    .map(|f| {
-                        let (lo, hi) = (tree.lo[ni * d + f], tree.hi[ni * d + f]);
-                        let gap = (lo - q[f]).max(q[f] - hi).max(0.0);
-                        gap * gap
-                    })
-                    .sum();
-                if lb - qn > best[self.k - 1].0 + margin {
-                    continue;
-                }
+            if best.len() == self.k && lb - qn > best[self.k - 1].0 + margin {
+                continue;
             }
             let (start, end, left, right) = tree.nodes[ni];
             if left == 0 {
@@ -274,21 +266,11 @@ impl Knn {
                 continue;
             }
             // The nearer child last, so it is searched first.
-            let gap = |c: u32| -> f64 {
-                let ci = c as usize;
-                (0..d)
-                    .map(|f| {
-                        let g = (tree.lo[ci * d + f] - q[f])
-                            .max(q[f] - tree.hi[ci * d + f])
-                            .max(0.0);
-                        g * g
-                    })
-                    .sum()
-            };
-            if gap(left) <= gap(right) {
-                stack.extend([right, left]);
+            let (gl, gr) = (tree.box_gap(left, q), tree.box_gap(right, q));
+            if gl <= gr {
+                stack.extend([(right, gr), (left, gl)]);
             } else {
-                stack.extend([left, right]);
+                stack.extend([(left, gl), (right, gr)]);
             }
         }
         best
@@ -325,6 +307,19 @@ impl Knn {
 }
 
 impl KdTree {
+    /// Squared distance from `q` to node `node`'s bounding box (0 inside it).
+    fn box_gap(&self, node: u32, q: &[f64]) -> f64 {
+        let (d, ni) = (self.d, node as usize);
+        (0..d)
+            .map(|f| {
+                let g = (self.lo[ni * d + f] - q[f])
+                    .max(q[f] - self.hi[ni * d + f])
+                    .max(0.0);
+                g * g
+            })
+            .sum()
+    }
+
     /// Splits at the median of the widest dimension down to leaves of [`LEAF`] points.
     fn build(x: &[f64], d: usize, norms: &[f64]) -> Self {
         let n = norms.len();

@@ -132,10 +132,22 @@ fn detect_inner(
         (f64::from(dict.max_correction_bits) * params.error_correction_rate).floor() as u32;
     let mut found: Vec<(Detection, usize)> = Vec::with_capacity(groups.len());
     for g in &groups {
-        match g
-            .iter()
-            .find_map(|c| identify(img, c, dict, max_bits, params).map(|d| (d, c.perimeter)))
-        {
+        // The first candidate that decodes and is framed as a marker is (dark border, light
+        // around it); else the first that decodes. A marker printed on a sheet with a narrow
+        // margin, lying on a darker table, also decodes from the sheet's outline: that
+        // outline has the sheet's white inside it and the table outside.
+        let mut first = None;
+        let mut chosen = None;
+        for c in g {
+            if let Some(d) = identify(img, c, dict, max_bits, params) {
+                if framed(img, &c.corners) {
+                    chosen = Some((d, c.perimeter));
+                    break;
+                }
+                first.get_or_insert((d, c.perimeter));
+            }
+        }
+        match chosen.or(first) {
             Some(d) => found.push(d),
             None => {
                 if let (Some(r), Some(c)) = (rejected.as_deref_mut(), g.first()) {
@@ -550,6 +562,29 @@ fn identify(
     })
 }
 
+/// Whether the quad `corners` has a dark frame inside its sides and light outside them, as a
+/// marker's outline has (its black border in its quiet zone): the mean of samples a quarter of
+/// a cell inside each side is below the mean of those a quarter of a cell outside.
+fn framed(img: &GrayImage, corners: &[DVec2; 4]) -> bool {
+    let centre = corners.iter().copied().sum::<DVec2>() / 4.0;
+    let (mut inside, mut outside) = (0.0, 0.0);
+    for k in 0..4 {
+        let (a, b) = (corners[k], corners[(k + 1) % 4]);
+        let len = (b - a).length();
+        let mut n = (b - a).perp() / len;
+        if n.dot(a - centre) < 0.0 {
+            n = -n;
+        }
+        let reach = len / 28.0;
+        for t in [0.25, 0.5, 0.75] {
+            let p = a + (b - a) * t;
+            inside += sample(img, p - n * reach);
+            outside += sample(img, p + n * reach);
+        }
+    }
+    inside < outside
+}
+
 fn contains(poly: &[DVec2; 4], p: DVec2) -> bool {
     (0..4).all(|i| (poly[(i + 1) % 4] - poly[i]).perp_dot(p - poly[i]) >= 0.0)
 }
@@ -786,35 +821,136 @@ mod tests {
     /// A marker drawn through the homography `h` (marker cells, 7 × 7, to pixels), its corners
     /// rounded with radius `round` cells, 4 × 4 supersampled, then blurred with `sigma` px.
     fn photo(w: u32, h: u32, id: u32, hm: glam::DMat3, round: f64, sigma: f32) -> GrayImage {
+        imageproc::filter::gaussian_blur_f32(&paint(w, h, &[(id, hm)], round, None), sigma)
+    }
+
+    /// Markers `(id, homography from marker cells to pixels)` printed on white paper (230; ink
+    /// 25), corners rounded with radius `round` cells, 4 × 4 supersampled; only the pixels
+    /// within each marker's bounds are sampled. With a `lens`, the photo is taken through it:
+    /// each sample's pixel goes through [`Lens::ideal`] before the homography.
+    fn paint(
+        w: u32,
+        h: u32,
+        markers: &[(u32, glam::DMat3)],
+        round: f64,
+        lens: Option<&Lens>,
+    ) -> GrayImage {
+        paint_on(w, h, markers, round, lens, None)
+    }
+
+    /// [`paint`], each marker on a sheet with `margin` cells of paper around it, on a table of
+    /// grey `table` (`Some((margin, table))`), or on white paper everywhere (`None`).
+    fn paint_on(
+        w: u32,
+        h: u32,
+        markers: &[(u32, glam::DMat3)],
+        round: f64,
+        lens: Option<&Lens>,
+        sheet: Option<(f64, f64)>,
+    ) -> GrayImage {
         let d = crate::aruco::dict_5x5_100();
-        let code = d.code(id).unwrap();
-        let inv = hm.inverse();
-        let img = GrayImage::from_fn(w, h, |x, y| {
-            let mut sum = 0.0f64;
-            for sy in 0..4 {
-                for sx in 0..4 {
-                    let px = f64::from(x) + (f64::from(sx) + 0.5) / 4.0 - 0.5;
-                    let py = f64::from(y) + (f64::from(sy) + 0.5) / 4.0 - 0.5;
-                    let m = inv * glam::DVec3::new(px, py, 1.0);
-                    let (u, v) = (m.x / m.z, m.y / m.z);
-                    let inside = (0.0..7.0).contains(&u) && (0.0..7.0).contains(&v) && {
-                        // Rounded corners: outside the quarter circle in each corner square.
-                        let cu = u.clamp(round, 7.0 - round);
-                        let cv = v.clamp(round, 7.0 - round);
-                        (u - cu).hypot(v - cv) <= round
-                    };
-                    let white = !inside || {
-                        let (col, row) = (u.floor() as usize, v.floor() as usize);
-                        (1..6).contains(&col)
-                            && (1..6).contains(&row)
-                            && d.bit(code, row - 1, col - 1)
-                    };
-                    sum += if white { 230.0 } else { 25.0 };
+        let (margin, table) = sheet.unwrap_or((0.0, 230.0));
+        let mut img = GrayImage::from_pixel(w, h, image::Luma([table as u8]));
+        for &(id, hm) in markers {
+            let code = d.code(id).unwrap();
+            let inv = hm.inverse();
+            let (lo_c, hi_c) = (-margin, 7.0 + margin);
+            let corners = [(lo_c, lo_c), (hi_c, lo_c), (hi_c, hi_c), (lo_c, hi_c)].map(|(u, v)| {
+                let p = hm * glam::DVec3::new(u, v, 1.0);
+                let p = DVec2::new(p.x / p.z, p.y / p.z);
+                lens.map_or(p, |l| l.image(p))
+            });
+            let lo = corners.iter().fold(DVec2::MAX, |a, c| a.min(*c)).floor() - 2.0;
+            let hi = corners.iter().fold(DVec2::MIN, |a, c| a.max(*c)).ceil() + 2.0;
+            let (x0, y0) = (lo.x.max(0.0) as u32, lo.y.max(0.0) as u32);
+            let (x1, y1) = ((hi.x as u32).min(w - 1), (hi.y as u32).min(h - 1));
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let mut sum = 0.0f64;
+                    for sy in 0..4 {
+                        for sx in 0..4 {
+                            let px = f64::from(x) + (f64::from(sx) + 0.5) / 4.0 - 0.5;
+                            let py = f64::from(y) + (f64::from(sy) + 0.5) / 4.0 - 0.5;
+                            let q = DVec2::new(px, py);
+                            let q = lens.map_or(q, |l| l.ideal(q));
+                            let m = inv * glam::DVec3::new(q.x, q.y, 1.0);
+                            let (u, v) = (m.x / m.z, m.y / m.z);
+                            let inside = (0.0..7.0).contains(&u) && (0.0..7.0).contains(&v) && {
+                                // Rounded corners: outside the quarter circle in each corner square.
+                                let cu = u.clamp(round, 7.0 - round);
+                                let cv = v.clamp(round, 7.0 - round);
+                                (u - cu).hypot(v - cv) <= round
+                            };
+                            let on_sheet = sheet.is_none()
+                                || ((-margin..7.0 + margin).contains(&u)
+                                    && (-margin..7.0 + margin).contains(&v));
+                            let white = !inside || {
+                                let (col, row) = (u.floor() as usize, v.floor() as usize);
+                                (1..6).contains(&col)
+                                    && (1..6).contains(&row)
+                                    && d.bit(code, row - 1, col - 1)
+                            };
+                            sum += match (white, on_sheet) {
+                                (false, _) => 25.0,
+                                (true, true) => 230.0,
+                                (true, false) => table,
+                            };
+                        }
+                    }
+                    img.put_pixel(x, y, image::Luma([(sum / 16.0).round() as u8]));
                 }
             }
-            image::Luma([(sum / 16.0).round() as u8])
-        });
-        imageproc::filter::gaussian_blur_f32(&img, sigma)
+        }
+        img
+    }
+
+    /// Barrel distortion about `centre`: a pixel `p` of the photo sees the ideal (pinhole)
+    /// point `centre + (p - centre)(1 + k r²)`, r in units of the focal length `f`.
+    struct Lens {
+        centre: DVec2,
+        f: f64,
+        k: f64,
+    }
+
+    impl Lens {
+        fn ideal(&self, p: DVec2) -> DVec2 {
+            let d = (p - self.centre) / self.f;
+            self.centre + (p - self.centre) * (1.0 + self.k * d.length_squared())
+        }
+
+        /// Where the ideal point `q` lies in the photo (`ideal`'s inverse, by fixed point).
+        fn image(&self, q: DVec2) -> DVec2 {
+            let mut p = q;
+            for _ in 0..100 {
+                let d = (p - self.centre) / self.f;
+                p = self.centre + (q - self.centre) / (1.0 + self.k * d.length_squared());
+            }
+            p
+        }
+    }
+
+    /// Motion blur: the mean of the image shifted to `2·half + 1` points along `dir` (a unit
+    /// vector), each shift rounded to whole pixels, borders clamped.
+    fn motion_blur(img: &GrayImage, dir: DVec2, half: i32) -> GrayImage {
+        let (w, h) = (img.width() as i64, img.height() as i64);
+        let shifts: Vec<(i64, i64)> = (-half..=half)
+            .map(|k| {
+                let s = dir * f64::from(k);
+                (s.x.round() as i64, s.y.round() as i64)
+            })
+            .collect();
+        let n = shifts.len() as u32;
+        GrayImage::from_fn(w as u32, h as u32, |x, y| {
+            let sum: u32 = shifts
+                .iter()
+                .map(|&(dx, dy)| {
+                    let xx = (i64::from(x) + dx).clamp(0, w - 1) as u32;
+                    let yy = (i64::from(y) + dy).clamp(0, h - 1) as u32;
+                    u32::from(img.get_pixel(xx, yy).0[0])
+                })
+                .sum();
+            image::Luma([((sum + n / 2) / n) as u8])
+        })
     }
 
     /// The homography taking the unit square's corners (0,0), (7,0), (7,7), (0,7) to `q`.
@@ -882,6 +1018,123 @@ mod tests {
                         "quad {n}, round {round}, blur {sigma}: corner {c} is {err:.2} px from {want}"
                     );
                 }
+            }
+        }
+    }
+
+    /// Issue #26: a 12 MP photograph of six markers 230–400 px across, seen in perspective,
+    /// print corners rounded, under Gaussian blur of σ 2–5 px and under motion blur, on white
+    /// paper, through a wide lens, and on sheets with a margin of paper on a darker table: every
+    /// marker found, every corner within 1 px of the truth (where its edges meet). Where the
+    /// sheet's margin (0.3 cells, 10 px) is narrower than the blur's reach, the corner is still
+    /// the marker's (not the sheet's, 20–30 px out) but up to 3 px off: the profile across the
+    /// edge never reaches the paper's white, so its half-way level lies low.
+    #[test]
+    fn twelve_megapixel_photos_with_blur_get_corners_within_a_pixel() {
+        let d = crate::aruco::dict_5x5_100();
+        let (w, h) = (4000u32, 3000u32);
+        // (id, centre, side px, turn °, perspective squeeze of the far side)
+        let layout = [
+            (3, (700.0, 650.0), 230.0, 8.0, 0.92),
+            (11, (2000.0, 600.0), 300.0, -21.0, 1.0),
+            (25, (3300.0, 700.0), 400.0, 37.0, 0.85),
+            (40, (800.0, 2200.0), 360.0, -44.0, 0.95),
+            (57, (2000.0, 2300.0), 260.0, 63.0, 0.8),
+            (88, (3250.0, 2250.0), 330.0, 15.0, 0.9),
+        ];
+        let markers: Vec<(u32, [DVec2; 4])> = layout
+            .iter()
+            .map(|&(id, (cx, cy), side, turn, squeeze)| {
+                let (s, c) = f64::to_radians(turn).sin_cos();
+                let half = side / 2.0;
+                // The far (top) side narrowed by `squeeze`, as a marker on a tilted sheet.
+                let local = [
+                    (-half * squeeze, -half),
+                    (half * squeeze, -half),
+                    (half, half),
+                    (-half, half),
+                ];
+                (
+                    id,
+                    local.map(|(x, y)| DVec2::new(cx + c * x - s * y, cy + s * x + c * y)),
+                )
+            })
+            .collect();
+        let homographies: Vec<(u32, glam::DMat3)> =
+            markers.iter().map(|(id, q)| (*id, to_quad(*q))).collect();
+        // A phone's wide lens (f 3,200 px): the markers' edges bow by up to ~2 px.
+        let lens = Lens {
+            centre: DVec2::new(2000.0, 1500.0),
+            f: 3200.0,
+            k: 0.08,
+        };
+        // (what, print corner radius in cells, lens, sheet margin in cells and table grey, px)
+        let cases = [
+            ("on paper", 0.12, None, None, 1.0),
+            ("on paper, rounder", 0.3, None, None, 1.0),
+            ("through the lens", 0.2, Some(&lens), None, 1.0),
+            (
+                "sheet of 1 cell on grey",
+                0.2,
+                None,
+                Some((1.0, 110.0)),
+                1.0,
+            ),
+            (
+                "sheet of 0.5 cell on dark",
+                0.2,
+                None,
+                Some((0.5, 70.0)),
+                1.0,
+            ),
+            (
+                "sheet of 0.3 cell on dark",
+                0.2,
+                None,
+                Some((0.3, 70.0)),
+                3.0,
+            ),
+        ];
+        for (case, round, lens, sheet, tolerance) in cases {
+            let markers: Vec<(u32, [DVec2; 4])> = markers
+                .iter()
+                .map(|(id, q)| (*id, q.map(|c| lens.map_or(c, |l| l.image(c)))))
+                .collect();
+            let sharp = paint_on(w, h, &homographies, round, lens, sheet);
+            let shots = [
+                (
+                    "gaussian σ 2",
+                    imageproc::filter::gaussian_blur_f32(&sharp, 2.0),
+                ),
+                (
+                    "gaussian σ 5",
+                    imageproc::filter::gaussian_blur_f32(&sharp, 5.0),
+                ),
+                (
+                    "motion 15 px at 30° + σ 2",
+                    imageproc::filter::gaussian_blur_f32(
+                        &motion_blur(&sharp, DVec2::from_angle(30f64.to_radians()), 7),
+                        2.0,
+                    ),
+                ),
+            ];
+            for (blur, img) in &shots {
+                let found = detect(img, d, &DetectorParams::default());
+                let ids: Vec<u32> = found.iter().map(|f| f.id).collect();
+                assert_eq!(ids, vec![3, 11, 25, 40, 57, 88], "{case}, {blur}");
+                let mut worst = 0.0f64;
+                for (f, (_, truth)) in found.iter().zip(&markers) {
+                    for (c, want) in f.corners.iter().zip(truth) {
+                        let err = (*c - *want).length();
+                        worst = worst.max(err);
+                        assert!(
+                            err < tolerance,
+                            "{case}, {blur}: marker {}'s corner {c} is {err:.2} px from {want}",
+                            f.id
+                        );
+                    }
+                }
+                eprintln!("{case}, {blur}: worst corner {worst:.2} px");
             }
         }
     }

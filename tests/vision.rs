@@ -96,10 +96,9 @@ fn rust_detector_matches_or_beats_opencv_on_the_parity_set() {
 #[test]
 fn ippe_pose_agrees_with_opencv_solvepnp_ippe_square() {
     use glam::{DMat3, DVec2, DVec3};
-    let conds = parity::conditions();
     let mut checked = 0;
     for f in set().iter().step_by(7) {
-        let cam = &conds[f.condition].camera;
+        let cam = &f.camera;
         for m in f.truth.markers.iter().filter(|m| m.fully_visible) {
             // Perturbed, f32-rounded corners (what OpenCV receives).
             let c: [DVec2; 4] = std::array::from_fn(|i| {

@@ -29,13 +29,21 @@ pub enum BenchCommand {
         #[arg(long)]
         no_sklearn: bool,
     },
-    /// Detector parity and speed on the parity set: every backend built in, side by side.
+    /// Detector parity and speed on the parity set and on the frames a match takes: every
+    /// backend built in, side by side, on one core.
     Vision {
         #[arg(long, default_value = "levels/robotatfactory4.ron")]
         level: PathBuf,
         /// Frames per imaging condition (6 conditions).
         #[arg(long, default_value_t = 90)]
         per_condition: usize,
+        /// The match whose frames are the second set (its first attempt, as the sim rendered
+        /// them).
+        #[arg(long, default_value = "levels/scenarios/round3_analytic.ron")]
+        scenario: PathBuf,
+        /// Every how many camera frames of the match one is kept (0: no match frames).
+        #[arg(long, default_value_t = 10)]
+        every: usize,
     },
     /// Headless match speed: simulated seconds per wall second of a scenario's first attempt
     /// with every localizer on, beside the same run with the camera off; where the time goes.
@@ -91,9 +99,30 @@ pub fn run(c: BenchCommand) -> CliResult {
         BenchCommand::Vision {
             level,
             per_condition,
+            scenario,
+            every,
         } => {
             let l = load_level(&level)?;
-            println!("{}", crate::lab::bench::vision_report(&l, per_condition)?);
+            let matches = if every > 0 {
+                let prep = crate::contest::scenario::load(&scenario, &Default::default())
+                    .map_err(super::CliError::input)?;
+                eprintln!("playing {} for its frames...", prep.scenario.name);
+                let frames =
+                    crate::lab::bench::match_parity_frames(&prep, every, &|s| eprintln!("{s}"))
+                        .map_err(|e| super::CliError::failed(e.to_string()))?;
+                let what = format!("match frames ({}, every {every})", prep.scenario.name);
+                Some((prep, frames, what))
+            } else {
+                None
+            };
+            let report = crate::lab::bench::vision_report(
+                &l,
+                per_condition,
+                matches
+                    .as_ref()
+                    .map(|(p, f, w)| (&*p.level, f.as_slice(), w.as_str())),
+            )?;
+            println!("{report}");
             Ok(())
         }
         BenchCommand::Match { scenario, secs } => {

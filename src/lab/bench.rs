@@ -53,25 +53,41 @@ impl PoseSet {
         every: usize,
         log: &dyn Fn(&str),
     ) -> Result<Self, crate::ml::MlError> {
-        let specs = crate::contest::localizer_specs(prep, log)?;
-        let setup =
-            crate::contest::attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
-        let mut sim = crate::sim::Sim::new(&setup);
         let mut views = Vec::new();
-        let mut taken = 0usize;
-        while !sim.finished() {
-            if let Some(f) = sim.step() {
-                if taken.is_multiple_of(every.max(1)) {
-                    views.push((f.robot_pose, crate::field::part_boxes(&sim.physics)));
-                }
-                taken += 1;
-            }
-        }
+        each_match_frame(prep, every, log, |_, pose, parts| views.push((pose, parts)))?;
         Ok(Self {
             name: format!("match frames ({}, every {every})", prep.scenario.name),
             views,
         })
     }
+}
+
+/// Calls `visit` with every `every`-th frame the camera takes in the scenario's first attempt
+/// (as the sim rendered it), the robot's pose and the parts where the physics had them.
+pub fn each_match_frame(
+    prep: &crate::contest::scenario::Prepared,
+    every: usize,
+    log: &dyn Fn(&str),
+    mut visit: impl FnMut(&Frame, Pose2, Vec<PartBox>),
+) -> Result<(), crate::ml::MlError> {
+    let specs = crate::contest::localizer_specs(prep, log)?;
+    let setup =
+        crate::contest::attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
+    let mut sim = crate::sim::Sim::new(&setup);
+    let mut taken = 0usize;
+    while !sim.finished() {
+        if let Some(f) = sim.step() {
+            if taken.is_multiple_of(every.max(1)) {
+                visit(
+                    &f.frame,
+                    f.robot_pose,
+                    crate::field::part_boxes(&sim.physics),
+                );
+            }
+            taken += 1;
+        }
+    }
+    Ok(())
 }
 
 /// A 64-bit FNV-1a digest of frames' bytes: two builds render the same frames when their
@@ -244,12 +260,36 @@ impl std::fmt::Display for RenderReport {
     }
 }
 
-/// The parity set scored for each available backend, as a markdown table (and the raw scores).
+/// The frames a match takes (every `every`-th of the scenario's first attempt, as the sim
+/// rendered them) with their truth, for `bench vision`.
+pub fn match_parity_frames(
+    prep: &crate::contest::scenario::Prepared,
+    every: usize,
+    log: &dyn Fn(&str),
+) -> Result<Vec<super::parity::ParityFrame>, crate::ml::MlError> {
+    let level = &prep.level;
+    let scene = crate::field::render_scene(level);
+    let mut out = Vec::new();
+    each_match_frame(prep, every, log, |frame, pose, parts| {
+        out.push(super::parity::ParityFrame {
+            condition: None,
+            camera: level.camera.clone(),
+            pose,
+            image: crate::vision::frame_image(frame),
+            truth: crate::camera::truth::truth(&scene, &parts, &level.camera, &pose),
+        })
+    })?;
+    Ok(out)
+}
+
+/// `rafsim bench vision`: every backend built in on the parity set of `level` and, when
+/// given, on the frames a match took (`matches`: their level, the frames, what they are).
 pub fn vision_report(
     level: &LoadedLevel,
     per_condition: usize,
+    matches: Option<(&LoadedLevel, &[super::parity::ParityFrame], &str)>,
 ) -> Result<String, crate::vision::VisionError> {
-    use super::parity::{common_corner_rms, conditions, frames, score};
+    use super::parity::{conditions, frames};
     use crate::vision::Backend;
     let set = frames(level, per_condition);
     #[cfg_attr(not(feature = "opencv"), allow(unused_mut))]
@@ -264,38 +304,10 @@ pub fn vision_report(
         "parity set: {} frames ({} conditions x {per_condition}), {} fully visible markers\n\n",
         set.len(),
         conditions().len(),
-        set.iter()
-            .map(|f| f.truth.markers.iter().filter(|m| m.fully_visible).count())
-            .sum::<usize>()
+        fully_visible(&set)
     );
-    out += "| backend | recall | precision | wrong ids | corner RMS px | median tvec err mm | median rot err deg | detect+pose ms/frame |\n|---|---|---|---|---|---|---|---|\n";
-    let mut scores = Vec::new();
-    for b in backends {
-        let s = score(level, &set, b)?;
-        out += &format!(
-            "| {b:?} | {:.2} % | {:.2} % | {} | {:.3} | {:.2} | {:.3} | {:.3} |\n",
-            100.0 * s.recall(),
-            100.0 * s.precision(),
-            s.wrong.len(),
-            s.corner_rms(),
-            s.median_tvec_mm(),
-            s.median_rot_deg(),
-            1000.0 * s.seconds / set.len() as f64
-        );
-        if std::env::var_os("RAFSIM_DEBUG_WRONG").is_some() {
-            for &(fi, id) in &s.wrong {
-                eprintln!("{b:?} wrong: frame {fi} ({:?}) id {id}", set[fi].pose);
-            }
-        }
-        scores.push(s);
-    }
-    if scores.len() == 2 {
-        let (a, b, n) = common_corner_rms(&scores[0], &scores[1]);
-        out += &format!(
-            "\nOn the {n} markers both found: corner RMS Rust {a:.3} px, OpenCV {b:.3} px. Time ratio Rust / OpenCV: {:.2}x\n",
-            scores[0].seconds / scores[1].seconds
-        );
-    }
+    let (table, scores) = score_table(level, &set, &backends)?;
+    out += &table;
     out += "\nPer condition (recall):\n\n| condition | frames | markers |";
     let names: Vec<String> = if scores.len() == 2 {
         vec!["Rust".into(), "OpenCV".into()]
@@ -314,7 +326,7 @@ pub fn vision_report(
         let frames_in: Vec<usize> = set
             .iter()
             .enumerate()
-            .filter(|(_, f)| f.condition == ci)
+            .filter(|(_, f)| f.condition == Some(ci))
             .map(|(i, _)| i)
             .collect();
         let truth: usize = frames_in
@@ -346,7 +358,63 @@ pub fn vision_report(
         }
         out += "\n";
     }
+    if let Some((level, frames, what)) = matches {
+        out += &format!(
+            "\n{what}: {} frames, {} fully visible markers\n\n",
+            frames.len(),
+            fully_visible(frames)
+        );
+        out += &score_table(level, frames, &backends)?.0;
+    }
     Ok(out)
+}
+
+fn fully_visible(set: &[super::parity::ParityFrame]) -> usize {
+    set.iter()
+        .map(|f| f.truth.markers.iter().filter(|m| m.fully_visible).count())
+        .sum()
+}
+
+/// One row per backend on `set` (recall, precision, wrong ids, corner RMS, pose errors, time
+/// per frame) and, with two backends, their corner RMS on the markers both found and their
+/// time ratio; and the scores.
+fn score_table(
+    level: &LoadedLevel,
+    set: &[super::parity::ParityFrame],
+    backends: &[crate::vision::Backend],
+) -> Result<(String, Vec<super::parity::Score>), crate::vision::VisionError> {
+    use super::parity::{common_corner_rms, score};
+    let mut out = String::from(
+        "| backend | recall | precision | wrong ids | corner RMS px | median tvec err mm | median rot err deg | detect+pose ms/frame |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut scores = Vec::new();
+    for &b in backends {
+        let s = score(level, set, b)?;
+        out += &format!(
+            "| {b:?} | {:.2} % | {:.2} % | {} | {:.3} | {:.2} | {:.3} | {:.3} |\n",
+            100.0 * s.recall(),
+            100.0 * s.precision(),
+            s.wrong.len(),
+            s.corner_rms(),
+            s.median_tvec_mm(),
+            s.median_rot_deg(),
+            1000.0 * s.seconds / set.len().max(1) as f64
+        );
+        if std::env::var_os("RAFSIM_DEBUG_WRONG").is_some() {
+            for &(fi, id) in &s.wrong {
+                eprintln!("{b:?} wrong: frame {fi} ({:?}) id {id}", set[fi].pose);
+            }
+        }
+        scores.push(s);
+    }
+    if scores.len() == 2 {
+        let (a, b, n) = common_corner_rms(&scores[0], &scores[1]);
+        out += &format!(
+            "\nOn the {n} markers both found: corner RMS Rust {a:.3} px, OpenCV {b:.3} px. Time ratio Rust / OpenCV: {:.2}x\n",
+            scores[0].seconds / scores[1].seconds
+        );
+    }
+    Ok((out, scores))
 }
 
 /// `rafsim bench match`: the scenario's first attempt, driven as the scenario says, with every

@@ -98,7 +98,10 @@ pub fn conditions() -> Vec<Condition> {
 
 /// One frame of the set.
 pub struct ParityFrame {
-    pub condition: usize,
+    /// Index into [`conditions`]; `None` for a frame a match took.
+    pub condition: Option<usize>,
+    /// The camera that took it (the condition's, or the level's).
+    pub camera: CameraConfig,
     pub pose: Pose2,
     pub image: GrayImage,
     pub truth: FrameTruth,
@@ -119,7 +122,8 @@ pub fn frames(level: &LoadedLevel, per_condition: usize) -> Vec<ParityFrame> {
             opts.noise_seed = (ci * 100_000 + k) as u64;
             let frame = r.render(&scene, &parts, &pose, &opts);
             out.push(ParityFrame {
-                condition: ci,
+                condition: Some(ci),
+                camera: cond.camera.clone(),
                 pose,
                 image: frame_image(&frame),
                 truth: truth(&scene, &parts, &cond.camera, &pose),
@@ -201,7 +205,6 @@ pub fn score(
     set: &[ParityFrame],
     backend: Backend,
 ) -> Result<Score, VisionError> {
-    let conds = conditions();
     let vision = Vision::new(
         backend,
         level.dictionary,
@@ -211,7 +214,7 @@ pub fn score(
     let start = std::time::Instant::now();
     let mut all_obs: Vec<Vec<Observation>> = Vec::with_capacity(set.len());
     for f in set {
-        all_obs.push(vision.observe(&f.image, &conds[f.condition].camera)?);
+        all_obs.push(vision.observe(&f.image, &f.camera)?);
     }
     s.seconds = start.elapsed().as_secs_f64();
     for (fi, (f, obs)) in set.iter().zip(&all_obs).enumerate() {

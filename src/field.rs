@@ -122,6 +122,7 @@ pub fn render_scene(l: &LoadedLevel) -> Scene {
         floor_decals,
         outlines,
         grid_cell: 0.04,
+        grid_inv: 0.0,
         grid_cols: 0,
         grid_rows: 0,
         grid_start: Vec::new(),

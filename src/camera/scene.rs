@@ -155,6 +155,8 @@ pub struct Scene {
     /// Floor bucket grid: cell size, columns, rows, and per bucket a list of floor items
     /// (index into `floor_decals`, or `outlines` offset by `floor_decals.len()`).
     pub grid_cell: f32,
+    /// `1 / grid_cell`, set by [`Scene::build_grid`] (a division per floor lookup saved).
+    pub grid_inv: f32,
     pub grid_cols: usize,
     pub grid_rows: usize,
     pub grid_start: Vec<u32>,
@@ -174,6 +176,7 @@ impl Scene {
     /// Indexes the floor decals and outlines in a bucket grid; call once the scene is filled.
     pub fn build_grid(&mut self) {
         let cell = self.grid_cell;
+        self.grid_inv = 1.0 / cell;
         let cols = ((2.0 * self.floor_half.x / cell).ceil() as usize).max(1);
         let rows = ((2.0 * self.floor_half.y / cell).ceil() as usize).max(1);
         let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); cols * rows];
@@ -235,7 +238,7 @@ impl Scene {
         {
             return false;
         }
-        let inv = 1.0 / self.grid_cell;
+        let inv = self.grid_inv;
         let c0 = (((lo.x + self.floor_half.x) * inv) as usize).min(self.grid_cols - 1);
         let c1 = (((hi.x + self.floor_half.x) * inv) as usize).min(self.grid_cols - 1);
         let r0 = (((lo.y + self.floor_half.y) * inv) as usize).min(self.grid_rows - 1);
@@ -252,7 +255,7 @@ impl Scene {
         if x.abs() > self.floor_half.x || y.abs() > self.floor_half.y {
             return self.surround_albedo;
         }
-        let inv = 1.0 / self.grid_cell;
+        let inv = self.grid_inv;
         let col = (((x + self.floor_half.x) * inv) as usize).min(self.grid_cols - 1);
         let row = (((y + self.floor_half.y) * inv) as usize).min(self.grid_rows - 1);
         let b = row * self.grid_cols + col;

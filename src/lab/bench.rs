@@ -385,20 +385,21 @@ fn score_table(
 ) -> Result<(String, Vec<super::parity::Score>), crate::vision::VisionError> {
     use super::parity::{common_corner_rms, score};
     let mut out = String::from(
-        "| backend | recall | precision | wrong ids | corner RMS px | median tvec err mm | median rot err deg | detect+pose ms/frame |\n|---|---|---|---|---|---|---|---|\n",
+        "| backend | recall | precision | wrong ids | corner RMS px | median tvec err mm | median rot err deg | detect+pose ms/frame | digest |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut scores = Vec::new();
     for &b in backends {
         let s = score(level, set, b)?;
         out += &format!(
-            "| {b:?} | {:.2} % | {:.2} % | {} | {:.3} | {:.2} | {:.3} | {:.3} |\n",
+            "| {b:?} | {:.2} % | {:.2} % | {} | {:.3} | {:.2} | {:.3} | {:.3} | {:016x} |\n",
             100.0 * s.recall(),
             100.0 * s.precision(),
             s.wrong.len(),
             s.corner_rms(),
             s.median_tvec_mm(),
             s.median_rot_deg(),
-            1000.0 * s.seconds / set.len().max(1) as f64
+            1000.0 * s.seconds / set.len().max(1) as f64,
+            s.digest
         );
         if std::env::var_os("RAFSIM_DEBUG_WRONG").is_some() {
             for &(fi, id) in &s.wrong {

@@ -244,7 +244,7 @@ impl BoxSums {
     pub fn threshold_bits(&self, img: &GrayImage, win: usize, c: f64) -> BitImage {
         let r = win / 2;
         assert!(r <= self.pad, "window {win} exceeds the padding");
-        let area = (win * win) as u32;
+        let area = (win * win) as f32;
         let idelta = c.floor() as i32;
         let raw = img.as_raw();
         let mut out = BitImage::new(self.w, self.h);
@@ -258,11 +258,12 @@ impl BoxSums {
                 let sum = bottom[x + win] + top[x] - top[x + win] - bottom[x];
                 // Foreground iff round(sum / area) >= v + c, without dividing:
                 // round(s/a) >= k  <=>  2s > (2k - 1)a, or 2s == (2k - 1)a and k is even.
-                // Sums stay below 2^18 and (2k - 1)a below 2^20: u32 is exact; branch-free so
-                // the loop vectorises.
+                // Sums stay below 2^18 and (2k - 1)a below 2^20, so in f32 every value is an
+                // exact integer (below 2^24): f32 because baseline x86-64 (SSE2) multiplies four
+                // f32 in one instruction and four u32 only in five. Branch-free: it vectorises.
                 let k = i32::from(src[x]) + idelta;
-                let lhs = 2 * sum;
-                let rhs = (2 * k - 1).max(0) as u32 * area;
+                let lhs = (2 * sum) as i32 as f32;
+                let rhs = (2 * k - 1).max(0) as f32 * area;
                 let fg = (k <= 0) | (lhs > rhs) | ((lhs == rhs) & (k & 1 == 0));
                 dst[x] = u8::from(fg);
             }

@@ -192,7 +192,7 @@ fn floor_or_hall(
         lo = lo.min(*p);
         hi = hi.max(*p);
     }
-    let inv = 1.0 / scene.grid_cell;
+    let inv = scene.grid_inv;
     let cell = |v: f32, h: f32, n: usize| (((v + h) * inv) as usize).min(n - 1);
     let (c0, c1) = (
         cell(lo.x - M_WORLD, half.x, scene.grid_cols),

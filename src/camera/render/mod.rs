@@ -193,7 +193,9 @@ impl Renderer {
             if opts.antialias {
                 out.par_chunks_mut(w)
                     .enumerate()
-                    .for_each(|(v, row)| pass.edge_row(&base, v, row));
+                    .for_each_init(Vec::new, |flags, (v, row)| {
+                        pass.edge_row(&base, v, row, flags)
+                    });
             }
         }
         #[cfg(target_arch = "wasm32")]
@@ -204,8 +206,9 @@ impl Renderer {
             }
             out.copy_from_slice(&base);
             if opts.antialias {
+                let mut flags = Vec::new();
                 for (v, row) in out.chunks_mut(w).enumerate() {
-                    pass.edge_row(&base, v, row);
+                    pass.edge_row(&base, v, row, &mut flags);
                 }
             }
         }
@@ -288,18 +291,24 @@ impl Pass<'_> {
     }
 
     /// Pass 2 over pixel row `v`: pixels whose first-pass value differs from a neighbour's in
-    /// `base` are supersampled into `row`.
-    fn edge_row(&self, base: &[f32], v: usize, row: &mut [f32]) {
+    /// `base` are supersampled into `row`. The row's pixels are flagged first, branch-free (a
+    /// pixel compared with itself never differs, which stands in for a missing neighbour at
+    /// the frame's edges), so that the scan vectorises; `flags` is scratch.
+    fn edge_row(&self, base: &[f32], v: usize, row: &mut [f32], flags: &mut Vec<bool>) {
         let (w, h) = (self.grid.w, self.grid.h);
         let r = v * w;
-        for (u, px) in row.iter_mut().enumerate() {
-            let i = r + u;
-            let b = base[i];
-            let differs = |j: usize| (base[j] - b).abs() > EDGE_THRESHOLD;
-            let edge = (u > 0 && differs(i - 1))
-                || (u + 1 < w && differs(i + 1))
-                || (v > 0 && differs(i - w))
-                || (v + 1 < h && differs(i + w));
+        let cur = &base[r..r + w];
+        let up = if v > 0 { &base[r - w..r] } else { cur };
+        let down = if v + 1 < h { &base[r + w..r + 2 * w] } else { cur };
+        let differs = |a: f32, b: f32| (a - b).abs() > EDGE_THRESHOLD;
+        flags.clear();
+        flags.resize(w, false);
+        for u in 0..w {
+            let b = cur[u];
+            let (l, rr) = (cur[u.saturating_sub(1)], cur[(u + 1).min(w - 1)]);
+            flags[u] = differs(l, b) | differs(rr, b) | differs(up[u], b) | differs(down[u], b);
+        }
+        for (u, (px, &edge)) in row.iter_mut().zip(flags.iter()).enumerate() {
             if edge {
                 *px = self.supersample(self.grid.list(u, v), u, v);
             }

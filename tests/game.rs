@@ -123,12 +123,98 @@ fn every_shipped_scenario_passes() {
         .collect();
     names.sort();
     assert!(names.len() >= 9, "{names:?}");
+    let mut hashes = String::new();
     for name in names {
         let o = play(&name, Overrides::default());
         let failed: Vec<_> = o.report.expectations.iter().filter(|e| !e.held).collect();
         assert!(o.report.passed, "{name}: {failed:?}");
         assert!(!o.report.expectations.is_empty(), "{name} expects nothing");
+        for (k, a) in o.report.attempts.iter().enumerate() {
+            hashes += &format!("{name} attempt {k} {}\n", a.final_state_hash);
+        }
     }
+    // Golden hashes: each attempt's final state, as this build plays it. A change that is
+    // meant to alter results regenerates the file (docs/reliability.md says how); any other
+    // difference, on any machine, fails here.
+    let golden = common::root().join("tests/golden/scenarios.txt");
+    let header = "# The final_state_hash of every attempt of every shipped scenario.\n\
+                  # Regenerate (only when a change is meant to alter results):\n\
+                  # RAFSIM_BLESS=1 cargo test --release --test game every_shipped_scenario\n";
+    if std::env::var_os("RAFSIM_BLESS").is_some() {
+        std::fs::write(&golden, format!("{header}{hashes}")).unwrap();
+    }
+    let want = std::fs::read_to_string(&golden).unwrap();
+    let want: String = want
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert_eq!(
+        hashes,
+        want,
+        "the shipped scenarios' final states differ from {}",
+        golden.display()
+    );
+}
+
+/// Issue 26 (target 1) and 28: with the camera, the detector and every localizer on (round 3,
+/// the analytic EKF driving; the render's rows run on rayon's threads), the report is the same
+/// bytes with one thread, with two, and with two pinned to one core, each run as a process.
+#[test]
+fn a_camera_match_with_every_localizer_gives_the_same_report_on_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(scenario_path("round3_analytic.ron")).unwrap();
+    let level = common::root().join("levels/robotatfactory4.ron");
+    let text = text
+        .replace(
+            r#"compare: ["truth", "odometry"],"#,
+            r#"compare: ["truth", "odometry", "ml2", "ml2-ekf"],"#,
+        )
+        .replace(
+            r#"level: "../robotatfactory4.ron","#,
+            &format!("level: {:?},", level.display().to_string()),
+        );
+    assert!(text.contains("ml2-ekf") && text.contains(&level.display().to_string()));
+    let scenario = dir.path().join("every_localizer.ron");
+    std::fs::write(&scenario, text).unwrap();
+    let mut reports = Vec::new();
+    for (threads, pinned) in [("1", false), ("2", false), ("2", true)] {
+        let report = dir.path().join(format!("r{threads}{pinned}.json"));
+        let args = [
+            "match",
+            &scenario.display().to_string(),
+            "--report",
+            &report.display().to_string(),
+        ];
+        let mut cmd = if pinned {
+            let mut c = std::process::Command::new("taskset");
+            c.args(["-c", "0", common::bin()]);
+            c
+        } else {
+            std::process::Command::new(common::bin())
+        };
+        let o = cmd
+            .args(args)
+            .env("RAYON_NUM_THREADS", threads)
+            .current_dir(common::root())
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{threads} threads, pinned {pinned}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        reports.push(std::fs::read_to_string(report).unwrap());
+    }
+    for l in ["truth", "odometry", "analytic-ekf", "ml2", "ml2-ekf"] {
+        assert!(
+            reports[0].contains(&format!("\"{l}\"")),
+            "{l}: {}",
+            reports[0]
+        );
+    }
+    assert_eq!(reports[0], reports[1], "1 thread vs 2");
+    assert_eq!(reports[0], reports[2], "1 thread vs 2 pinned to one core");
 }
 
 #[test]

@@ -299,7 +299,11 @@ impl Pass<'_> {
         let r = v * w;
         let cur = &base[r..r + w];
         let up = if v > 0 { &base[r - w..r] } else { cur };
-        let down = if v + 1 < h { &base[r + w..r + 2 * w] } else { cur };
+        let down = if v + 1 < h {
+            &base[r + w..r + 2 * w]
+        } else {
+            cur
+        };
         let differs = |a: f32, b: f32| (a - b).abs() > EDGE_THRESHOLD;
         flags.clear();
         flags.resize(w, false);

@@ -496,6 +496,48 @@ fn train_holds_rows_out_and_eval_scores_only_those_unless_told() {
     assert!(said.contains("training scores"), "{said}");
 }
 
+/// Issue 28: the forest, boosting and the MLP train with rayon; the model is the same with one
+/// thread or two. Each run is a process; the files' payloads (all after the header line, whose
+/// checksum also covers the training's wall time) are compared byte for byte.
+#[test]
+fn forests_boosting_and_the_mlp_train_the_same_model_on_one_thread_or_two() {
+    let l = common::official();
+    let dir = common::tmp();
+    let data = dir.path().join("a");
+    generate(&l, &tiny(Kind::A), &|_| {}).save(&data).unwrap();
+    for (model, approach) in [("rf", "1"), ("rf", "2"), ("gb", "1"), ("mlp", "1")] {
+        let mut payloads = Vec::new();
+        for threads in ["1", "2"] {
+            let path = dir
+                .path()
+                .join(format!("{model}-{approach}-{threads}.model"));
+            let o = std::process::Command::new(common::bin())
+                .args(["train", "--data", common::p(&data), "--approach", approach])
+                .args(["--model", model, "--out", common::p(&path)])
+                .env("RAYON_NUM_THREADS", threads)
+                .current_dir(common::root())
+                .output()
+                .unwrap();
+            assert!(
+                o.status.success(),
+                "{model}, {threads} threads: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            let m = Model::load(&path, None).unwrap();
+            let bytes = std::fs::read(&path).unwrap();
+            // "RAFSIM-MODEL\n", the header's JSON line, then the payload.
+            let mut lines = bytes.splitn(3, |&b| b == b'\n');
+            let (_, _, payload) = (lines.next(), lines.next(), lines.next().unwrap());
+            assert_eq!(payload.len() as u64, m.header.payload_len, "{model}");
+            payloads.push(payload.to_vec());
+        }
+        assert!(
+            payloads[0] == payloads[1],
+            "{model}, approach {approach}: the payloads differ"
+        );
+    }
+}
+
 #[test]
 fn smartcores_regressors_train_from_the_cli_load_back_checked_and_beat_the_mean() {
     // Issue #14 §6b: ridge, lasso, a decision tree and SVR, fitted by smartcore and kept as our

@@ -5,7 +5,8 @@
 //!
 //! # OpenCV's byte layout (`Dictionary::bytesList`)
 //! OpenCV stores each marker as a 1 × (4 · nbytes) row of `CV_8UC4`: for each of the four rotations
-//! (0°, 90°, 180°, 270°) the `markerSize²` bits, read row-major from the top-left, are packed
+//! (0°, then 90°, 180° and 270° counter-clockwise: its rotation 1 takes cell (r, c) from
+//! (c, n − 1 − r), `getByteListFromBits`) the `markerSize²` bits, read row-major from the top-left, are packed
 //! most-significant-bit first into bytes; the last, partial byte keeps its remaining bits in its
 //! low bits (for 5 × 5: bytes of 8, 8, 8 and 1 bit). Marker 0 of DICT_5X5_* at rotation 0 is
 //! therefore `[162, 217, 94, 0]`. [`Dictionary::opencv_bytes`] reproduces that layout.
@@ -125,7 +126,10 @@ impl Dictionary {
             if filled > 0 {
                 out.push(byte);
             }
-            code = self.rotate_cw(code);
+            // OpenCV's next rotation is a quarter turn counter-clockwise: three clockwise.
+            for _ in 0..3 {
+                code = self.rotate_cw(code);
+            }
         }
         Some(out)
     }
@@ -164,6 +168,17 @@ fn parse(text: &str, name: &'static str, take: usize) -> Dictionary {
 }
 
 /// OpenCV's DICT_5X5_100.
+/// FNV-1a (64-bit) of OpenCV 4.6's byte table of DICT_5X5_100 (`bytesList`, 100 markers × 4
+/// rotations × 4 bytes): what [`Dictionary::opencv_bytes`] must give over ids 0..100.
+pub const OPENCV_5X5_100_FNV: &str = "4b16e88c912d8688";
+
+/// FNV-1a, 64-bit.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
 pub fn dict_5x5_100() -> &'static Dictionary {
     static D: OnceLock<Dictionary> = OnceLock::new();
     D.get_or_init(|| parse(DICT_5X5_100_TXT, "DICT_5X5_100", 100))
@@ -210,6 +225,20 @@ mod tests {
                 assert_eq!(found.hamming, mask.count_ones());
             }
         }
+    }
+
+    /// Issue 28: the whole table against OpenCV's, not only our own round trips (a wrong code
+    /// would be drawn and read consistently by us). The constant is the FNV-1a of OpenCV 4.6's
+    /// `getPredefinedDictionary(DICT_5X5_100).bytesList`; `tests/vision.rs` (feature `opencv`)
+    /// checks it against OpenCV's table itself, and that table against ours byte for byte.
+    #[test]
+    fn the_whole_table_has_opencvs_checksum() {
+        let d = dict_5x5_100();
+        let bytes: Vec<u8> = (0..100)
+            .flat_map(|id| d.opencv_bytes(id).unwrap())
+            .collect();
+        assert_eq!(bytes.len(), 1600);
+        assert_eq!(format!("{:016x}", fnv1a(&bytes)), OPENCV_5X5_100_FNV);
     }
 
     #[test]

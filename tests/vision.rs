@@ -451,3 +451,25 @@ fn rejected_candidates_are_the_quads_that_are_no_marker_and_change_no_detection(
         assert!(near(c.x, 120.0, 200.0) && near(c.y, 80.0, 160.0), "{c:?}");
     }
 }
+
+/// Issue 28: our DICT_5X5_100 is OpenCV's, byte for byte (OpenCV's own table, not detections of
+/// markers we drew), and the checksum the default tests hold is that table's.
+#[cfg(feature = "opencv")]
+#[test]
+fn the_dictionary_is_opencvs_byte_for_byte() {
+    let d = rafsim::aruco::dict_5x5_100();
+    let theirs = rafsim::vision::opencv_backend::predefined_bytes(d).unwrap();
+    assert_eq!(theirs.len(), 1600);
+    for id in 0..100u32 {
+        let at = id as usize * 16;
+        assert_eq!(
+            d.opencv_bytes(id).unwrap(),
+            theirs[at..at + 16],
+            "marker {id}"
+        );
+    }
+    assert_eq!(
+        format!("{:016x}", rafsim::aruco::fnv1a(&theirs)),
+        rafsim::aruco::OPENCV_5X5_100_FNV
+    );
+}

@@ -34,6 +34,17 @@ fn predefined(dict: &Dictionary) -> Result<i32, VisionError> {
     }
 }
 
+/// OpenCV's own byte table of `dict` (`getPredefinedDictionary(…).bytesList`): per marker, its
+/// bits packed in each of the four rotations, as [`Dictionary::opencv_bytes`] packs ours.
+pub fn predefined_bytes(dict: &Dictionary) -> Result<Vec<u8>, VisionError> {
+    let dictionary = aruco::Dictionary::get(predefined(dict)?).map_err(cv)?;
+    let table = dictionary.bytes_list();
+    if !table.is_continuous() {
+        return Err(VisionError::OpenCv("bytesList is not continuous".into()));
+    }
+    Ok(table.data_bytes().map_err(cv)?.to_vec())
+}
+
 /// `aruco::detectMarkers` with OpenCV's default parameters.
 pub fn detect(img: &GrayImage, dict: &Dictionary) -> Result<Vec<Corners>, VisionError> {
     let mat = Mat::new_rows_cols_with_data(img.height() as i32, img.width() as i32, img.as_raw())

@@ -38,6 +38,144 @@ fn official_field_has_the_spec_markers_solids_and_slots() {
     assert_eq!(l.robot.track, 0.135);
 }
 
+/// The rules' Table 3.1 (floor markers, 60 mm, flat, in-plane rotation 0), transcribed here
+/// from RobotAtFactory 4.0 rules v1.4 (`../shared/field-spec.md` §2.1), not read from the level:
+/// (id, x mm, y mm).
+const TABLE_3_1: [(u32, f64, f64); 33] = [
+    (0, -695.0, 355.0),
+    (1, -545.0, 355.0),
+    (2, -395.0, 355.0),
+    (3, -245.0, 355.0),
+    (4, 0.0, 355.0),
+    (5, 695.0, 355.0),
+    (6, 0.0, 150.0),
+    (7, 227.0, 150.0),
+    (8, 468.0, 150.0),
+    (9, 695.0, 150.0),
+    (10, -695.0, 0.0),
+    (11, -468.0, 0.0),
+    (12, -227.0, 0.0),
+    (13, 0.0, 0.0),
+    (14, 227.0, 0.0),
+    (15, 468.0, 0.0),
+    (16, 695.0, 0.0),
+    (17, -695.0, -150.0),
+    (18, -468.0, -150.0),
+    (19, -227.0, -150.0),
+    (20, 0.0, -150.0),
+    (21, -695.0, -355.0),
+    (22, 0.0, -355.0),
+    (23, 245.0, -355.0),
+    (24, 395.0, -355.0),
+    (25, 545.0, -355.0),
+    (26, 695.0, -355.0),
+    (30, 227.0, 355.0),
+    (31, 468.0, 355.0),
+    (32, -468.0, -355.0),
+    (33, -227.0, -355.0),
+    (34, -695.0, 150.0),
+    (35, 695.0, -150.0),
+];
+
+/// The rules' Table 3.2 (wall markers, 40 mm): (id, x, y, z mm, RotX, RotY, RotZ deg), with the
+/// two decisions of field-spec §8 / the level's header: 54/55 at Y = 150 (v1.1/v1.2's 355 is a
+/// typo), and their X as the machine-B wall faces, 337.5/357.5 (the table rounds to 338/358).
+const TABLE_3_2: [(u32, f64, f64, f64, f64, f64, f64); 16] = [
+    (50, -695.0, 565.0, 100.0, 90.0, 0.0, 0.0),
+    (51, -545.0, 565.0, 100.0, 90.0, 0.0, 0.0),
+    (52, -395.0, 565.0, 100.0, 90.0, 0.0, 0.0),
+    (53, -245.0, 565.0, 100.0, 90.0, 0.0, 0.0),
+    (54, 337.5, 150.0, 100.0, 0.0, -90.0, -90.0),
+    (55, 357.5, 150.0, 100.0, 0.0, 90.0, 90.0),
+    (56, -357.5, 0.0, 100.0, 0.0, -90.0, -90.0),
+    (57, -337.5, 0.0, 100.0, 0.0, 90.0, 90.0),
+    (58, 337.5, 0.0, 100.0, 0.0, -90.0, -90.0),
+    (59, 357.5, 0.0, 100.0, 0.0, 90.0, 90.0),
+    (60, -357.5, -150.0, 100.0, 0.0, -90.0, -90.0),
+    (61, -337.5, -150.0, 100.0, 0.0, 90.0, 90.0),
+    (62, 245.0, -565.0, 100.0, -90.0, 0.0, 180.0),
+    (63, 395.0, -565.0, 100.0, -90.0, 0.0, 180.0),
+    (64, 545.0, -565.0, 100.0, -90.0, 0.0, 180.0),
+    (65, 695.0, -565.0, 100.0, -90.0, 0.0, 180.0),
+];
+
+/// Where `level`'s markers differ from the rules' tables (ids missing or extra, centre, size,
+/// rotation), one line each.
+fn differences_from_the_rules(level: &rafsim::level::Level) -> Vec<String> {
+    let mm = |m: f64| m * 1000.0;
+    let near = |a: f64, b: f64| (a - b).abs() < 1e-6;
+    let mut out = Vec::new();
+    let mut floor: Vec<u32> = level.floor_markers.iter().map(|m| m.id).collect();
+    floor.sort();
+    if floor != TABLE_3_1.map(|t| t.0).to_vec() {
+        out.push(format!("floor marker ids {floor:?}"));
+    }
+    for (id, x, y) in TABLE_3_1 {
+        let Some(m) = level.floor_markers.iter().find(|m| m.id == id) else {
+            continue;
+        };
+        let (mx, my) = (mm(m.centre.0), mm(m.centre.1));
+        if !(near(mx, x) && near(my, y) && near(mm(m.size), 60.0) && m.rot_deg == 0.0) {
+            out.push(format!(
+                "floor marker {id}: ({mx}, {my}) mm, {} mm, {}°; the rules: ({x}, {y}), 60 mm, 0°",
+                mm(m.size),
+                m.rot_deg
+            ));
+        }
+    }
+    let wall: Vec<u32> = level.wall_markers.iter().map(|m| m.id).collect();
+    if wall != TABLE_3_2.map(|t| t.0).to_vec() {
+        out.push(format!("wall marker ids {wall:?}"));
+    }
+    for (id, x, y, z, rx, ry, rz) in TABLE_3_2 {
+        let Some(m) = level.wall_markers.iter().find(|m| m.id == id) else {
+            continue;
+        };
+        let c = (mm(m.centre.0), mm(m.centre.1), mm(m.centre.2));
+        let ok = near(c.0, x)
+            && near(c.1, y)
+            && near(c.2, z)
+            && m.rot_deg == (rx, ry, rz)
+            && near(mm(m.size), 40.0);
+        if !ok {
+            out.push(format!(
+                "wall marker {id}: {c:?} mm, {:?}°, {} mm; the rules: ({x}, {y}, {z}), ({rx}, {ry}, {rz}), 40 mm",
+                m.rot_deg,
+                mm(m.size)
+            ));
+        }
+    }
+    out
+}
+
+/// Issue 28: every marker of the official level against the rules' tables, transcribed above
+/// (the level is both the world rendered and the map the localizers use, so a typo in it would
+/// agree with itself everywhere else); and the check catches one marker moved by 5 mm.
+#[test]
+fn every_marker_is_where_the_rules_tables_put_it() {
+    let l = common::official();
+    assert_eq!(differences_from_the_rules(&l.level), Vec::<String>::new());
+    let text = common::official_text();
+    let moved = text.replace(
+        "(id: 7, centre: (0.227, 0.15)",
+        "(id: 7, centre: (0.232, 0.15)",
+    );
+    assert_ne!(moved, text);
+    let m = load_str(&moved, Path::new("moved.ron")).expect("still a valid level");
+    let found = differences_from_the_rules(&m.level);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].starts_with("floor marker 7: (232"), "{found:?}");
+    // A wall marker slid 5 mm along its wall (turning one into its wall is the loader's error).
+    let slid = text.replace(
+        "(id: 63, centre: (0.395, -0.565, 0.1)",
+        "(id: 63, centre: (0.4, -0.565, 0.1)",
+    );
+    assert_ne!(slid, text);
+    let found = differences_from_the_rules(&load_str(&slid, Path::new("s.ron")).unwrap().level);
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert!(found[0].starts_with("wall marker 63"), "{found:?}");
+}
+
 #[test]
 fn wall_markers_face_the_aisles() {
     let l = common::official();

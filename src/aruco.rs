@@ -167,18 +167,12 @@ fn parse(text: &str, name: &'static str, take: usize) -> Dictionary {
     }
 }
 
-/// OpenCV's DICT_5X5_100.
-/// FNV-1a (64-bit) of OpenCV 4.6's byte table of DICT_5X5_100 (`bytesList`, 100 markers × 4
-/// rotations × 4 bytes): what [`Dictionary::opencv_bytes`] must give over ids 0..100.
+/// FNV-1a (64-bit, [`crate::io::fnv1a`]) of OpenCV 4.6's byte table of DICT_5X5_100
+/// (`bytesList`, 100 markers × 4 rotations × 4 bytes): what [`Dictionary::opencv_bytes`] must
+/// give over ids 0..100.
 pub const OPENCV_5X5_100_FNV: &str = "4b16e88c912d8688";
 
-/// FNV-1a, 64-bit.
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
+/// OpenCV's DICT_5X5_100.
 pub fn dict_5x5_100() -> &'static Dictionary {
     static D: OnceLock<Dictionary> = OnceLock::new();
     D.get_or_init(|| parse(DICT_5X5_100_TXT, "DICT_5X5_100", 100))
@@ -238,7 +232,10 @@ mod tests {
             .flat_map(|id| d.opencv_bytes(id).unwrap())
             .collect();
         assert_eq!(bytes.len(), 1600);
-        assert_eq!(format!("{:016x}", fnv1a(&bytes)), OPENCV_5X5_100_FNV);
+        assert_eq!(
+            format!("{:016x}", crate::io::fnv1a(bytes.iter().copied())),
+            OPENCV_5X5_100_FNV
+        );
     }
 
     #[test]

@@ -178,7 +178,16 @@ fn a_camera_match_with_every_localizer_gives_the_same_report_on_any_thread_count
     let scenario = dir.path().join("every_localizer.ron");
     std::fs::write(&scenario, text).unwrap();
     let mut reports = Vec::new();
-    for (threads, pinned) in [("1", false), ("2", false), ("2", true)] {
+    // Pinned with util-linux's taskset where there is one (not on macOS, say).
+    let taskset = std::process::Command::new("taskset")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !taskset {
+        eprintln!("no taskset here: the pinned run is left out");
+    }
+    let runs = [("1", false), ("2", false), ("2", true)];
+    for (threads, pinned) in runs.into_iter().filter(|r| taskset || !r.1) {
         let report = dir.path().join(format!("r{threads}{pinned}.json"));
         let args = [
             "match",
@@ -214,7 +223,9 @@ fn a_camera_match_with_every_localizer_gives_the_same_report_on_any_thread_count
         );
     }
     assert_eq!(reports[0], reports[1], "1 thread vs 2");
-    assert_eq!(reports[0], reports[2], "1 thread vs 2 pinned to one core");
+    if let Some(pinned) = reports.get(2) {
+        assert_eq!(&reports[0], pinned, "1 thread vs 2 pinned to one core");
+    }
 }
 
 #[test]

@@ -77,9 +77,9 @@ const TABLE_3_1: [(u32, f64, f64); 33] = [
     (35, 695.0, -150.0),
 ];
 
-/// The rules' Table 3.2 (wall markers, 40 mm): (id, x, y, z mm, RotX, RotY, RotZ deg), with the
-/// two decisions of field-spec §8 / the level's header: 54/55 at Y = 150 (v1.1/v1.2's 355 is a
-/// typo), and their X as the machine-B wall faces, 337.5/357.5 (the table rounds to 338/358).
+/// The rules' Table 3.2 (wall markers, 40 mm): (id, x, y, z mm, RotX, RotY, RotZ deg), with two
+/// decisions: 54/55 at Y = 150 (field-spec §8: v1.1/v1.2's 355 is a typo), and their X on the
+/// machine-B wall faces, 337.5/357.5, as 58/59 (the level's header: the table rounds to 338/358).
 const TABLE_3_2: [(u32, f64, f64, f64, f64, f64, f64); 16] = [
     (50, -695.0, 565.0, 100.0, 90.0, 0.0, 0.0),
     (51, -545.0, 565.0, 100.0, 90.0, 0.0, 0.0),
@@ -123,7 +123,8 @@ fn differences_from_the_rules(level: &rafsim::level::Level) -> Vec<String> {
             ));
         }
     }
-    let wall: Vec<u32> = level.wall_markers.iter().map(|m| m.id).collect();
+    let mut wall: Vec<u32> = level.wall_markers.iter().map(|m| m.id).collect();
+    wall.sort();
     if wall != TABLE_3_2.map(|t| t.0).to_vec() {
         out.push(format!("wall marker ids {wall:?}"));
     }

@@ -469,7 +469,7 @@ fn the_dictionary_is_opencvs_byte_for_byte() {
         );
     }
     assert_eq!(
-        format!("{:016x}", rafsim::aruco::fnv1a(&theirs)),
+        format!("{:016x}", rafsim::io::fnv1a(theirs.iter().copied())),
         rafsim::aruco::OPENCV_5X5_100_FNV
     );
 }

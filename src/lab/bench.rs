@@ -93,20 +93,13 @@ pub fn each_match_frame(
 /// A 64-bit FNV-1a digest of frames' bytes: two builds render the same frames when their
 /// digests agree.
 pub fn digest<'a>(frames: impl IntoIterator<Item = &'a Frame>) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for f in frames {
-        for &b in f
-            .width
+    crate::io::fnv1a(frames.into_iter().flat_map(|f| {
+        f.width
             .to_le_bytes()
-            .iter()
-            .chain(&f.height.to_le_bytes())
-            .chain(&f.pixels)
-        {
-            h ^= u64::from(b);
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    h
+            .into_iter()
+            .chain(f.height.to_le_bytes())
+            .chain(f.pixels.iter().copied())
+    }))
 }
 
 /// One pose set's timings.

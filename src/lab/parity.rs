@@ -220,22 +220,17 @@ pub fn score(
         all_obs.push(vision.observe(&f.image, &f.camera)?);
     }
     s.seconds = start.elapsed().as_secs_f64();
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |bytes: &[u8]| {
-        for &b in bytes {
-            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-        }
-    };
+    let mut bytes = Vec::new();
     for obs in &all_obs {
-        eat(&(obs.len() as u64).to_le_bytes());
+        bytes.extend((obs.len() as u64).to_le_bytes());
         for o in obs {
-            eat(&o.id.to_le_bytes());
+            bytes.extend(o.id.to_le_bytes());
             for v in o.corners.iter().flatten().chain(&o.rvec).chain(&o.tvec) {
-                eat(&v.to_bits().to_le_bytes());
+                bytes.extend(v.to_bits().to_le_bytes());
             }
         }
     }
-    s.digest = h;
+    s.digest = crate::io::fnv1a(bytes);
     for (fi, (f, obs)) in set.iter().zip(&all_obs).enumerate() {
         s.truth_markers += f.truth.markers.iter().filter(|m| m.fully_visible).count();
         s.detections += obs.len();

@@ -140,7 +140,7 @@ fn detect_inner(
         let mut chosen = None;
         for c in g {
             if let Some(d) = identify(img, c, dict, max_bits, params) {
-                if framed(img, &c.corners) {
+                if framed(img, &c.corners, dict.marker_size + 2) {
                     chosen = Some((d, c.perimeter));
                     break;
                 }
@@ -244,33 +244,64 @@ impl BoxSums {
     pub fn threshold_bits(&self, img: &GrayImage, win: usize, c: f64) -> BitImage {
         let r = win / 2;
         assert!(r <= self.pad, "window {win} exceeds the padding");
-        let area = (win * win) as f32;
         let idelta = c.floor() as i32;
+        let area = (win * win) as u64;
+        // The test in f32 where every value it compares is an integer below 2^24 (OpenCV's
+        // windows and constant: 23 px and 7 give at most 2^19), else in u64.
+        let largest = (2 * 255 * area).max((2 * (255 + i64::from(idelta)).max(0) as u64) * area);
+        if largest < 1 << 24 {
+            let a = area as f32;
+            self.threshold_with(img, win, idelta, |sum, k| foreground_f32(sum, k, a))
+        } else {
+            self.threshold_with(img, win, idelta, |sum, k| foreground_u64(sum, k, area))
+        }
+    }
+
+    /// The threshold of window `win` with the foreground test `fg(sum, k)`, k = pixel + ⌊c⌋.
+    #[inline(always)]
+    fn threshold_with(
+        &self,
+        img: &GrayImage,
+        win: usize,
+        idelta: i32,
+        fg: impl Fn(u32, i32) -> bool,
+    ) -> BitImage {
         let raw = img.as_raw();
         let mut out = BitImage::new(self.w, self.h);
         let mut dst = vec![0u8; self.w];
-        let off = self.pad - r;
+        let off = self.pad - win / 2;
         for y in 0..self.h {
             let top = &self.sat[(y + off) * self.stride + off..][..self.w + win];
             let bottom = &self.sat[(y + off + win) * self.stride + off..][..self.w + win];
             let src = &raw[y * self.w..][..self.w];
             for x in 0..self.w {
                 let sum = bottom[x + win] + top[x] - top[x + win] - bottom[x];
-                // Foreground iff round(sum / area) >= v + c, without dividing:
-                // round(s/a) >= k  <=>  2s > (2k - 1)a, or 2s == (2k - 1)a and k is even.
-                // Sums stay below 2^18 and (2k - 1)a below 2^20, so in f32 every value is an
-                // exact integer (below 2^24): f32 because baseline x86-64 (SSE2) multiplies four
-                // f32 in one instruction and four u32 only in five. Branch-free: it vectorises.
-                let k = i32::from(src[x]) + idelta;
-                let lhs = (2 * sum) as i32 as f32;
-                let rhs = (2 * k - 1).max(0) as f32 * area;
-                let fg = (k <= 0) | (lhs > rhs) | ((lhs == rhs) & (k & 1 == 0));
-                dst[x] = u8::from(fg);
+                dst[x] = u8::from(fg(sum, i32::from(src[x]) + idelta));
             }
             out.set_row_01(y, &dst);
         }
         out
     }
+}
+
+/// Whether a pixel is foreground: round(sum / area) ≥ k (OpenCV's box mean rounds half to
+/// even), without dividing: round(s/a) ≥ k ⇔ 2s > (2k − 1)a, or 2s = (2k − 1)a and k is even.
+/// In f32, exact where every value is an integer below 2^24 (`threshold_bits` checks): f32
+/// because baseline x86-64 (SSE2) multiplies four f32 in one instruction and four u32 only in
+/// five. Branch-free, so the pixel loop vectorises.
+#[inline(always)]
+fn foreground_f32(sum: u32, k: i32, area: f32) -> bool {
+    let lhs = (2 * sum) as i32 as f32;
+    let rhs = (2 * k - 1).max(0) as f32 * area;
+    (k <= 0) | (lhs > rhs) | ((lhs == rhs) & (k & 1 == 0))
+}
+
+/// [`foreground_f32`] in u64, exact for any window and constant.
+#[inline(always)]
+fn foreground_u64(sum: u32, k: i32, area: u64) -> bool {
+    let lhs = 2 * u64::from(sum);
+    let rhs = (2 * i64::from(k) - 1).max(0) as u64 * area;
+    (k <= 0) | (lhs > rhs) | ((lhs == rhs) & (k & 1 == 0))
 }
 
 /// One adaptive threshold (see [`BoxSums::threshold`]).
@@ -566,7 +597,7 @@ fn identify(
 /// Whether the quad `corners` has a dark frame inside its sides and light outside them, as a
 /// marker's outline has (its black border in its quiet zone): the mean of samples a quarter of
 /// a cell inside each side is below the mean of those a quarter of a cell outside.
-fn framed(img: &GrayImage, corners: &[DVec2; 4]) -> bool {
+fn framed(img: &GrayImage, corners: &[DVec2; 4], cells: usize) -> bool {
     let centre = corners.iter().copied().sum::<DVec2>() / 4.0;
     let (mut inside, mut outside) = (0.0, 0.0);
     for k in 0..4 {
@@ -576,7 +607,7 @@ fn framed(img: &GrayImage, corners: &[DVec2; 4]) -> bool {
         if n.dot(a - centre) < 0.0 {
             n = -n;
         }
-        let reach = len / 28.0;
+        let reach = len / (4 * cells) as f64;
         for t in [0.25, 0.5, 0.75] {
             let p = a + (b - a) * t;
             inside += sample(img, p - n * reach);
@@ -805,6 +836,47 @@ mod tests {
         }
     }
 
+    /// The foreground test in f32 and in u64 against its definition (the rounded mean, half to
+    /// even, at least k) for every window sum and pixel value of OpenCV's three windows and
+    /// constant 7, and of a large window beyond f32's exact range (u64 only).
+    #[test]
+    fn the_foreground_test_is_the_rounded_mean_for_every_sum() {
+        let definition = |sum: u32, k: i32, area: u32| {
+            (f64::from(sum) / f64::from(area)).round_ties_even() as i64 >= i64::from(k)
+        };
+        for win in [3u32, 13, 23, 301] {
+            let area = win * win;
+            let f32_exact = 2 * (255 + 7) * u64::from(area) < 1 << 24;
+            assert_eq!(f32_exact, win <= 23, "window {win}");
+            // Every sum for OpenCV's windows; for the large one, the sums either side of each
+            // rounding boundary (2s = (2k − 1)a).
+            let sums: Vec<u32> = if f32_exact {
+                (0..=255 * area).collect()
+            } else {
+                (0..=262u32)
+                    .flat_map(|k| {
+                        let b = ((2 * k).saturating_sub(1) * area) / 2;
+                        b.saturating_sub(2)..=(b + 2).min(255 * area)
+                    })
+                    .collect()
+            };
+            for sum in sums {
+                for v in 0..=255i32 {
+                    let k = v + 7;
+                    let want = definition(sum, k, area);
+                    assert_eq!(
+                        foreground_u64(sum, k, u64::from(area)),
+                        want,
+                        "{win} {sum} {v}"
+                    );
+                    if f32_exact {
+                        assert_eq!(foreground_f32(sum, k, area as f32), want, "{win} {sum} {v}");
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn blank_and_tiny_images_give_nothing() {
         let d = crate::aruco::dict_5x5_100();
@@ -1027,9 +1099,10 @@ mod tests {
     /// print corners rounded, under Gaussian blur of σ 2–5 px and under motion blur, on white
     /// paper, through a wide lens, and on sheets with a margin of paper on a darker table: every
     /// marker found, every corner within 1 px of the truth (where its edges meet). Where the
-    /// sheet's margin (0.3 cells, 10 px) is narrower than the blur's reach, the corner is still
-    /// the marker's (not the sheet's, 20–30 px out) but up to 3 px off: the profile across the
-    /// edge never reaches the paper's white, so its half-way level lies low.
+    /// sheet's margin (0.3 cells, 10 px) is narrower than the blur's reach (σ 5, or the motion
+    /// blur), the corner is still the marker's (not the sheet's, 20–30 px out) but up to 3 px off:
+    /// the profile across the edge never reaches the paper's white, so its half-way level lies
+    /// low.
     #[test]
     fn twelve_megapixel_photos_with_blur_get_corners_within_a_pixel() {
         let d = crate::aruco::dict_5x5_100();
@@ -1096,6 +1169,14 @@ mod tests {
                 3.0,
             ),
         ];
+        // Where the tolerance is 3 px, the light blur (σ 2 alone) still has to reach 1 px.
+        let tolerance_of = |tolerance: f64, blur: &str| {
+            if blur == "gaussian σ 2" {
+                1.0
+            } else {
+                tolerance
+            }
+        };
         for (case, round, lens, sheet, tolerance) in cases {
             let markers: Vec<(u32, [DVec2; 4])> = markers
                 .iter()
@@ -1129,7 +1210,7 @@ mod tests {
                         let err = (*c - *want).length();
                         worst = worst.max(err);
                         assert!(
-                            err < tolerance,
+                            err < tolerance_of(tolerance, blur),
                             "{case}, {blur}: marker {}'s corner {c} is {err:.2} px from {want}",
                             f.id
                         );

@@ -96,3 +96,13 @@ fn rf_and_mlp_train_ours_and_say_what_became_of_scikit_learn() {
         );
     }
 }
+
+/// The tests' time-out (`common::output_within`, which `common::run` and the window tests use)
+/// kills a process that does not end and fails the test, naming the command.
+#[test]
+#[should_panic(expected = "did not end within 1 s: killed")]
+fn a_process_that_hangs_fails_its_test_within_the_limit() {
+    let mut cmd = std::process::Command::new("sleep");
+    cmd.arg("30");
+    common::output_within(&mut cmd, std::time::Duration::from_secs(1));
+}

@@ -42,11 +42,69 @@ pub fn bin() -> &'static str {
 }
 
 pub fn run(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(bin())
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the binary runs")
+    let mut cmd = std::process::Command::new(bin());
+    cmd.args(args).current_dir(root());
+    output_within(&mut cmd, RUN_LIMIT)
+}
+
+/// How long any one process a test starts may take before the test fails (a hang otherwise
+/// holds CI until its own limit): the longest here, a dataset or a match, takes under a minute.
+pub const RUN_LIMIT: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// `cmd.output()`, but killed and the test failed, naming the command, if it has not ended
+/// within `limit`.
+pub fn output_within(
+    cmd: &mut std::process::Command,
+    limit: std::time::Duration,
+) -> std::process::Output {
+    use std::io::Read;
+    use std::process::Stdio;
+    let what = format!("{cmd:?}");
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{what} does not start: {e}"));
+    // Read both pipes on their own threads, so that a chatty child never blocks on a full pipe.
+    let drain = |pipe: Option<Box<dyn Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut buf = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut buf);
+            }
+            buf
+        })
+    };
+    let out = drain(
+        child
+            .stdout
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let err = drain(
+        child
+            .stderr
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let start = std::time::Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("the child can be waited for") {
+            break status;
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} did not end within {} s: killed", limit.as_secs());
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    std::process::Output {
+        status,
+        stdout: out.join().unwrap_or_default(),
+        stderr: err.join().unwrap_or_default(),
+    }
 }
 
 pub fn tmp() -> tempfile::TempDir {

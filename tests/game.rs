@@ -202,12 +202,10 @@ fn a_camera_match_with_every_localizer_gives_the_same_report_on_any_thread_count
         } else {
             std::process::Command::new(common::bin())
         };
-        let o = cmd
-            .args(args)
+        cmd.args(args)
             .env("RAYON_NUM_THREADS", threads)
-            .current_dir(common::root())
-            .output()
-            .unwrap();
+            .current_dir(common::root());
+        let o = common::output_within(&mut cmd, common::RUN_LIMIT);
         assert!(
             o.status.success(),
             "{threads} threads, pinned {pinned}: {}",

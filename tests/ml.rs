@@ -511,13 +511,12 @@ fn forests_boosting_and_the_mlp_train_the_same_model_on_one_thread_or_two() {
             let path = dir
                 .path()
                 .join(format!("{model}-{approach}-{threads}.model"));
-            let o = std::process::Command::new(common::bin())
-                .args(["train", "--data", common::p(&data), "--approach", approach])
+            let mut cmd = std::process::Command::new(common::bin());
+            cmd.args(["train", "--data", common::p(&data), "--approach", approach])
                 .args(["--model", model, "--out", common::p(&path)])
                 .env("RAYON_NUM_THREADS", threads)
-                .current_dir(common::root())
-                .output()
-                .unwrap();
+                .current_dir(common::root());
+            let o = common::output_within(&mut cmd, common::RUN_LIMIT);
             assert!(
                 o.status.success(),
                 "{model}, {threads} threads: {}",

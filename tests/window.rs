@@ -40,7 +40,8 @@ fn in_xvfb(program: &str, args: &[&str]) -> Output {
     if lvp.exists() {
         cmd.env("VK_ICD_FILENAMES", lvp);
     }
-    cmd.output().expect("xvfb-run runs")
+    // A window that hangs fails the test with the command instead of holding CI.
+    common::output_within(&mut cmd, std::time::Duration::from_secs(300))
 }
 
 /// `rafsim ARGS` in a fresh virtual display.
@@ -167,13 +168,12 @@ fn a_scenario_played_in_the_window_gives_the_headless_report_byte_for_byte() {
 
 #[test]
 fn without_a_display_the_window_says_so_in_one_line_and_names_the_alternatives() {
-    let out = Command::new(common::bin())
-        .args(["play", "--exit-after-ticks", "10"])
+    let mut cmd = Command::new(common::bin());
+    cmd.args(["play", "--exit-after-ticks", "10"])
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")
-        .current_dir(common::root())
-        .output()
-        .unwrap();
+        .current_dir(common::root());
+    let out = common::output_within(&mut cmd, std::time::Duration::from_secs(60));
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
@@ -183,12 +183,11 @@ fn without_a_display_the_window_says_so_in_one_line_and_names_the_alternatives()
     );
     assert!(!err.contains("panicked"), "{err}");
     // A display that does not answer is refused the same way.
-    let out = Command::new(common::bin())
-        .args(["play"])
+    let mut cmd = Command::new(common::bin());
+    cmd.args(["play"])
         .env("DISPLAY", ":987")
-        .current_dir(common::root())
-        .output()
-        .unwrap();
+        .current_dir(common::root());
+    let out = common::output_within(&mut cmd, std::time::Duration::from_secs(60));
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no X server"));
 }
@@ -206,12 +205,11 @@ fn bad_play_arguments_exit_2_before_any_window() {
             "1",
         ][..],
     ] {
-        let out = Command::new(common::bin())
-            .args(args)
+        let mut cmd = Command::new(common::bin());
+        cmd.args(args)
             .env("DISPLAY", ":987")
-            .current_dir(common::root())
-            .output()
-            .unwrap();
+            .current_dir(common::root());
+        let out = common::output_within(&mut cmd, std::time::Duration::from_secs(60));
         // The arguments are checked before the display is.
         assert_eq!(
             out.status.code(),
@@ -240,7 +238,8 @@ fn keys_typed_into_the_window_drive_the_robot() {
     let script = format!(
         "{bin} play --exit-after-ticks 400 --speed 2 --width 800 --height 500 --report {report} & \
          pid=$!; \
-         xdotool search --sync --onlyvisible --name rafsim windowfocus mousemove 400 250; \
+         if ! timeout 60 xdotool search --sync --onlyvisible --name rafsim windowfocus mousemove 400 250; \
+         then echo 'the window did not appear within 60 s' >&2; kill $pid; exit 3; fi; \
          xdotool keydown w; wait $pid; status=$?; xdotool keyup w; exit $status",
         bin = common::bin(),
         report = report.display()

@@ -594,6 +594,17 @@ fn identify(
     })
 }
 
+/// Side `k` of the quad `corners` (from corner k to k + 1) about its `centre`: its ends, length
+/// and unit normal pointing out of the quad.
+fn side(corners: &[DVec2; 4], k: usize, centre: DVec2) -> (DVec2, DVec2, f64, DVec2) {
+    let (a, b) = (corners[k], corners[(k + 1) % 4]);
+    let len = (b - a).length();
+    let u = (b - a) / len;
+    let n = u.perp();
+    let n = if n.dot(a - centre) < 0.0 { -n } else { n };
+    (a, b, len, n)
+}
+
 /// Whether the quad `corners` has a dark frame inside its sides and light outside them, as a
 /// marker's outline has (its black border in its quiet zone): the mean of samples a quarter of
 /// a cell inside each side is below the mean of those a quarter of a cell outside.
@@ -601,12 +612,7 @@ fn framed(img: &GrayImage, corners: &[DVec2; 4], cells: usize) -> bool {
     let centre = corners.iter().copied().sum::<DVec2>() / 4.0;
     let (mut inside, mut outside) = (0.0, 0.0);
     for k in 0..4 {
-        let (a, b) = (corners[k], corners[(k + 1) % 4]);
-        let len = (b - a).length();
-        let mut n = (b - a).perp() / len;
-        if n.dot(a - centre) < 0.0 {
-            n = -n;
-        }
+        let (a, b, len, n) = side(corners, k, centre);
         let reach = len / (4 * cells) as f64;
         for t in [0.25, 0.5, 0.75] {
             let p = a + (b - a) * t;
@@ -659,14 +665,9 @@ fn edge_lines_pass(
 ) -> Option<[DVec2; 4]> {
     let mut lines = [(DVec2::ZERO, DVec2::ZERO); 4];
     let centre = corners.iter().copied().sum::<DVec2>() / 4.0;
-    for k in 0..4 {
-        let (a, b) = (corners[k], corners[(k + 1) % 4]);
-        let len = (b - a).length();
-        let u = (b - a) / len;
-        let mut n = u.perp();
-        if n.dot(a - centre) < 0.0 {
-            n = -n; // outward: dark (the border) to light (the quiet zone)
-        }
+    for (k, line) in lines.iter_mut().enumerate() {
+        // n outward: dark (the border) to light (the quiet zone).
+        let (a, b, len, n) = side(corners, k, centre);
         // Less than a cell (a seventh of the side), so the profile stays on this edge.
         let reach = (len * 0.05).max(3.0);
         let step = 0.5;
@@ -708,7 +709,7 @@ fn edge_lines_pass(
             let at = (i as f64 + frac) * step - reach;
             points.push(p + n * at);
         }
-        lines[k] = fit_line(&points)?;
+        *line = fit_line(&points)?;
     }
     let mut out = *start;
     for k in 0..4 {
@@ -894,26 +895,16 @@ mod tests {
     /// A marker drawn through the homography `h` (marker cells, 7 × 7, to pixels), its corners
     /// rounded with radius `round` cells, 4 × 4 supersampled, then blurred with `sigma` px.
     fn photo(w: u32, h: u32, id: u32, hm: glam::DMat3, round: f64, sigma: f32) -> GrayImage {
-        imageproc::filter::gaussian_blur_f32(&paint(w, h, &[(id, hm)], round, None), sigma)
+        imageproc::filter::gaussian_blur_f32(&paint(w, h, &[(id, hm)], round, None, None), sigma)
     }
 
     /// Markers `(id, homography from marker cells to pixels)` printed on white paper (230; ink
     /// 25), corners rounded with radius `round` cells, 4 × 4 supersampled; only the pixels
     /// within each marker's bounds are sampled. With a `lens`, the photo is taken through it:
-    /// each sample's pixel goes through [`Lens::ideal`] before the homography.
+    /// each sample's pixel goes through [`Lens::ideal`] before the homography. With a `sheet`
+    /// `(margin, table)`, each marker lies on a sheet with `margin` cells of paper around it, on a
+    /// table of grey `table`; without, white paper is everywhere.
     fn paint(
-        w: u32,
-        h: u32,
-        markers: &[(u32, glam::DMat3)],
-        round: f64,
-        lens: Option<&Lens>,
-    ) -> GrayImage {
-        paint_on(w, h, markers, round, lens, None)
-    }
-
-    /// [`paint`], each marker on a sheet with `margin` cells of paper around it, on a table of
-    /// grey `table` (`Some((margin, table))`), or on white paper everywhere (`None`).
-    fn paint_on(
         w: u32,
         h: u32,
         markers: &[(u32, glam::DMat3)],
@@ -1182,7 +1173,7 @@ mod tests {
                 .iter()
                 .map(|(id, q)| (*id, q.map(|c| lens.map_or(c, |l| l.image(c)))))
                 .collect();
-            let sharp = paint_on(w, h, &homographies, round, lens, sheet);
+            let sharp = paint(w, h, &homographies, round, lens, sheet);
             let shots = [
                 (
                     "gaussian σ 2",

@@ -469,6 +469,17 @@ fn finish(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame
             pixels: img.iter().map(|&v| quantise(v * scale)).collect(),
         };
     }
+    effects(img, w, h, opts);
+    Frame {
+        width: w as u32,
+        height: h as u32,
+        pixels: img.iter().map(|&v| quantise(v)).collect(),
+    }
+}
+
+/// Gain, blur and noise, in place, before quantisation (both renderers' finish).
+fn effects(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) {
+    let scale = WHITE_LEVEL * opts.gain;
     for p in img.iter_mut() {
         *p *= scale;
     }
@@ -482,11 +493,6 @@ fn finish(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame
                 *p += n.sample(&mut rng);
             }
         }
-    }
-    Frame {
-        width: w as u32,
-        height: h as u32,
-        pixels: img.iter().map(|&v| quantise(v)).collect(),
     }
 }
 

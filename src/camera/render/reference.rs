@@ -6,14 +6,10 @@
 //! `geometry`; how pixels are shaded is this file's own.
 
 use glam::{DMat3, DVec3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 
 use super::geometry::{FrameBox, Grid, View, constant_tile, face_shade};
 use super::{
-    EDGE_THRESHOLD, Frame, HALL_LEVEL, HALL_RADIUS, RenderOptions, SUBSAMPLES, TILE, WHITE_LEVEL,
-    gaussian_blur,
+    EDGE_THRESHOLD, Frame, HALL_LEVEL, HALL_RADIUS, RenderOptions, SUBSAMPLES, TILE, effects,
 };
 use crate::camera::CameraConfig;
 use crate::camera::scene::{PartBox, Scene};
@@ -227,21 +223,7 @@ fn shade(scene: &Scene, boxes: &[FrameBox], list: &[u16], view: &View, x: f32, y
 
 /// Gain, blur, noise and quantisation, as the renderer did them (libm's `round`).
 fn finish(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) -> Frame {
-    let scale = WHITE_LEVEL * opts.gain;
-    for p in img.iter_mut() {
-        *p *= scale;
-    }
-    if opts.blur_sigma > 0.0 {
-        *img = gaussian_blur(img, w, h, opts.blur_sigma);
-    }
-    if opts.noise_sigma > 0.0 {
-        let mut rng = ChaCha8Rng::seed_from_u64(opts.noise_seed);
-        if let Ok(n) = Normal::new(0.0f32, opts.noise_sigma) {
-            for p in img.iter_mut() {
-                *p += n.sample(&mut rng);
-            }
-        }
-    }
+    effects(img, w, h, opts);
     Frame {
         width: w as u32,
         height: h as u32,

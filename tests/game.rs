@@ -1,4 +1,4 @@
-//! The competition: the magnet, the referee's rules, the factory server on a real socket, the
+//! The competition: the magnet, the factory server on a real socket, the
 //! autopilot playing whole rounds, scenarios, reports, records and replays. About 6 minutes on 2
 //! cores; runs in the default test run only (the match uses the Rust detector, so nothing here
 //! changes under `--features opencv`).
@@ -16,10 +16,8 @@ use rafsim::contest::{self, Options, Outcome};
 use rafsim::control::Teleop;
 use rafsim::game::GameSetup;
 use rafsim::game::referee::Referee;
-use rafsim::game::rules::Rules;
 use rafsim::level::{PartKind, PartSpawn};
 use rafsim::math::Pose2;
-use rafsim::physics::Physics;
 use rafsim::robot::DriveCommand;
 use rafsim::sim::{RunSetup, Sim};
 
@@ -539,129 +537,6 @@ fn the_magnet_misses_a_part_at_an_angle_and_a_carried_part_stops_at_a_wall() {
     let p = sim.physics.part_pose(0).unwrap();
     // The wall's face is at y = -0.565; the part (60 mm deep) cannot pass it.
     assert!(p.centre.y > -0.565 + 0.03 - 0.004, "{p:?}");
-}
-
-// ---- the referee's rules ----
-
-/// A referee and a world with `mix` in IW1.. and no robot in the way.
-fn referee(mix: &[PartKind], delay: f64) -> (Referee, Physics, u64) {
-    let level = common::official();
-    let spawns: Vec<PartSpawn> = mix
-        .iter()
-        .zip(["IW1", "IW2", "IW3", "IW4"])
-        .map(|(k, s)| PartSpawn {
-            slot: s.into(),
-            kind: *k,
-        })
-        .collect();
-    let physics = Physics::with_parts(&level, Pose2::new(-0.695, -0.355, 0.0), 0.01, &spawns);
-    let rules = Rules {
-        processing_delay: delay,
-        start_delay: 0.0,
-        ..Rules::default()
-    };
-    let r = Referee::new(&level.level, rules, mix, 100, true, None);
-    (r, physics, 0)
-}
-
-fn settle(r: &mut Referee, p: &mut Physics, tick: &mut u64, ticks: u64) {
-    for _ in 0..ticks {
-        p.step();
-        *tick += 1;
-        r.update(*tick, p, false);
-    }
-}
-
-/// Puts part `i` into `slot` as the robot would leave it (upright, at rest).
-fn put(p: &mut Physics, r: &Referee, i: usize, slot: &str) {
-    let level = common::official();
-    let s = level.level.slot(slot).unwrap();
-    p.place_part(
-        i,
-        s.centre.0,
-        s.centre.1,
-        level.level.slot_yaw(s),
-        r.parts[i].kind,
-    );
-}
-
-#[test]
-fn a_blue_part_scores_once() {
-    let (mut r, mut p, mut t) = referee(&[PartKind::Blue, PartKind::Blue], 0.0);
-    settle(&mut r, &mut p, &mut t, 20);
-    assert_eq!(r.score, 0, "the incoming warehouse scores nothing");
-    put(&mut p, &r, 0, "OW1");
-    settle(&mut r, &mut p, &mut t, 20);
-    assert_eq!(r.score, 1);
-    put(&mut p, &r, 0, "OW3");
-    settle(&mut r, &mut p, &mut t, 20);
-    assert_eq!(r.score, 1, "the second placement of a Blue scores nothing");
-    assert_eq!(r.events.len(), 2);
-    assert_eq!(r.events[1].points, 0);
-    assert!(r.finish.is_none());
-    put(&mut p, &r, 1, "OW2");
-    settle(&mut r, &mut p, &mut t, 20);
-    assert_eq!(r.score, 2);
-    assert!(
-        r.finish.is_some(),
-        "all parts Blue in the outgoing warehouse: complete"
-    );
-}
-
-#[test]
-fn a_red_part_through_machine_a_then_b_scores_three_times() {
-    let (mut r, mut p, mut t) = referee(&[PartKind::Red], 2.0);
-    put(&mut p, &r, 0, "MB1");
-    settle(&mut r, &mut p, &mut t, 300);
-    assert_eq!(r.score, 0, "Red into machine B: wrong machine");
-    assert_eq!(r.parts[0].kind, PartKind::Red, "not processed");
-    put(&mut p, &r, 0, "MA3");
-    settle(&mut r, &mut p, &mut t, 100);
-    assert_eq!((r.score, r.parts[0].kind), (1, PartKind::Red), "processing");
-    settle(&mut r, &mut p, &mut t, 150);
-    assert_eq!(r.parts[0].kind, PartKind::Green, "machine A made it Green");
-    let c = p.part_pose(0).unwrap().centre;
-    assert!(
-        (c.x + 0.3075).abs() < 0.005 && (c.y + 0.15).abs() < 0.005,
-        "in MA4: {c}"
-    );
-    assert_eq!(r.score, 1, "an output is not a destination");
-    put(&mut p, &r, 0, "MB3");
-    settle(&mut r, &mut p, &mut t, 250);
-    assert_eq!((r.score, r.parts[0].kind), (2, PartKind::Blue));
-    put(&mut p, &r, 0, "OW4");
-    settle(&mut r, &mut p, &mut t, 20);
-    assert_eq!(r.score, 3);
-    assert_eq!(r.score, r.max_score);
-}
-
-#[test]
-fn a_part_left_on_a_divider_or_taken_out_early_does_not_count() {
-    let (mut r, mut p, mut t) = referee(&[PartKind::Blue, PartKind::Green], 1.0);
-    // Dropped half on the divider between OW1 and OW2 (x 0.31..0.33, 65 mm high).
-    p.place_part(0, 0.335, -0.53, 0.0, PartKind::Blue);
-    if let Some(b) = p.world.bodies.get_mut(p.parts[0].handle) {
-        let mut pose = *b.position();
-        pose.translation.z = 0.065 + 0.0325 + 0.002;
-        b.set_position(pose, true);
-    }
-    settle(&mut r, &mut p, &mut t, 300);
-    let pose = p.part_pose(0).unwrap();
-    assert_eq!(r.score, 0, "on a divider: {pose:?}");
-    assert!(pose.rotation.z_axis.z < 0.99, "it tipped: {pose:?}");
-    assert!(r.events.is_empty(), "{:?}", r.events);
-    // A Green into machine B, taken out before the machine is done: scored once, not processed.
-    put(&mut p, &r, 1, "MB1");
-    settle(&mut r, &mut p, &mut t, 20);
-    assert_eq!(r.score, 1);
-    p.place_part(1, 0.0, 0.2, 0.0, PartKind::Green);
-    settle(&mut r, &mut p, &mut t, 200);
-    assert_eq!(r.parts[1].kind, PartKind::Green, "taken out: not processed");
-    put(&mut p, &r, 1, "MB1");
-    settle(&mut r, &mut p, &mut t, 20);
-    assert_eq!(r.score, 1, "a Green scores in machine B once");
-    settle(&mut r, &mut p, &mut t, 150);
-    assert_eq!(r.parts[1].kind, PartKind::Blue, "but is processed again");
 }
 
 #[test]

@@ -460,6 +460,206 @@ fn the_factory_server_speaks_the_rules_protocol_on_udp() {
     assert_eq!(app.world().resource::<Referee>().clock_start, start);
 }
 
+/// The factory server as a team's program meets it: the binary started with `--factory-udp`
+/// on loopback at twice real time, a client asking every request every few milliseconds for the
+/// whole round 3, checked against what the test knows independently: the incoming layout (from
+/// the parts' spawn positions, not from the server), the rules' slot order (each scoring event
+/// of the report, e.g. a Red into MA3, seen at its letter's position, `XXRX`), which letters
+/// each slot may hold, `STOP` to everything before the go and never after, and `CTL` counting
+/// down from the slot's time.
+#[test]
+fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
+    use std::io::BufRead;
+    use std::process::{Command, Stdio};
+    let dir = common::tmp();
+    let text = std::fs::read_to_string(scenario_path("round3_truth.ron"))
+        .unwrap()
+        .replace(
+            "../robotatfactory4.ron",
+            common::p(&common::official_path()),
+        )
+        .replace("time_limit: 120.0", "time_limit: 300.0, start_delay: 1.5");
+    let path = dir.path().join("round3.ron");
+    std::fs::write(&path, &text).unwrap();
+    assert!(text.contains("start_delay: 1.5"), "{text}");
+
+    // The layout, from where each part stands at the start (IW1..IW4 left to right).
+    let prep = scenario::load(&path, &Overrides::default()).unwrap();
+    let specs = contest::localizer_specs(&prep, &|_| {}).unwrap();
+    let app = rafsim::headless_app(contest::attempt_setup(&prep, &specs, 0, 300.0, None));
+    let (w, level) = (app.world(), common::official());
+    let mut layout = ['X'; 4];
+    for (pose, rec) in w
+        .resource::<rafsim::physics::Physics>()
+        .part_poses()
+        .iter()
+        .zip(&w.resource::<Referee>().parts)
+    {
+        let k = (1..=4)
+            .find(|k| {
+                let s = level.level.slot(&format!("IW{k}")).unwrap();
+                (pose.centre.x - s.centre.0).abs() < 0.01
+                    && (pose.centre.y - s.centre.1).abs() < 0.01
+            })
+            .expect("every part starts in an incoming slot");
+        layout[k - 1] = format!("{:?}", rec.kind).chars().next().unwrap();
+    }
+    let layout: String = layout.iter().collect();
+
+    let report = dir.path().join("report.json");
+    let mut child = Command::new(common::bin())
+        .args([
+            "match",
+            common::p(&path),
+            "--factory-udp",
+            "0",
+            "--speed",
+            "2",
+        ])
+        .args(["--report", common::p(&report)])
+        .current_dir(common::root())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    out.read_line(&mut line).unwrap();
+    let addr = line
+        .trim()
+        .strip_prefix("factory server on udp://")
+        .unwrap_or_else(|| panic!("the first line names the server: {line:?}"))
+        .to_string();
+    let drain = std::thread::spawn(move || std::io::read_to_string(out).unwrap_or_default());
+    let client = UdpSocket::bind("127.0.0.1:0").unwrap();
+    client.connect(&addr).unwrap();
+    client
+        .set_read_timeout(Some(Duration::from_millis(300)))
+        .unwrap();
+    let requests = ["CTL", "IWP", "OWP", "MAP", "MBP", "PING"];
+    let mut log: Vec<(&str, String)> = Vec::new();
+    let started = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(180) {
+            let _ = child.kill();
+            panic!("the match did not end within 180 s");
+        }
+        for q in requests {
+            let _ = client.send(q.as_bytes());
+            let mut buf = [0u8; 64];
+            if let Ok(n) = client.recv(&mut buf) {
+                log.push((q, String::from_utf8_lossy(&buf[..n]).into_owned()));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let stdout = drain.join().unwrap();
+    assert!(status.success(), "{status}: {stdout}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let a = &report["attempts"][0];
+    assert_eq!(a["score"], 8, "{stdout}");
+
+    // STOP before the go, to every request, and never after a real answer.
+    let first_real = log
+        .iter()
+        .position(|(_, t)| t != "STOP")
+        .expect("real answers");
+    for q in requests {
+        assert!(
+            log[..first_real].iter().any(|(r, _)| *r == q),
+            "{q} was answered STOP before the go"
+        );
+    }
+    assert!(log[first_real..].iter().all(|(_, t)| t != "STOP"));
+    let answers = |q: &str| -> Vec<&str> {
+        log[first_real..]
+            .iter()
+            .filter(|(r, _)| *r == q)
+            .map(|(_, t)| t.as_str())
+            .collect()
+    };
+    assert!(answers("PING").iter().all(|&t| t == "PONG"));
+    assert_eq!(
+        answers("IWP")[0],
+        layout,
+        "the first IWP: the parts where they stand"
+    );
+    // CTL: `T` and the whole seconds left of 300, never going up, at most one second
+    // below the slot's time at first, down to what the report's run time leaves.
+    let ctl: Vec<u64> = answers("CTL")
+        .iter()
+        .map(|t| t.strip_prefix('T').and_then(|s| s.parse().ok()).expect(t))
+        .collect();
+    assert!((299..=300).contains(&ctl[0]), "{ctl:?}");
+    assert!(ctl.windows(2).all(|w| w[1] <= w[0]), "CTL went up");
+    let run = a["run_time"].as_f64().unwrap();
+    let last = *ctl.last().unwrap();
+    assert!(
+        last as f64 >= (300.0 - run).floor() && (last as f64) < 300.0 - run + 2.0,
+        "{last} after {run} s"
+    );
+    // Which letters each position may hold (machine A: Red in, Green out; B: Green in, Blue
+    // out; the outgoing warehouse only Blue; the incoming only empties).
+    let allowed = |q: &str, i: usize| -> &str {
+        match (q, i % 2) {
+            ("MAP", 0) => "RX",
+            ("MAP", _) => "GX",
+            ("MBP", 0) => "GX",
+            ("MBP", _) => "BX",
+            ("OWP", _) => "BX",
+            _ => "BGRX",
+        }
+    };
+    for q in ["IWP", "OWP", "MAP", "MBP"] {
+        let seen = answers(q);
+        for t in &seen {
+            assert_eq!(t.len(), 4, "{q}: {t}");
+            for (i, c) in t.chars().enumerate() {
+                assert!(allowed(q, i).contains(c), "{q} answered {t}");
+            }
+        }
+        for w in seen.windows(2) {
+            for (i, (b, c)) in w[0].chars().zip(w[1].chars()).enumerate() {
+                match q {
+                    "IWP" => assert!(c == b || c == 'X', "IWP {} -> {}", w[0], w[1]),
+                    "OWP" => assert!(b == 'X' || c == b, "OWP {} -> {} at {i}", w[0], w[1]),
+                    _ => {}
+                }
+            }
+        }
+    }
+    // Every placement and machine step the report lists, seen at its slot's position.
+    let events = a["events"].as_array().unwrap();
+    assert!(events.len() >= 10, "{events:?}");
+    let end_tick = a["ticks"].as_u64().unwrap();
+    for e in events {
+        let slot = e["slot"].as_str().unwrap();
+        let step = e["points"] == 1 || e["what"].as_str().unwrap().starts_with("processed");
+        // The last placement ends the match at its tick: the process is gone before a client
+        // could ask again.
+        if !step || e["tick"].as_u64().unwrap() == end_tick {
+            continue;
+        }
+        let (q, i) = match (&slot[..2], slot[2..].parse::<usize>().unwrap()) {
+            ("OW", k) => ("OWP", k - 1),
+            ("MA", k) => ("MAP", k - 1),
+            ("MB", k) => ("MBP", k - 1),
+            _ => panic!("{e}"),
+        };
+        let letter = e["kind"].as_str().unwrap().chars().next().unwrap();
+        assert!(
+            answers(q).iter().any(|t| t.chars().nth(i) == Some(letter)),
+            "{e} never seen in {q}: {:?}",
+            answers(q)
+        );
+    }
+}
+
 // ---- the magnet ----
 
 fn sim_with_parts(parts: &[(&str, PartKind)], start: Pose2) -> Sim {

@@ -633,3 +633,85 @@ fn penalties_decide_the_best_attempt_through_the_total_time() {
     assert!(o.report.attempts[0].penalties.is_empty());
     assert_eq!(o.report.best_attempt, 0, "no penalty: the shorter attempt");
 }
+
+// ---- the factory server's answers ----
+
+/// Every answer of the factory protocol against the layout the test made: the letters in the
+/// rules' slot order (warehouses 1–4 from the left; machines 1 input upper, 2 output upper, 3
+/// input lower, 4 output lower), `STOP` to everything before the go, `CTL`'s whole seconds left
+/// counting down from the clock's start, `T0` once the time has passed.
+#[test]
+fn the_factory_answers_every_request_with_the_slots_in_the_rules_order() {
+    use PartKind::{Blue, Green, Red};
+    use rafsim::game::factory::{Request, answer};
+    let rules = Rules {
+        processing_delay: 1.0,
+        start_delay: 1.0,
+        time_limit: 300.0,
+        ..Rules::default()
+    };
+    let (mut r, mut p, mut t) = referee_with(&[Blue, Green, Green, Red], rules, true);
+    let ask = |r: &Referee, t: u64, q: Request| answer(r, t, q);
+    let all = [
+        Request::Iwp,
+        Request::Owp,
+        Request::Map,
+        Request::Mbp,
+        Request::Ping,
+        Request::Ctl,
+    ];
+    settle(&mut r, &mut p, &mut t, 99);
+    for q in all {
+        assert_eq!(ask(&r, t, q), ("STOP".into(), false), "{q:?} at tick {t}");
+    }
+    settle(&mut r, &mut p, &mut t, 1); // tick 100: the go
+    let text = |r: &Referee, t: u64, q: Request| ask(r, t, q).0;
+    assert_eq!(ask(&r, t, Request::Iwp), ("BGGR".into(), true));
+    assert_eq!(text(&r, t, Request::Owp), "XXXX");
+    assert_eq!(text(&r, t, Request::Map), "XXXX");
+    assert_eq!(text(&r, t, Request::Mbp), "XXXX");
+    assert_eq!(text(&r, t, Request::Ping), "PONG");
+    assert_eq!(
+        text(&r, t, Request::Ctl),
+        "T300",
+        "no clock yet: the whole limit"
+    );
+    r.answered(t);
+    assert_eq!(
+        r.clock_start,
+        Some(100),
+        "the first real answer starts the clock"
+    );
+    settle(&mut r, &mut p, &mut t, 1);
+    assert_eq!(text(&r, t, Request::Ctl), "T299", "299.99 s left");
+    // The Red into machine A's lower input, the first Blue into OW2, a Green into machine B's
+    // upper input.
+    put(&mut p, &r, 3, "MA3");
+    put(&mut p, &r, 0, "OW2");
+    put(&mut p, &r, 1, "MB1");
+    settle(&mut r, &mut p, &mut t, 20);
+    assert_eq!(text(&r, t, Request::Iwp), "XXGX");
+    assert_eq!(text(&r, t, Request::Owp), "XBXX");
+    assert_eq!(text(&r, t, Request::Map), "XXRX");
+    assert_eq!(text(&r, t, Request::Mbp), "GXXX");
+    settle(&mut r, &mut p, &mut t, 150); // past the 1 s delay
+    assert_eq!(
+        text(&r, t, Request::Map),
+        "XXXG",
+        "machine A made it Green, in MA4"
+    );
+    assert_eq!(
+        text(&r, t, Request::Mbp),
+        "XBXX",
+        "machine B made it Blue, in MB2"
+    );
+    assert_eq!(t, 271);
+    assert_eq!(
+        text(&r, t, Request::Ctl),
+        "T298",
+        "1.71 s run: 298.29 s left"
+    );
+    let end = 100 + 300 * 100;
+    assert_eq!(text(&r, end - 1, Request::Ctl), "T0", "0.01 s left");
+    assert_eq!(text(&r, end + 500, Request::Ctl), "T0");
+}

@@ -41,6 +41,20 @@ pub fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_rafsim")
 }
 
+/// The tests' own cache of the default ML model, kept with the build (trained once per target
+/// folder, never read from or written to the user's `~/.cache`). Every process a test starts
+/// through [`output_within`] gets it as `RAFSIM_CACHE` unless the test sets its own.
+pub fn model_cache() -> PathBuf {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("rafsim-model-cache")
+}
+
+/// The localizers of a prepared scenario, the ML ones on the tests' own model cache.
+pub fn localizer_specs(
+    prep: &rafsim::contest::scenario::Prepared,
+) -> Vec<rafsim::localization::LocalizerSpec> {
+    rafsim::contest::localizer_specs_in(&model_cache(), prep, &|_| {}).expect("the localizers")
+}
+
 pub fn run(args: &[&str]) -> std::process::Output {
     let mut cmd = std::process::Command::new(bin());
     cmd.args(args).current_dir(root());
@@ -59,6 +73,9 @@ pub fn output_within(
 ) -> std::process::Output {
     use std::io::Read;
     use std::process::Stdio;
+    if !cmd.get_envs().any(|(k, _)| k == "RAFSIM_CACHE") {
+        cmd.env("RAFSIM_CACHE", model_cache());
+    }
     let what = format!("{cmd:?}");
     let mut child = cmd
         .stdin(Stdio::null())
@@ -104,6 +121,17 @@ pub fn output_within(
         status,
         stdout: out.join().unwrap_or_default(),
         stderr: err.join().unwrap_or_default(),
+    }
+}
+
+/// [`output_within`] as a method, for a command built in place.
+pub trait OutputWithin {
+    fn output_within(&mut self, limit: std::time::Duration) -> std::process::Output;
+}
+
+impl OutputWithin for std::process::Command {
+    fn output_within(&mut self, limit: std::time::Duration) -> std::process::Output {
+        output_within(self, limit)
     }
 }
 

@@ -6,6 +6,8 @@
 
 mod common;
 
+use common::OutputWithin;
+
 use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -30,7 +32,7 @@ fn play_with(path: &Path, overrides: &Overrides, record: Option<&contest::Record
         Some(r) => contest::prepare_replay(r).expect("the record's scenario loads"),
         None => scenario::load(path, overrides).expect("the scenario loads"),
     };
-    let specs = contest::localizer_specs(&prep, &|_| {}).expect("models");
+    let specs = common::localizer_specs(&prep);
     let first = contest::attempt_setup(
         &prep,
         &specs,
@@ -180,7 +182,7 @@ fn a_camera_match_with_every_localizer_gives_the_same_report_on_any_thread_count
     let taskset = std::process::Command::new("taskset")
         .arg("--version")
         .output()
-        .is_ok_and(|o| o.status.success());
+        .is_ok_and(|o| o.status.success()); // util-linux answers at once; no time-out needed
     if !taskset {
         eprintln!("no taskset here: the pinned run is left out");
     }
@@ -278,8 +280,7 @@ fn the_cli_report_is_byte_identical_with_one_or_two_threads_and_replays() {
             ])
             .env("RAYON_NUM_THREADS", threads)
             .current_dir(common::root())
-            .output()
-            .unwrap();
+            .output_within(common::RUN_LIMIT);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let r1 = std::fs::read(out("r1.json")).unwrap();
@@ -485,7 +486,7 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
 
     // The layout, from where each part stands at the start (IW1..IW4 left to right).
     let prep = scenario::load(&path, &Overrides::default()).unwrap();
-    let specs = contest::localizer_specs(&prep, &|_| {}).unwrap();
+    let specs = common::localizer_specs(&prep);
     let app = rafsim::headless_app(contest::attempt_setup(&prep, &specs, 0, 300.0, None));
     let (w, level) = (app.world(), common::official());
     let mut layout = ['X'; 4];
@@ -517,6 +518,7 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
             "2",
         ])
         .args(["--report", common::p(&report)])
+        .env("RAFSIM_CACHE", common::model_cache())
         .current_dir(common::root())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -865,7 +867,7 @@ fn a_sweep_gives_each_single_match_and_shards_merge_to_its_bytes() {
         for (k, v) in env {
             cmd.env(k, v);
         }
-        let o = cmd.output().unwrap();
+        let o = cmd.output_within(common::RUN_LIMIT);
         assert!(
             matches!(o.status.code(), Some(0 | 1)),
             "{}",
@@ -969,8 +971,7 @@ fn a_sweep_gives_each_single_match_and_shards_merge_to_its_bytes() {
             .args(["--time-limit", "4", "--csv", &out(&name)])
             .env("RAYON_NUM_THREADS", threads)
             .current_dir(common::root())
-            .output()
-            .unwrap();
+            .output_within(common::RUN_LIMIT);
         assert!(
             o.status.code().is_some(),
             "{}",

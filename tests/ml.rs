@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::OutputWithin;
+
 use std::path::Path;
 
 use rafsim::ml::dataset::{Dataset, Kind, Spec, generate};
@@ -1041,7 +1043,7 @@ fn dataset_shards_from_an_indexed_job_merge_to_the_unsharded_files() {
         for (k, v) in env {
             cmd.env(k, v);
         }
-        let o = cmd.output().unwrap();
+        let o = cmd.output_within(common::RUN_LIMIT);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     make("whole", &[]);
@@ -1085,8 +1087,7 @@ fn dataset_shards_from_an_indexed_job_merge_to_the_unsharded_files() {
         ])
         .env("JOB_COMPLETION_INDEX", "2")
         .env("RAFSIM_SHARD_COUNT", "2")
-        .output()
-        .unwrap();
+        .output_within(common::RUN_LIMIT);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("JOB_COMPLETION_INDEX"));
 }

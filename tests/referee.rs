@@ -422,7 +422,7 @@ fn record(path: &Path, logs: &[Vec<DriveCommand>]) -> Record {
 fn play(path: &Path, logs: &[Vec<DriveCommand>]) -> Outcome {
     let rec = record(path, logs);
     let prep = contest::prepare_replay(&rec).expect("the record's scenario loads");
-    let specs = contest::localizer_specs(&prep, &|_| {}).expect("no model needed");
+    let specs = common::localizer_specs(&prep);
     let first = contest::attempt_setup(
         &prep,
         &specs,
@@ -516,7 +516,7 @@ fn each_attempt_draws_the_parts_again_from_seed_plus_k() {
     let dir = tempfile::tempdir().unwrap();
     let path = scenario_file(dir.path(), 3, 600.0, "", None);
     let prep = scenario::load(&path, &Overrides::default()).unwrap();
-    let specs = contest::localizer_specs(&prep, &|_| {}).unwrap();
+    let specs = common::localizer_specs(&prep);
     let layouts: Vec<String> = (0..6)
         .map(|k| {
             let setup = contest::attempt_setup(&prep, &specs, k, 600.0, None);

@@ -85,12 +85,23 @@ pub struct RecordedAttempt {
 
 pub const RECORD_FORMAT: &str = "rafsim-replay";
 
-/// The localizers of a run as specs; ML ones on the default model (trained at first use).
+/// The localizers of a run as specs; ML ones on the default model (trained at first use, cached
+/// in [`crate::localization::default_model::cache_dir`]).
 pub fn localizer_specs(prep: &Prepared, log: &dyn Fn(&str)) -> Result<Vec<LocalizerSpec>, MlError> {
+    localizer_specs_in(&crate::localization::default_model::cache_dir(), prep, log)
+}
+
+/// [`localizer_specs`] with the default model's cache in `dir`.
+pub fn localizer_specs_in(
+    dir: &std::path::Path,
+    prep: &Prepared,
+    log: &dyn Fn(&str),
+) -> Result<Vec<LocalizerSpec>, MlError> {
     let names = prep.scenario.localizers();
     let needs_model = names.iter().any(|n| n.starts_with("ml"));
     let model = if needs_model {
-        Some(Arc::new(crate::localization::default_model::ml2_model(
+        Some(Arc::new(crate::localization::default_model::ml2_model_in(
+            dir,
             &prep.level,
             log,
         )?))

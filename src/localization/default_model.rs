@@ -36,8 +36,18 @@ pub fn cache_dir() -> PathBuf {
     )
 }
 
-/// The cached model for `level`, training it first if needed; `log` tells the user.
+/// The cached model for `level` in [`cache_dir`], training it first if needed; `log` tells the
+/// user.
 pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlError> {
+    ml2_model_in(&cache_dir(), level, log)
+}
+
+/// [`ml2_model`] with the cache in `dir` (tests keep their own, away from the user's).
+pub fn ml2_model_in(
+    dir: &std::path::Path,
+    level: &LoadedLevel,
+    log: &dyn Fn(&str),
+) -> Result<Model, MlError> {
     let cam = &level.camera;
     let key = format!(
         "ml2-knn-sincos-v10-{:016x}-{}-{}x{}-{:.1}.model",
@@ -47,7 +57,7 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlErr
         cam.height,
         cam.fx
     );
-    let path = cache_dir().join(key);
+    let path = dir.join(key);
     if let Ok(m) = Model::load(&path, Some(level.marker_set_hash())) {
         return Ok(m);
     }
@@ -75,7 +85,7 @@ pub fn ml2_model(level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlErr
         sigma[1] * 1e3,
         sigma[2].to_degrees()
     ));
-    std::fs::create_dir_all(cache_dir()).map_err(|e| format!("{}: {e}", cache_dir().display()))?;
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     m.save(&path)?;
     log(&format!(
         "default ML model: trained on {train} of {rows} rows in {:.1} s ({:.1} s with its dataset)",

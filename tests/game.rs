@@ -369,8 +369,10 @@ fn expectations_that_fail_exit_1_and_bad_scenarios_exit_2_located() {
         assert_eq!(o.status.code(), Some(2), "{to}: {err}");
         assert!(err.contains(want), "{to}: {err}");
     }
+    // A level given where a record belongs: refused, the file and place named.
     let o = common::run(&["replay", "levels/robotatfactory4.ron"]);
     assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("levels/robotatfactory4.ron:1:1: "));
     let o = common::run(&["match", "levels/scenarios/round1_truth.ron", "--round", "5"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--round must be 1, 2 or 3"));
@@ -662,6 +664,78 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
     }
 }
 
+/// A run played the way the window plays it with takeovers, headless: the keyboard drives ahead
+/// for 3 s, the A key hands the wheels to the autopilot (on the analytic EKF, camera on) for
+/// 30 s, A again and the keyboard backs off for 2 s, then nothing until the time limit. The
+/// record of that run replays into the same report, byte for byte.
+#[test]
+fn a_run_with_takeovers_replays_byte_for_byte() {
+    use rafsim::contest::{MatchPlugin, MatchRun};
+    use rafsim::control::ControllerSetup;
+    use rafsim::game::takeover::{TakeoverSetup, TakeoverSwitch};
+    let path = scenario_path("round3_analytic.ron");
+    let overrides = Overrides {
+        time_limit: Some(40.0),
+        ..Default::default()
+    };
+    let prep = scenario::load(&path, &overrides).unwrap();
+    let specs = common::localizer_specs(&prep);
+    let (run, mut setup) = MatchRun::new(Arc::new(prep.clone()), specs, None, false);
+    let switch = TakeoverSwitch::new(false, &prep.scenario.driver);
+    let takeover = TakeoverSetup {
+        autopilot: prep.scenario.autopilot_setup(),
+        switch: switch.clone(),
+    };
+    let run = run.with_controller(ControllerSetup::Custom(Arc::new(takeover)), &mut setup);
+    let mut app = rafsim::headless_app_with(setup.clone(), |app| {
+        app.add_plugins(MatchPlugin);
+    });
+    app.world_mut().insert_resource(run);
+    app.world_mut().insert_resource(setup);
+    let ahead = DriveCommand {
+        left: 0.1,
+        right: 0.1,
+        magnet: false,
+    };
+    let back = DriveCommand {
+        left: -0.1,
+        right: -0.1,
+        magnet: false,
+    };
+    let outcome = (0..10_000u32)
+        .find_map(|k| {
+            let (teleop, autopilot) = match k {
+                60..360 => (ahead, false),
+                360..3360 => (DriveCommand::STOP, true),
+                3360..3560 => (back, false),
+                _ => (DriveCommand::STOP, false),
+            };
+            switch.set_autopilot(autopilot);
+            app.world_mut().insert_resource(Teleop(teleop));
+            app.update();
+            app.world_mut().resource_mut::<MatchRun>().take_outcome()
+        })
+        .expect("the time limit ends the match");
+    let a = &outcome.report.attempts[0];
+    assert_eq!(a.end, "TimeLimit");
+    assert!(
+        a.score >= 2,
+        "the autopilot scored in its 30 s: {:#?}",
+        a.events
+    );
+    let log = &outcome.record.attempts[0].commands.commands;
+    assert!(log.len() > 3600, "{}", log.len());
+    assert!(log[200] == ahead && log[3400] == back, "teleop in the log");
+    assert!(
+        log[400..3300]
+            .iter()
+            .any(|c| *c != DriveCommand::STOP && *c != ahead),
+        "the autopilot's commands in the log"
+    );
+    let replayed = play_with(&path, &overrides, Some(&outcome.record));
+    assert_eq!(replayed.report.to_json(), outcome.report.to_json());
+}
+
 // ---- the magnet ----
 
 fn sim_with_parts(parts: &[(&str, PartKind)], start: Pose2) -> Sim {
@@ -838,8 +912,15 @@ fn the_windows_settings_are_checked_overrides_that_change_the_run_and_its_report
         detector: Some(rafsim::vision::Backend::Opencv),
         ..Overrides::default()
     };
-    let loaded = scenario::load(&scenario_path("round1_analytic.ron"), &opencv);
-    assert_eq!(loaded.is_ok(), cfg!(feature = "opencv"));
+    // This file is built without OpenCV: the detector is refused, saying how to get it
+    // (tests/vision.rs checks that a build with it accepts it).
+    let e = scenario::load(&scenario_path("round1_analytic.ron"), &opencv)
+        .expect_err("OpenCV refused where it is not built in")
+        .to_string();
+    assert!(
+        e.contains("OpenCV is not built in (build with --features opencv)"),
+        "{e}"
+    );
 }
 
 /// `rafsim match --seeds … --localizer A,B --csv`: one row per (seed, driver), each what the

@@ -709,11 +709,15 @@ fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_
 
 /// Every regressor the window's jobs panel offers trains the default model's recipe on a
 /// coarse dataset A (20 cm × 8 headings: 1,232 views, 1,047 trained on) without an error, and
-/// its model localizes the held-out views better than the mean in x and y (measured: the
-/// linear models by 4–10 %, the forest by 46 % in x).
+/// its model localizes the held-out views as well as it did when measured (2026-12-18, this
+/// test's output): within 10 % of that held-out RMS in each of x, y and θ, and never above 0.97×
+/// the mean's. A model that has stopped learning (the mean's RMS, ratio 1) fails every kind;
+/// in θ every kind was ≤ 0.59× the mean, the forests, neighbours and boosting ≤ 0.27×. (The
+/// issue's example margin, 0.5× in x and y, no regressor reaches on so coarse a dataset: the
+/// forest is 0.54× / 0.61×; the linear models, given per-marker features, 0.90–0.96×.)
 #[cfg(feature = "gui")]
 #[test]
-fn every_regressor_the_jobs_panel_offers_trains_a_model_that_beats_the_mean() {
+fn every_regressor_the_jobs_panel_offers_localizes_as_well_as_measured() {
     use rafsim::gui::jobs::Jobs;
     use rafsim::localization::default_model::{Ml2Training, train_ml2};
     let level = common::official();
@@ -731,15 +735,34 @@ fn every_regressor_the_jobs_panel_offers_trains_a_model_that_beats_the_mean() {
         );
         m.header.residual_sigma.unwrap()
     };
+    // Held-out RMS over the mean's, x, y, θ, as measured.
+    let measured = |kind| match kind {
+        ModelKind::Rf => [0.537, 0.605, 0.257],
+        ModelKind::Knn => [0.546, 0.639, 0.269],
+        ModelKind::Mlp => [0.930, 0.685, 0.432],
+        ModelKind::Gb => [0.687, 0.634, 0.217],
+        ModelKind::Ridge => [0.955, 0.901, 0.587],
+        ModelKind::Lasso => [0.955, 0.909, 0.587],
+        ModelKind::Tree => [0.640, 0.845, 0.260],
+        ModelKind::Svr => [0.928, 0.767, 0.475],
+        other => panic!("{other:?} has no measurement here: add one"),
+    };
     let mean = train(ModelKind::Baseline);
     assert!(Jobs::KINDS.contains(&ModelKind::Tree) && Jobs::KINDS.contains(&ModelKind::Ridge));
+    let mut worse = Vec::new();
     for kind in Jobs::KINDS {
         let s = train(kind);
-        assert!(
-            s[0] < mean[0] && s[1] < mean[1],
-            "{kind:?}: held-out RMS {s:?}, the mean's {mean:?}"
+        let ratio = [s[0] / mean[0], s[1] / mean[1], s[2] / mean[2]];
+        eprintln!(
+            "{kind:?}: held-out RMS / the mean's: x {:.3}, y {:.3}, θ {:.3}",
+            ratio[0], ratio[1], ratio[2]
         );
+        let bound = measured(kind).map(|m: f64| (m * 1.1).min(0.97));
+        if ratio.iter().zip(&bound).any(|(r, b)| r > b) {
+            worse.push(format!("{kind:?}: {ratio:.3?} against at most {bound:.3?}"));
+        }
     }
+    assert!(worse.is_empty(), "{worse:#?}");
 }
 
 /// Views of dataset D (`rafsim dataset --kind d`, the official field, seed 0) as
@@ -1090,4 +1113,56 @@ fn dataset_shards_from_an_indexed_job_merge_to_the_unsharded_files() {
         .output_within(common::RUN_LIMIT);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("JOB_COMPLETION_INDEX"));
+}
+
+/// A new user's first ML match: the default model is trained into the empty cache, the user is
+/// told so (where it goes, and its held-out error), and the file is written there; the second
+/// run reads it back (nothing trained) and reports the same match byte for byte. About 45 s
+/// (the training); once, in the default test run.
+#[cfg(not(feature = "opencv"))]
+#[test]
+fn the_default_model_is_trained_at_first_use_and_read_back_after() {
+    let dir = common::tmp();
+    let cache = dir.path().join("a fresh cache");
+    let report = |name: &str| dir.path().join(name);
+    let play = |name: &str| {
+        std::process::Command::new(common::bin())
+            .args([
+                "match",
+                "levels/scenarios/round1_ml_ekf.ron",
+                "--time-limit",
+                "3",
+            ])
+            .arg("--report")
+            .arg(report(name))
+            .env("RAFSIM_CACHE", &cache)
+            .current_dir(common::root())
+            .output_within(common::RUN_LIMIT)
+    };
+    let first = play("first.json");
+    let err = String::from_utf8_lossy(&first.stderr);
+    // Three seconds cannot score: the expectations fail (exit 1), the match itself ran.
+    assert_eq!(first.status.code(), Some(1), "{err}");
+    let said = format!(
+        "training the default ML model (first use; cached as {}/ml2-knn-",
+        cache.display()
+    );
+    assert!(err.contains(&said), "{err}");
+    assert!(err.contains("held-out RMS error"), "{err}");
+    let files: Vec<_> = std::fs::read_dir(&cache)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        files.len() == 1 && files[0].ends_with(".model"),
+        "{files:?}"
+    );
+    let second = play("second.json");
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{err}");
+    assert!(!err.contains("training"), "read from the cache: {err}");
+    assert_eq!(
+        std::fs::read(report("first.json")).unwrap(),
+        std::fs::read(report("second.json")).unwrap()
+    );
 }

@@ -473,3 +473,21 @@ fn the_dictionary_is_opencvs_byte_for_byte() {
         rafsim::aruco::OPENCV_5X5_100_FNV
     );
 }
+
+/// Built with OpenCV, a scenario may ask for its detector (tests/game.rs checks that a build
+/// without it refuses, saying how to get it); the match's vision then is OpenCV's.
+#[cfg(feature = "opencv")]
+#[test]
+fn a_build_with_opencv_accepts_its_detector_in_a_scenario() {
+    use rafsim::contest::scenario::{self, Overrides};
+    let path = common::root().join("levels/scenarios/round1_analytic.ron");
+    let opencv = Overrides {
+        detector: Some(Backend::Opencv),
+        ..Overrides::default()
+    };
+    let prep = scenario::load(&path, &opencv).expect("OpenCV accepted where it is built in");
+    let specs = rafsim::contest::localizer_specs_in(&common::model_cache(), &prep, &|_| {})
+        .expect("no model needed");
+    let setup = rafsim::contest::attempt_setup(&prep, &specs, 0, 60.0, None);
+    assert_eq!(setup.vision, Some(Backend::Opencv));
+}

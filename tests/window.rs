@@ -194,29 +194,37 @@ fn without_a_display_the_window_says_so_in_one_line_and_names_the_alternatives()
 
 #[test]
 fn bad_play_arguments_exit_2_before_any_window() {
-    for args in [
-        &["play", "--speed", "3"][..],
-        &["play", "--screenshot", "x.png"][..],
-        &[
-            "play",
-            "--scenario",
-            "levels/scenarios/nope.ron",
-            "--exit-after-ticks",
-            "1",
-        ][..],
+    for (args, says) in [
+        (
+            &["play", "--speed", "3"][..],
+            "--speed 3: one of 0.25, 0.5, 1, 2, 4, 8",
+        ),
+        (
+            &["play", "--screenshot", "x.png"][..],
+            "--screenshot and --report are written at the scripted exit: add --exit-after-ticks",
+        ),
+        (
+            &[
+                "play",
+                "--scenario",
+                "levels/scenarios/nope.ron",
+                "--exit-after-ticks",
+                "1",
+            ][..],
+            "levels/scenarios/nope.ron: No such file",
+        ),
     ] {
         let mut cmd = Command::new(common::bin());
         cmd.args(args)
             .env("DISPLAY", ":987")
             .current_dir(common::root());
         let out = common::output_within(&mut cmd, std::time::Duration::from_secs(60));
-        // The arguments are checked before the display is.
-        assert_eq!(
-            out.status.code(),
-            Some(2),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        // The arguments are checked before the display is, and the one line says what is wrong.
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(!err.contains("X server"), "{args:?}: {err}");
     }
 }
 

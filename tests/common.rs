@@ -135,8 +135,8 @@ impl OutputWithin for std::process::Command {
     }
 }
 
-pub fn tmp() -> tempfile::TempDir {
-    tempfile::tempdir().unwrap()
+pub fn tmp() -> rafsim::io::TempDir {
+    rafsim::io::TempDir::new().expect("a temporary folder")
 }
 
 pub fn p(path: &Path) -> &str {

@@ -156,7 +156,7 @@ fn fuzz(
 }
 
 /// A file in a fresh folder that lives as long as the returned guard.
-fn file_with(name: &str, bytes: &[u8]) -> (tempfile::TempDir, PathBuf) {
+fn file_with(name: &str, bytes: &[u8]) -> (rafsim::io::TempDir, PathBuf) {
     let dir = common::tmp();
     let path = dir.path().join(name);
     std::fs::write(&path, bytes).unwrap();

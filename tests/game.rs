@@ -162,7 +162,7 @@ fn every_shipped_scenario_passes() {
 /// bytes with one thread, with two, and with two pinned to one core, each run as a process.
 #[test]
 fn a_camera_match_with_every_localizer_gives_the_same_report_on_any_thread_count() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let text = std::fs::read_to_string(scenario_path("round3_analytic.ron")).unwrap();
     let level = common::root().join("levels/robotatfactory4.ron");
     let text = text
@@ -239,7 +239,7 @@ fn reports_are_identical_across_runs_and_a_replay_reproduces_them() {
     assert!(a.report.score >= 1, "it scores within 12 s");
     // Through the file format, as `rafsim replay` reads it.
     let text = serde_json::to_string(&a.record).unwrap();
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let path = dir.path().join("run.replay");
     std::fs::write(&path, text).unwrap();
     let rec = contest::read_record(&path).unwrap();
@@ -261,7 +261,7 @@ fn reports_are_identical_across_runs_and_a_replay_reproduces_them() {
 
 #[test]
 fn the_cli_report_is_byte_identical_with_one_or_two_threads_and_replays() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let out = |n: &str| dir.path().join(n).display().to_string();
     let scenario = "levels/scenarios/round2_truth.ron";
     for threads in ["1", "2"] {
@@ -335,7 +335,7 @@ fn expectations_that_fail_exit_1_and_bad_scenarios_exit_2_located() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stdout).contains("FAIL score >= 4"));
     assert!(String::from_utf8_lossy(&o.stderr).contains("expectations failed"));
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     // The level by its absolute path, so the scenario can live in a temporary folder.
     let level = common::official_path().display().to_string();
     let text = std::fs::read_to_string(scenario_path("round3_analytic.ron"))
@@ -817,7 +817,7 @@ fn the_magnet_misses_a_part_at_an_angle_and_a_carried_part_stops_at_a_wall() {
 
 #[test]
 fn a_run_of_the_truth_alone_writes_its_whole_trajectory() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let level = common::official_path().display().to_string();
     let text = std::fs::read_to_string(scenario_path("round1_truth.ron"))
         .unwrap()

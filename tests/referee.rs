@@ -454,7 +454,7 @@ fn ends(o: &Outcome) -> Vec<&str> {
 /// either way, and the run ends when its time limit passes, at exactly the limit.
 #[test]
 fn moving_before_the_go_is_a_false_start_and_the_time_limit_ends_the_run() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let path = scenario_file(dir.path(), 1, 20.0, "", None);
     for (log, false_start) in [
         (creep(5000), true),
@@ -478,7 +478,7 @@ fn moving_before_the_go_is_a_false_start_and_the_time_limit_ends_the_run() {
 /// scenario's plus its index, so the parts are drawn again.
 #[test]
 fn attempts_share_the_slot_with_a_minute_between_them_in_rounds_2_and_3() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let short = [still(60), creep(1000)].concat();
     let logs = [short.clone(), short, [still(60), creep(100_000)].concat()];
     let o = play(&scenario_file(dir.path(), 2, 130.0, "", None), &logs);
@@ -513,7 +513,7 @@ fn attempts_share_the_slot_with_a_minute_between_them_in_rounds_2_and_3() {
 /// A scenario's attempt k is played with seed + k, and the incoming layout is drawn from it.
 #[test]
 fn each_attempt_draws_the_parts_again_from_seed_plus_k() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let path = scenario_file(dir.path(), 3, 600.0, "", None);
     let prep = scenario::load(&path, &Overrides::default()).unwrap();
     let specs = common::localizer_specs(&prep);
@@ -542,7 +542,7 @@ fn each_attempt_draws_the_parts_again_from_seed_plus_k() {
 /// area (the level's own check), its body (105 mm wide, across x at 90°) reaches past x = -0.491.
 #[test]
 fn a_start_outside_the_area_adds_its_penalty_to_the_total_time() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let moved = dir.path().join("moved_start.ron");
     let text = common::official_text();
     let from = "start_pose: (x: -0.695, y: -0.355, theta_deg: 90.0)";
@@ -583,7 +583,7 @@ fn a_start_outside_the_area_adds_its_penalty_to_the_total_time() {
 /// attempt 0.
 #[test]
 fn penalties_decide_the_best_attempt_through_the_total_time() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let grab_and_drop = [
         still(60),
         straight(0.1, true, 800),

@@ -89,7 +89,7 @@ fn the_window_draws_the_field_and_the_camera_panel_with_its_detections() {
     if !have_xvfb() {
         return;
     }
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let shot = dir.path().join("shot.png");
     let report = dir.path().join("report.json");
     let out = windowed(&[
@@ -137,7 +137,7 @@ fn a_scenario_played_in_the_window_gives_the_headless_report_byte_for_byte() {
     if !have_xvfb() {
         return;
     }
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let windowed_report = dir.path().join("window.json");
     let headless_report = dir.path().join("headless.json");
     let scenario = "levels/scenarios/round1_truth.ron";
@@ -239,7 +239,7 @@ fn keys_typed_into_the_window_drive_the_robot() {
         eprintln!("xdotool not found: the keyboard test is skipped (apt-get install xdotool)");
         return;
     }
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tmp();
     let report = dir.path().join("report.json");
     // Free play on the official field; W held down from when the window is mapped (typed by
     // XTEST, as a keyboard would) until the run has done its ticks.

@@ -110,3 +110,63 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     }
     result
 }
+
+/// A fresh folder in the system's temporary folder, removed with all it holds when dropped: for
+/// the tests (the crate's own and `tests/`) and benchmarks. Written here rather than taken from
+/// `tempfile` because a dev-dependency changes the features of crates the build shares with it
+/// (`tempfile` turned on `rustix`'s and `fastrand`'s default features), so `cargo test` after
+/// `cargo build` compiled those again and every crate above them, `winit` and Bevy's included.
+#[cfg(not(target_arch = "wasm32"))]
+#[derive(Debug)]
+pub struct TempDir {
+    path: std::path::PathBuf,
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+impl TempDir {
+    /// A new empty folder named after this process and a counter (a folder left by an earlier
+    /// process of the same id is stepped over, never reused).
+    pub fn new() -> std::io::Result<Self> {
+        use std::sync::atomic::{AtomicU64, Ordering};
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let base = std::env::temp_dir();
+        loop {
+            let n = NEXT.fetch_add(1, Ordering::Relaxed);
+            let path = base.join(format!("rafsim-{}-{n}", std::process::id()));
+            match std::fs::create_dir(&path) {
+                Ok(()) => return Ok(Self { path }),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(e) => return Err(e),
+            }
+        }
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
+#[cfg(test)]
+mod temp_dir_tests {
+    use super::TempDir;
+
+    #[test]
+    fn each_temp_dir_is_new_and_goes_with_what_it_holds() {
+        let (a, b) = (TempDir::new().unwrap(), TempDir::new().unwrap());
+        assert_ne!(a.path(), b.path());
+        assert!(a.path().is_dir() && std::fs::read_dir(a.path()).unwrap().next().is_none());
+        std::fs::create_dir_all(a.path().join("x/y")).unwrap();
+        std::fs::write(a.path().join("x/y/z.txt"), b"z").unwrap();
+        let gone = a.path().to_path_buf();
+        drop(a);
+        assert!(!gone.exists());
+        assert!(b.path().is_dir());
+    }
+}

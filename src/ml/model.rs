@@ -707,7 +707,7 @@ mod tests {
 
     #[test]
     fn a_change_to_the_header_line_breaks_the_checksum() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = crate::io::TempDir::new().unwrap();
         let path = dir.path().join("m.model");
         let (m, rows) = tiny();
         m.save(&path).unwrap();
@@ -732,7 +732,7 @@ mod tests {
 
     #[test]
     fn a_tree_pointing_back_up_is_refused_even_with_a_good_checksum() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = crate::io::TempDir::new().unwrap();
         let path = dir.path().join("cyclic.model");
         let (mut m, _) = tiny();
         m.targets[0] = Regressor::Rf(Forest::cyclic(7));

@@ -236,7 +236,7 @@ mod tests {
 
     #[test]
     fn a_run_of_some_models_keeps_the_other_columns_of_table_2() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = crate::io::TempDir::new().unwrap();
         write(
             &report(vec![col("RF", 0.5), col("Baseline", 10.0)]),
             dir.path(),
@@ -257,7 +257,7 @@ mod tests {
 
     #[test]
     fn a_bad_earlier_table_2_is_an_error_naming_file_and_line() {
-        let dir = tempfile::tempdir().unwrap();
+        let dir = crate::io::TempDir::new().unwrap();
         write(&report(vec![col("RF", 0.5)]), dir.path()).unwrap();
         let path = dir.path().join("table2.csv");
         let text = std::fs::read_to_string(&path).unwrap();

@@ -464,7 +464,7 @@ fn the_factory_server_speaks_the_rules_protocol_on_udp() {
 }
 
 /// The factory server as a team's program meets it: the binary started with `--factory-udp`
-/// on loopback at twice real time, a client asking every request every few milliseconds for the
+/// on loopback at twice real time (a 5 s start delay: 2.5 s of `STOP`), a client asking every request every few milliseconds for the
 /// whole round 3, checked against what the test knows independently: the incoming layout (from
 /// the parts' spawn positions, not from the server), the rules' slot order (each scoring event
 /// of the report, e.g. a Red into MA3, seen at its letter's position, `XXRX`), which letters
@@ -481,10 +481,10 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
             "../robotatfactory4.ron",
             common::p(&common::official_path()),
         )
-        .replace("time_limit: 120.0", "time_limit: 300.0, start_delay: 1.5");
+        .replace("time_limit: 120.0", "time_limit: 300.0, start_delay: 5.0");
     let path = dir.path().join("round3.ron");
     std::fs::write(&path, &text).unwrap();
-    assert!(text.contains("start_delay: 1.5"), "{text}");
+    assert!(text.contains("start_delay: 5.0"), "{text}");
 
     // The layout, from where each part stands at the start (IW1..IW4 left to right).
     let prep = scenario::load(&path, &Overrides::default()).unwrap();
@@ -510,53 +510,92 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
     let layout: String = layout.iter().collect();
 
     let report = dir.path().join("report.json");
-    let mut child = Command::new(common::bin())
-        .args([
-            "match",
-            common::p(&path),
-            "--factory-udp",
-            "0",
-            "--speed",
-            "2",
-        ])
-        .args(["--report", common::p(&report)])
-        .env("RAFSIM_CACHE", common::model_cache())
-        .current_dir(common::root())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    out.read_line(&mut line).unwrap();
+    /// The match's process, killed if the test fails before it ends.
+    struct Child(std::process::Child);
+    impl Drop for Child {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let mut child = Child(
+        Command::new(common::bin())
+            .args(["match", common::p(&path), "--factory-udp", "0"])
+            .args(["--speed", "2", "--report", common::p(&report)])
+            .env("RAFSIM_CACHE", common::model_cache())
+            .current_dir(common::root())
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // Its first line names the server's address; the rest is drained on a thread.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut out = std::io::BufReader::new(child.0.stdout.take().unwrap());
+    let drain = std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = out.read_line(&mut line);
+        let _ = tx.send(line);
+        std::io::read_to_string(out).unwrap_or_default()
+    });
+    let line = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the server's address within 60 s");
     let addr = line
         .trim()
         .strip_prefix("factory server on udp://")
         .unwrap_or_else(|| panic!("the first line names the server: {line:?}"))
         .to_string();
-    let drain = std::thread::spawn(move || std::io::read_to_string(out).unwrap_or_default());
     let client = UdpSocket::bind("127.0.0.1:0").unwrap();
     client.connect(&addr).unwrap();
+    // An answer fits its request (so a late answer to an earlier one is never taken for it).
+    let fits = |q: &str, t: &str| {
+        t == "STOP"
+            || match q {
+                "PING" => t == "PONG",
+                "CTL" => t
+                    .strip_prefix('T')
+                    .is_some_and(|n| n.parse::<u64>().is_ok()),
+                _ => t.len() == 4 && t.chars().all(|c| "BGRX".contains(c)),
+            }
+    };
+    let drain_late = |client: &UdpSocket| {
+        client.set_nonblocking(true).unwrap();
+        while client.recv(&mut [0u8; 64]).is_ok() {}
+        client.set_nonblocking(false).unwrap();
+    };
     client
-        .set_read_timeout(Some(Duration::from_millis(300)))
+        .set_read_timeout(Some(Duration::from_secs(2)))
         .unwrap();
     let requests = ["CTL", "IWP", "OWP", "MAP", "MBP", "PING"];
     let mut log: Vec<(&str, String)> = Vec::new();
     let started = std::time::Instant::now();
     let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
+        if let Some(s) = child.0.try_wait().unwrap() {
             break s;
         }
-        if started.elapsed() > Duration::from_secs(180) {
-            let _ = child.kill();
-            panic!("the match did not end within 180 s");
-        }
+        assert!(
+            started.elapsed() < Duration::from_secs(180),
+            "the match did not end within 180 s"
+        );
         for q in requests {
             let _ = client.send(q.as_bytes());
             let mut buf = [0u8; 64];
-            if let Ok(n) = client.recv(&mut buf) {
-                log.push((q, String::from_utf8_lossy(&buf[..n]).into_owned()));
+            match client.recv(&mut buf) {
+                Ok(n) => {
+                    let t = String::from_utf8_lossy(&buf[..n]).into_owned();
+                    if fits(q, &t) {
+                        log.push((q, t));
+                    } else {
+                        drain_late(&client);
+                    }
+                }
+                Err(_) => {
+                    // No answer within 2 s (a stalled machine): let a late one arrive, drop it.
+                    std::thread::sleep(Duration::from_secs(1));
+                    drain_late(&client);
+                }
             }
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -593,18 +632,19 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
         layout,
         "the first IWP: the parts where they stand"
     );
-    // CTL: `T` and the whole seconds left of 300, never going up, at most one second
-    // below the slot's time at first, down to what the report's run time leaves.
+    // CTL: `T` and the whole seconds left of 300, never going up, at most a few seconds
+    // below the slot's time at first, down to what the report's run time leaves (the exact
+    // values are pinned in tests/referee.rs).
     let ctl: Vec<u64> = answers("CTL")
         .iter()
         .map(|t| t.strip_prefix('T').and_then(|s| s.parse().ok()).expect(t))
         .collect();
-    assert!((299..=300).contains(&ctl[0]), "{ctl:?}");
+    assert!((295..=300).contains(&ctl[0]), "{ctl:?}");
     assert!(ctl.windows(2).all(|w| w[1] <= w[0]), "CTL went up");
     let run = a["run_time"].as_f64().unwrap();
     let last = *ctl.last().unwrap();
     assert!(
-        last as f64 >= (300.0 - run).floor() && (last as f64) < 300.0 - run + 2.0,
+        last as f64 >= (300.0 - run).floor() && (last as f64) < 300.0 - run + 5.0,
         "{last} after {run} s"
     );
     // Which letters each position may hold (machine A: Red in, Green out; B: Green in, Blue
@@ -664,10 +704,11 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
     }
 }
 
-/// A run played the way the window plays it with takeovers, headless: the keyboard drives ahead
-/// for 3 s, the A key hands the wheels to the autopilot (on the analytic EKF, camera on) for
-/// 30 s, A again and the keyboard backs off for 2 s, then nothing until the time limit. The
-/// record of that run replays into the same report, byte for byte.
+/// A run played the way the window plays it with takeovers, headless (the switch flipped as
+/// the window's A key flips it): the keyboard drives ahead for 3 s, the autopilot (on the
+/// analytic EKF, camera on) takes the wheels for 30 s, then the keyboard again backs off for
+/// 2 s, then nothing until the time limit. The record of that run replays into the same
+/// report, byte for byte.
 #[test]
 fn a_run_with_takeovers_replays_byte_for_byte() {
     use rafsim::contest::{MatchPlugin, MatchRun};

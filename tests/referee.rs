@@ -105,6 +105,11 @@ fn a_red_part_through_machine_a_then_b_scores_three_times() {
     assert_eq!((r.score, r.parts[0].kind), (1, PartKind::Red), "processing");
     settle(&mut r, &mut p, &mut t, 150);
     assert_eq!(r.parts[0].kind, PartKind::Green, "machine A made it Green");
+    assert_eq!(
+        r.events[2].tick,
+        r.events[1].tick + 200,
+        "processed exactly 2 s (200 ticks) after the placement"
+    );
     let c = p.part_pose(0).unwrap().centre;
     assert!(
         (c.x + 0.3075).abs() < 0.005 && (c.y + 0.15).abs() < 0.005,
@@ -152,7 +157,12 @@ fn a_part_left_on_a_divider_or_taken_out_early_does_not_count() {
 /// Part `i` set at `(x, y)` turned `yaw`, tilted `tilt_deg` about its own long (x) axis, at
 /// rest, after every physics step: the referee judges a pose that physics alone would not keep
 /// (a part tilted a few degrees falls flat).
-fn hold(p: &mut Physics, i: usize, (x, y, yaw): (f64, f64, f64), tilt_deg: f64) {
+fn hold(p: &mut Physics, i: usize, at: (f64, f64, f64), tilt_deg: f64) {
+    hold_moving(p, i, at, tilt_deg, 0.0);
+}
+
+/// [`hold`], the part sliding along x at `speed` m/s.
+fn hold_moving(p: &mut Physics, i: usize, (x, y, yaw): (f64, f64, f64), tilt_deg: f64, speed: f64) {
     use rapier3d::prelude::{Pose, Rotation, Vector};
     let part = &p.parts[i];
     let rotation = Rotation::from_rotation_z(yaw as f32)
@@ -165,7 +175,7 @@ fn hold(p: &mut Physics, i: usize, (x, y, yaw): (f64, f64, f64), tilt_deg: f64) 
         ),
         false,
     );
-    b.set_linvel(Vector::ZERO, false);
+    b.set_linvel(Vector::new(speed as f32, 0.0, 0.0), false);
     b.set_angvel(Vector::ZERO, false);
 }
 
@@ -209,7 +219,11 @@ fn a_part_19_mm_past_its_slot_counts_and_21_mm_does_not() {
     settle(&mut r, &mut p, &mut t, 40);
     assert_eq!(r.score, 1, "19 mm towards the aisle: placed");
     assert_eq!((r.events[0].slot.as_str(), r.events[0].points), ("OW1", 1));
+    // Towards a divider: a part cannot stand 21 mm off along x (it would be in the divider),
+    // so that pose is held; 19 mm still clears the divider and stands by itself.
     let (x, y, yaw) = slot("OW2");
+    settle_holding(&mut r, &mut p, &mut t, 30, (1, (x - 0.021, y, yaw), 0.0));
+    assert_eq!(r.score, 1, "21 mm towards a divider: not placed");
     p.place_part(1, x - 0.019, y, yaw, PartKind::Blue);
     settle(&mut r, &mut p, &mut t, 40);
     assert_eq!(r.score, 2, "19 mm towards a divider: placed");
@@ -221,8 +235,8 @@ fn a_part_19_mm_past_its_slot_counts_and_21_mm_does_not() {
     assert_eq!(r.score, 3);
 }
 
-/// The rules' tilt limit (5° by default): a part leaning 4° is placed, 6° is not, and becomes
-/// placed when it is set straight.
+/// The rules' tilt limit (5° by default): a part leaning 6° (either way) is not placed, and
+/// becomes placed when it leans only 4°.
 #[test]
 fn a_part_tilted_4_degrees_counts_and_6_degrees_does_not() {
     let (mut r, mut p, mut t) = referee(&[PartKind::Blue], 0.0);
@@ -235,6 +249,23 @@ fn a_part_tilted_4_degrees_counts_and_6_degrees_does_not() {
     settle_holding(&mut r, &mut p, &mut t, 30, (0, ow1, 4.0));
     assert_eq!(r.score, 1, "4°: placed");
     assert_eq!(r.events.len(), 1);
+}
+
+/// A part is placed only at rest (below 5 mm/s): one sliding through its slot at 6 mm/s is not
+/// judged, at 4 mm/s it is.
+#[test]
+fn a_part_still_moving_is_not_placed() {
+    let (mut r, mut p, mut t) = referee(&[PartKind::Blue], 0.0);
+    let ow1 = slot("OW1");
+    for (speed, score) in [(0.006, 0), (0.004, 1)] {
+        for _ in 0..30 {
+            p.step();
+            hold_moving(&mut p, 0, ow1, 0.0, speed);
+            t += 1;
+            r.update(t, &mut p, false);
+        }
+        assert_eq!(r.score, score, "at {speed} m/s");
+    }
 }
 
 /// The rules' table sends Intermediate (Green) parts to machine B only: a Green in machine A's
@@ -275,6 +306,7 @@ fn an_occupied_output_makes_the_machine_wait() {
     assert_eq!(r.score, 1, "Red into machine A: correct");
     let placed = r.events[0].tick;
     settle(&mut r, &mut p, &mut t, 300);
+    assert!(t >= placed + 100 + 200, "2 s past the 1 s delay");
     assert_eq!(
         r.parts[0].kind,
         PartKind::Red,
@@ -291,10 +323,6 @@ fn an_occupied_output_makes_the_machine_wait() {
         ("MA2", PartKind::Green, "processed: Red into Green")
     );
     assert_eq!(e.tick, cleared + 1, "at the first tick the output is free");
-    assert!(
-        e.tick >= placed + 300,
-        "not at placement + delay ({placed} + 100)"
-    );
     let (x, y, _) = slot("MA2");
     let c = p.part_pose(0).unwrap().centre;
     assert!(
@@ -331,6 +359,17 @@ fn every_penalty_is_listed_with_its_own_seconds() {
             ("part 0 outside every slot".to_string(), 11.0),
         ]
     );
+    // Knocked over means tilted more than 45°: 40° is not, 50° is.
+    for (tilt, knocked) in [(40.0, false), (50.0, true)] {
+        settle_holding(&mut r, &mut p, &mut t, 5, (0, (0.0, 0.3, 0.0), tilt));
+        let got = r.penalties(&p);
+        assert_eq!(
+            got.iter().any(|(w, _)| w == "part 0 knocked over"),
+            knocked,
+            "{tilt}°: {got:?}"
+        );
+    }
+    settle_holding(&mut r, &mut p, &mut t, 5, (0, (0.0, 0.3, 0.0), 90.0));
     // Started inside, the same world: the start's penalty goes.
     let (r2, _, _) = referee_with(&mix, rules, true);
     assert_eq!(r2.penalties(&p).len(), 2);
@@ -393,8 +432,8 @@ fn scenario_file(
     path
 }
 
-/// A record of `logs` (one per attempt, seeds 5, 6, …) for the scenario at `path`, as
-/// `rafsim match --record` writes them.
+/// A record of `logs` (one per attempt, seeds 40, 41, …, where the scenario's would be 5, 6, …)
+/// for the scenario at `path`, as `rafsim match --record` writes them.
 fn record(path: &Path, logs: &[Vec<DriveCommand>]) -> Record {
     let prep = scenario::load(path, &Overrides::default()).expect("the scenario loads");
     Record {
@@ -408,7 +447,7 @@ fn record(path: &Path, logs: &[Vec<DriveCommand>]) -> Record {
             .iter()
             .enumerate()
             .map(|(k, c)| RecordedAttempt {
-                seed: prep.scenario.seed + k as u64,
+                seed: 40 + k as u64,
                 clock_start: None,
                 commands: CommandLog {
                     commands: c.clone(),
@@ -458,6 +497,8 @@ fn moving_before_the_go_is_a_false_start_and_the_time_limit_ends_the_run() {
     let path = scenario_file(dir.path(), 1, 20.0, "", None);
     for (log, false_start) in [
         (creep(5000), true),
+        ([still(45), creep(5000)].concat(), true),
+        ([still(55), creep(5000)].concat(), false),
         ([still(60), creep(5000)].concat(), false),
     ] {
         let o = play(&path, &[log]);
@@ -489,13 +530,31 @@ fn attempts_share_the_slot_with_a_minute_between_them_in_rounds_2_and_3() {
     }
     assert_eq!(a[2].run_time, 10.0, "130 s − 60 − 60");
     let seeds: Vec<u64> = a.iter().map(|a| a.seed).collect();
-    assert_eq!(seeds, [5, 6, 7]);
+    assert_eq!(seeds, [40, 41, 42], "a replay plays the recorded seeds");
 
     let o = play(&scenario_file(dir.path(), 2, 110.0, "", None), &logs);
     assert_eq!(
         ends(&o),
         ["ControllerDone", "ControllerDone"],
         "110 − 120 s: no third"
+    );
+
+    // An attempt longer than the gap takes its own run time of the slot: ~70 s of 150, then
+    // the second gets what is left, 150 − 70.
+    let long = [still(60), creep(7000)].concat();
+    let forever = [still(60), creep(100_000)].concat();
+    let o = play(
+        &scenario_file(dir.path(), 2, 150.0, "", None),
+        &[long, forever],
+    );
+    assert_eq!(ends(&o), ["ControllerDone", "TimeLimit"]);
+    let a = &o.report.attempts;
+    assert!((70.0..70.5).contains(&a[0].run_time), "{}", a[0].run_time);
+    let left = 150.0 - a[0].run_time;
+    assert!(
+        a[1].run_time >= left && a[1].run_time < left + 1.0 / HZ as f64 + 1e-9,
+        "{left} s left, ran {}",
+        a[1].run_time
     );
 
     let o = play(&scenario_file(dir.path(), 1, 110.0, "", None), &logs);

@@ -29,8 +29,9 @@ pub struct Rules {
     /// Seconds after the start of the simulation at which the referee lets the run begin; the
     /// factory server answers `STOP` until then.
     pub start_delay: f64,
-    /// Seconds between the end of one attempt and the start of the next in a slot (rounds 2 and
-    /// 3: at least one minute, §6).
+    /// Seconds from the start of one attempt to the start of the next in a slot, at least
+    /// (rounds 2 and 3: consecutive attempts start at least one minute apart, §6): an attempt
+    /// takes this much of the slot's time or its run time, whichever is longer.
     pub attempt_gap: f64,
     pub penalties: Penalties,
 }

@@ -774,3 +774,106 @@ fn the_factory_answers_every_request_with_the_slots_in_the_rules_order() {
     assert_eq!(text(&r, end - 1, Request::Ctl), "T0", "0.01 s left");
     assert_eq!(text(&r, end + 500, Request::Ctl), "T0");
 }
+
+/// The run's clock: from the first real answer of the factory server; when nobody asks, from
+/// the go at the first tick the robot moves after it; a robot that moved only before the go
+/// and then waited starts it at the first answer; a replay's recorded start is kept whatever
+/// happens. Events carry their time on that clock.
+#[test]
+fn the_clock_starts_at_the_first_answer_or_the_first_move_after_the_go() {
+    let rules = |start_delay: f64| Rules {
+        start_delay,
+        ..Rules::default()
+    };
+    let level = common::official();
+    let spawn = |mix: &[PartKind]| {
+        let spawns: Vec<PartSpawn> = mix
+            .iter()
+            .zip(["IW1", "IW2", "IW3", "IW4"])
+            .map(|(k, s)| PartSpawn {
+                slot: s.into(),
+                kind: *k,
+            })
+            .collect();
+        Physics::with_parts(&level, Pose2::new(-0.695, -0.355, 0.0), 0.01, &spawns)
+    };
+    let mix = [PartKind::Blue];
+    let mut p = spawn(&mix);
+    // Moved before the go (tick 100), waited, asked at 150: the clock starts at 150.
+    let mut r = Referee::new(&level.level, rules(1.0), &mix, 100, true, None);
+    for t in 1..=149 {
+        r.update(t, &mut p, t < 20);
+    }
+    assert!(r.false_start);
+    assert_eq!(
+        r.clock_start, None,
+        "nobody asked, nothing moved after the go"
+    );
+    r.answered(150);
+    assert_eq!(r.clock_start, Some(150));
+    r.answered(170);
+    assert_eq!(r.clock_start, Some(150), "the first answer only");
+    // Never asked, moving first at 130: the clock runs from the go.
+    let mut r = Referee::new(&level.level, rules(1.0), &mix, 100, true, None);
+    for t in 1..=129 {
+        r.update(t, &mut p, false);
+    }
+    assert_eq!(r.clock_start, None);
+    r.update(130, &mut p, true);
+    assert_eq!(r.clock_start, Some(100));
+    assert_eq!(r.run_time(350), 2.5);
+    assert_eq!(r.seconds_left(350), 597.5);
+    // A replay's recorded start (tick 180) holds, whoever asks when: the robot still, the
+    // clock starts at that tick, not before; moving earlier, it is that tick still.
+    let mut r = Referee::new(&level.level, rules(1.0), &mix, 100, true, Some(180));
+    r.answered(120);
+    for t in 1..=179 {
+        r.update(t, &mut p, false);
+    }
+    assert_eq!(r.clock_start, None, "not before the recorded tick");
+    r.update(180, &mut p, false);
+    assert_eq!(r.clock_start, Some(180));
+    let mut moving = Referee::new(&level.level, rules(1.0), &mix, 100, true, Some(180));
+    moving.answered(120);
+    for t in 1..=130 {
+        moving.update(t, &mut p, t > 110);
+    }
+    assert_eq!(moving.clock_start, Some(180));
+    // An event's time is on that clock: placed at tick t, (t - 180) / 100 s.
+    let ow1 = slot("OW1");
+    p.place_part(0, ow1.0, ow1.1, ow1.2, PartKind::Blue);
+    let mut t = 180;
+    for _ in 0..30 {
+        p.step();
+        t += 1;
+        r.update(t, &mut p, false);
+    }
+    let e = &r.events[0];
+    assert_eq!(e.time, (e.tick as f64 - 180.0) / 100.0);
+    assert!(e.time > 0.0);
+}
+
+/// What the robot's own program sees through the in-process desk: the protocol's answers
+/// (`STOP` before the go), `None` for what the server would not answer, and whether a real
+/// answer was given (which starts the clock). The referee lists the level's 16 slots.
+#[test]
+fn the_desk_answers_the_robots_program_as_the_server_would() {
+    use rafsim::game::factory::FactoryDesk;
+    let rules = Rules {
+        start_delay: 1.0,
+        ..Rules::default()
+    };
+    let (mut r, mut p, mut t) = referee_with(&[PartKind::Red, PartKind::Blue], rules, true);
+    settle(&mut r, &mut p, &mut t, 100);
+    let names: Vec<&str> = r.slots().iter().map(|s| s.name.as_str()).collect();
+    assert_eq!(names.len(), 16);
+    assert_eq!((names[0], names[8], names[15]), ("IW1", "MA1", "MB4"));
+    let early = FactoryDesk::new(&r, 99);
+    assert_eq!(early.ask("IWP").as_deref(), Some("STOP"));
+    assert!(!early.answered(), "STOP is not a real answer");
+    let desk = FactoryDesk::new(&r, 100);
+    assert_eq!(desk.ask("nope"), None);
+    assert_eq!(desk.ask("IWP\n").as_deref(), Some("RBXX"));
+    assert!(desk.answered());
+    assert_eq!(desk.ask("PING").as_deref(), Some("PONG"));
+}

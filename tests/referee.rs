@@ -123,6 +123,10 @@ fn a_red_part_through_machine_a_then_b_scores_three_times() {
     settle(&mut r, &mut p, &mut t, 20);
     assert_eq!(r.score, 3);
     assert_eq!(r.score, r.max_score);
+    assert_eq!(
+        r.parts[0].scored, 3,
+        "the part's own count, as the report gives it"
+    );
 }
 
 #[test]
@@ -233,6 +237,52 @@ fn a_part_19_mm_past_its_slot_counts_and_21_mm_does_not() {
     p.place_part(2, x + 0.0195, y + 0.0195, yaw, PartKind::Blue);
     settle(&mut r, &mut p, &mut t, 40);
     assert_eq!(r.score, 3);
+}
+
+/// A part turned in its slot is judged by its true corners: at OW1 (90 × 60 mm, 20 mm of
+/// tolerance) a part turned 30° reaches 45 sin 30° + 30 cos 30° = 48.5 mm from the centre in y,
+/// inside the 50 mm allowed; turned 35°, 45 sin 35° + 30 cos 35° = 50.4 mm, outside. Both ways
+/// round (the two diagonals). The poses are held (physics would push the part off the wall).
+#[test]
+fn a_turned_part_counts_only_while_its_corners_are_inside() {
+    // Two parts, so that the first placed does not complete the run (the referee stops then).
+    let (mut r, mut p, mut t) = referee(&[PartKind::Blue, PartKind::Blue], 0.0);
+    let (x, y, yaw) = slot("OW1");
+    for turn in [35.0f64, -35.0] {
+        settle_holding(
+            &mut r,
+            &mut p,
+            &mut t,
+            20,
+            (0, (x, y, yaw + turn.to_radians()), 0.0),
+        );
+        assert_eq!(r.score, 0, "turned {turn}°: a corner outside");
+    }
+    settle_holding(
+        &mut r,
+        &mut p,
+        &mut t,
+        20,
+        (0, (x, y, yaw - 30f64.to_radians()), 0.0),
+    );
+    assert_eq!(r.score, 1, "turned −30°: inside");
+    // Scored once as Blue; turned the other way it is placed again, and scores nothing.
+    settle_holding(
+        &mut r,
+        &mut p,
+        &mut t,
+        20,
+        (0, (x, y, yaw + 35f64.to_radians()), 0.0),
+    );
+    settle_holding(
+        &mut r,
+        &mut p,
+        &mut t,
+        20,
+        (0, (x, y, yaw + 30f64.to_radians()), 0.0),
+    );
+    assert_eq!((r.score, r.events.len()), (1, 2), "{:?}", r.events);
+    assert_eq!(r.parts[0].scored, 1);
 }
 
 /// The rules' tilt limit (5° by default): a part leaning 6° (either way) is not placed, and

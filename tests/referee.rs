@@ -84,9 +84,11 @@ fn a_blue_part_scores_once() {
     assert_eq!(r.events.len(), 2);
     assert_eq!(r.events[1].points, 0);
     assert!(r.finish.is_none());
+    assert_eq!(r.parts_in_outgoing(), 1);
     put(&mut p, &r, 1, "OW2");
     settle(&mut r, &mut p, &mut t, 20);
     assert_eq!(r.score, 2);
+    assert_eq!(r.parts_in_outgoing(), 2);
     assert!(
         r.finish.is_some(),
         "all parts Blue in the outgoing warehouse: complete"
@@ -379,6 +381,30 @@ fn an_occupied_output_makes_the_machine_wait() {
         (c.x - x).abs() < 0.005 && (c.y - y).abs() < 0.005,
         "in MA2: {c}"
     );
+}
+
+/// Two machines work at once, each on its own clock: a Green into MB1, then half a second later
+/// a Red into MA1, both at 1 s: the Green comes out first, 1 s after its own placement, while
+/// the Red is still in the machine.
+#[test]
+fn two_machines_work_at_once() {
+    let (mut r, mut p, mut t) = referee(&[PartKind::Green, PartKind::Red], 1.0);
+    put(&mut p, &r, 0, "MB1");
+    settle(&mut r, &mut p, &mut t, 50);
+    put(&mut p, &r, 1, "MA1");
+    settle(&mut r, &mut p, &mut t, 80);
+    assert_eq!(r.score, 2);
+    let green_in = r.events[0].tick;
+    assert_eq!(r.parts[0].kind, PartKind::Blue, "{:?}", r.events);
+    assert_eq!(r.parts[1].kind, PartKind::Red, "still in machine A");
+    let out = r
+        .events
+        .iter()
+        .find(|e| e.slot == "MB2")
+        .expect("processed into MB2");
+    assert_eq!(out.tick, green_in + 100);
+    settle(&mut r, &mut p, &mut t, 100);
+    assert_eq!(r.parts[1].kind, PartKind::Green);
 }
 
 /// Each penalty with its own value, so each shows by its seconds: the start outside the area,
@@ -863,6 +889,12 @@ fn the_clock_starts_at_the_first_answer_or_the_first_move_after_the_go() {
     assert_eq!(r.clock_start, Some(150));
     r.answered(170);
     assert_eq!(r.clock_start, Some(150), "the first answer only");
+    r.update(160, &mut p, true);
+    assert_eq!(
+        r.clock_start,
+        Some(150),
+        "moving later does not move the start"
+    );
     // Never asked, moving first at 130: the clock runs from the go.
     let mut r = Referee::new(&level.level, rules(1.0), &mix, 100, true, None);
     for t in 1..=129 {

@@ -221,5 +221,35 @@ mod tests {
             ..Rules::default()
         };
         assert!(bad.validate().is_err());
+        // Finite values outside their range are refused too, naming the field and its range.
+        for (rules, says) in [
+            (
+                Rules {
+                    placement_tolerance: 0.2,
+                    ..Rules::default()
+                },
+                "placement_tolerance must be in [0, 0.1], got 0.2",
+            ),
+            (
+                Rules {
+                    time_limit: 0.0,
+                    ..Rules::default()
+                },
+                "time_limit must be in [0.001, 3600], got 0",
+            ),
+            (
+                Rules {
+                    penalties: Penalties {
+                        part_outside_slots: -1.0,
+                        ..Penalties::default()
+                    },
+                    ..Rules::default()
+                },
+                "penalties.part_outside_slots must be in [0, 3600], got -1",
+            ),
+        ] {
+            let e = rules.validate().expect_err(says).to_string();
+            assert!(e.contains(says), "{e}");
+        }
     }
 }

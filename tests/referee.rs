@@ -287,6 +287,25 @@ fn a_turned_part_counts_only_while_its_corners_are_inside() {
     assert_eq!(r.parts[0].scored, 1);
 }
 
+/// Each of a turned part's four corners counts: turned ±30° (48.5 mm of the 50 allowed in y,
+/// from one diagonal's two corners) and moved 2 mm towards or away from the wall, exactly one
+/// corner is 50.5 mm out, and the part is not placed; in each of the four cases a different
+/// corner.
+#[test]
+fn every_corner_of_a_turned_part_is_checked() {
+    let (mut r, mut p, mut t) = referee(&[PartKind::Blue, PartKind::Blue], 0.0);
+    let (x, y, yaw) = slot("OW1");
+    for turn in [30.0f64, -30.0] {
+        for dy in [0.002, -0.002] {
+            let at = (x, y + dy, yaw + turn.to_radians());
+            settle_holding(&mut r, &mut p, &mut t, 10, (0, at, 0.0));
+            assert_eq!(r.score, 0, "turned {turn}°, moved {dy} m: one corner out");
+        }
+    }
+    settle_holding(&mut r, &mut p, &mut t, 10, (0, (x, y, yaw + 0.5236), 0.0));
+    assert_eq!(r.score, 1, "turned 30°, centred: inside");
+}
+
 /// The rules' tilt limit (5° by default): a part leaning 6° (either way) is not placed, and
 /// becomes placed when it leans only 4°.
 #[test]
@@ -346,16 +365,31 @@ fn a_green_part_in_machine_a_is_a_wrong_placement_and_stays_green() {
     assert_eq!(r.score, 1, "then into machine B: correct");
 }
 
-/// A machine whose output slot is taken holds its processed part until the output is cleared:
+/// A machine whose output slot is taken holds its processed part until the output is cleared
+/// (and the other machine goes on meanwhile):
 /// Red into MA1 at 1 s delay with a part standing in MA2 (the output behind MA1) stays Red for
-/// 3 s; cleared, the machine hands it to MA2 as Green at the next tick.
+/// over 3 s, while a Green put into machine B after it comes out on time; MA2 cleared, machine
+/// A hands its part to MA2 as Green at the next tick.
 #[test]
 fn an_occupied_output_makes_the_machine_wait() {
-    let (mut r, mut p, mut t) = referee(&[PartKind::Red, PartKind::Blue], 1.0);
+    let mix = [PartKind::Red, PartKind::Blue, PartKind::Green];
+    let (mut r, mut p, mut t) = referee(&mix, 1.0);
     put(&mut p, &r, 1, "MA2");
     put(&mut p, &r, 0, "MA1");
     settle(&mut r, &mut p, &mut t, 20);
     assert_eq!(r.score, 1, "Red into machine A: correct");
+    // Machine B is not held up by machine A's wait: a Green in MB1 comes out 1 s after.
+    put(&mut p, &r, 2, "MB1");
+    settle(&mut r, &mut p, &mut t, 150);
+    assert_eq!(
+        r.parts[2].kind,
+        PartKind::Blue,
+        "machine B went on: {:?}",
+        r.events
+    );
+    let green = r.events.iter().find(|e| e.slot == "MB1").unwrap().tick;
+    let blue = r.events.iter().find(|e| e.slot == "MB2").unwrap().tick;
+    assert_eq!(blue, green + 100);
     let placed = r.events[0].tick;
     settle(&mut r, &mut p, &mut t, 300);
     assert!(t >= placed + 100 + 200, "2 s past the 1 s delay");
@@ -364,12 +398,12 @@ fn an_occupied_output_makes_the_machine_wait() {
         PartKind::Red,
         "MA2 occupied: the machine waits"
     );
-    assert_eq!(r.events.len(), 1, "{:?}", r.events);
+    assert!(r.events.iter().all(|e| e.slot != "MA2"), "{:?}", r.events);
     p.place_part(1, 0.0, 0.3, 0.0, PartKind::Blue);
     let cleared = t;
     settle(&mut r, &mut p, &mut t, 5);
     assert_eq!(r.parts[0].kind, PartKind::Green, "output free: processed");
-    let e = &r.events[1];
+    let e = r.events.last().unwrap();
     assert_eq!(
         (e.slot.as_str(), e.kind, e.what.as_str()),
         ("MA2", PartKind::Green, "processed: Red into Green")

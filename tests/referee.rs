@@ -302,7 +302,13 @@ fn every_corner_of_a_turned_part_is_checked() {
             assert_eq!(r.score, 0, "turned {turn}°, moved {dy} m: one corner out");
         }
     }
-    settle_holding(&mut r, &mut p, &mut t, 10, (0, (x, y, yaw + 0.5236), 0.0));
+    settle_holding(
+        &mut r,
+        &mut p,
+        &mut t,
+        10,
+        (0, (x, y, yaw + 30f64.to_radians()), 0.0),
+    );
     assert_eq!(r.score, 1, "turned 30°, centred: inside");
 }
 

@@ -55,6 +55,41 @@ pub fn localizer_specs(
     rafsim::contest::localizer_specs_in(&model_cache(), prep, &|_| {}).expect("the localizers")
 }
 
+/// A scenario's match in a fresh headless app, as `rafsim match` plays it (or, with `record`,
+/// as `rafsim replay` plays the record back), the ML localizers on the tests' model cache.
+pub fn play_match(
+    path: &Path,
+    overrides: &rafsim::contest::scenario::Overrides,
+    record: Option<&rafsim::contest::Record>,
+) -> rafsim::contest::Outcome {
+    use rafsim::contest;
+    let prep = match record {
+        Some(r) => contest::prepare_replay(r).expect("the record's scenario loads"),
+        None => contest::scenario::load(path, overrides).expect("the scenario loads"),
+    };
+    let specs = localizer_specs(&prep);
+    let first = contest::attempt_setup(
+        &prep,
+        &specs,
+        0,
+        prep.scenario.rules.time_limit,
+        record.and_then(|r| r.attempts.first()),
+    );
+    let mut app = rafsim::headless_app(first);
+    contest::run(
+        &mut app,
+        &prep,
+        &specs,
+        &contest::Options {
+            speed: None,
+            progress: &|_, _, _| {},
+            trajectories: false,
+            replay: record,
+            log: &|_| {},
+        },
+    )
+}
+
 pub fn run(args: &[&str]) -> std::process::Output {
     let mut cmd = std::process::Command::new(bin());
     cmd.args(args).current_dir(root());

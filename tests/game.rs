@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use rafsim::contest::scenario::{self, Overrides};
-use rafsim::contest::{self, Options, Outcome};
+use rafsim::contest::{self, Outcome};
 use rafsim::control::Teleop;
 use rafsim::game::GameSetup;
 use rafsim::game::referee::Referee;
@@ -28,31 +28,7 @@ fn scenario_path(name: &str) -> PathBuf {
 }
 
 fn play_with(path: &Path, overrides: &Overrides, record: Option<&contest::Record>) -> Outcome {
-    let prep = match record {
-        Some(r) => contest::prepare_replay(r).expect("the record's scenario loads"),
-        None => scenario::load(path, overrides).expect("the scenario loads"),
-    };
-    let specs = common::localizer_specs(&prep);
-    let first = contest::attempt_setup(
-        &prep,
-        &specs,
-        0,
-        prep.scenario.rules.time_limit,
-        record.and_then(|r| r.attempts.first()),
-    );
-    let mut app = rafsim::headless_app(first);
-    contest::run(
-        &mut app,
-        &prep,
-        &specs,
-        &Options {
-            speed: None,
-            progress: &|_, _, _| {},
-            trajectories: false,
-            replay: record,
-            log: &|_| {},
-        },
-    )
+    common::play_match(path, overrides, record)
 }
 
 fn play(name: &str, overrides: Overrides) -> Outcome {

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 use rafsim::contest::report::AttemptReport;
 use rafsim::contest::scenario::{self, Overrides};
-use rafsim::contest::{self, Options, Outcome, Record, RecordedAttempt};
+use rafsim::contest::{self, Outcome, Record, RecordedAttempt};
 use rafsim::control::CommandLog;
 use rafsim::game::referee::Referee;
 use rafsim::game::rules::{Penalties, Rules};
@@ -36,6 +36,13 @@ fn referee(mix: &[PartKind], delay: f64) -> (Referee, Physics, u64) {
 
 fn referee_with(mix: &[PartKind], rules: Rules, started_inside: bool) -> (Referee, Physics, u64) {
     let level = common::official();
+    let physics = world(&level, mix);
+    let r = Referee::new(&level.level, rules, mix, 100, started_inside, None);
+    (r, physics, 0)
+}
+
+/// The physics world with `mix` in IW1.. and the robot in the start area, out of the way.
+fn world(level: &rafsim::level::LoadedLevel, mix: &[PartKind]) -> Physics {
     let spawns: Vec<PartSpawn> = mix
         .iter()
         .zip(["IW1", "IW2", "IW3", "IW4"])
@@ -44,9 +51,7 @@ fn referee_with(mix: &[PartKind], rules: Rules, started_inside: bool) -> (Refere
             kind: *k,
         })
         .collect();
-    let physics = Physics::with_parts(&level, Pose2::new(-0.695, -0.355, 0.0), 0.01, &spawns);
-    let r = Referee::new(&level.level, rules, mix, 100, started_inside, None);
-    (r, physics, 0)
+    Physics::with_parts(level, Pose2::new(-0.695, -0.355, 0.0), 0.01, &spawns)
 }
 
 fn settle(r: &mut Referee, p: &mut Physics, tick: &mut u64, ticks: u64) {
@@ -576,29 +581,8 @@ fn record(path: &Path, logs: &[Vec<DriveCommand>]) -> Record {
 /// Plays `logs` as the attempts of the scenario at `path`.
 fn play(path: &Path, logs: &[Vec<DriveCommand>]) -> Outcome {
     let rec = record(path, logs);
-    let prep = contest::prepare_replay(&rec).expect("the record's scenario loads");
-    let specs = common::localizer_specs(&prep);
-    let first = contest::attempt_setup(
-        &prep,
-        &specs,
-        0,
-        prep.scenario.rules.time_limit,
-        rec.attempts.first(),
-    );
-    assert_eq!(first.config.tick_hz as u64, HZ);
-    let mut app = rafsim::headless_app(first);
-    contest::run(
-        &mut app,
-        &prep,
-        &specs,
-        &Options {
-            speed: None,
-            progress: &|_, _, _| {},
-            trajectories: false,
-            replay: Some(&rec),
-            log: &|_| {},
-        },
-    )
+    assert_eq!(u64::from(rafsim::sim::SimConfig::default().tick_hz), HZ);
+    common::play_match(path, &Overrides::default(), Some(&rec))
 }
 
 fn ends(o: &Outcome) -> Vec<&str> {
@@ -902,19 +886,8 @@ fn the_clock_starts_at_the_first_answer_or_the_first_move_after_the_go() {
         ..Rules::default()
     };
     let level = common::official();
-    let spawn = |mix: &[PartKind]| {
-        let spawns: Vec<PartSpawn> = mix
-            .iter()
-            .zip(["IW1", "IW2", "IW3", "IW4"])
-            .map(|(k, s)| PartSpawn {
-                slot: s.into(),
-                kind: *k,
-            })
-            .collect();
-        Physics::with_parts(&level, Pose2::new(-0.695, -0.355, 0.0), 0.01, &spawns)
-    };
     let mix = [PartKind::Blue];
-    let mut p = spawn(&mix);
+    let mut p = world(&level, &mix);
     // Moved before the go (tick 100), waited, asked at 150: the clock starts at 150.
     let mut r = Referee::new(&level.level, rules(1.0), &mix, 100, true, None);
     for t in 1..=149 {

@@ -14,7 +14,8 @@ fn main() {
         }
     };
     let mut sets = vec![PoseSet::field(&prep.level, 120)];
-    match PoseSet::match_frames(&prep, 10, &|s| eprintln!("{s}")) {
+    let models = rafsim::model_store::ModelStore::user();
+    match PoseSet::match_frames(&prep, 10, &models, &|s| eprintln!("{s}")) {
         Ok(s) => sets.push(s),
         Err(e) => {
             eprintln!("{e}");

@@ -5,7 +5,8 @@
 //! [`camera`] (model and CPU renderer), [`aruco`] (dictionaries), [`vision`] (the detector),
 //! [`field`] (a level assembled for those), [`ml`] (features, datasets, regressors),
 //! [`localization`], [`control`] (who drives), [`telemetry`]. [`sim`] is a run: its setup, one
-//! fixed tick, and `SimPlugin`. [`lab`] holds the experiments (the paper's tables, parity,
+//! fixed tick, and `SimPlugin`. [`model_store`] is where the application finds the localizers'
+//! models (the localizers only take one). [`lab`] holds the experiments (the paper's tables, parity,
 //! benchmarks); nothing in the simulation uses it. See `docs/architecture.md`.
 
 pub mod aruco;
@@ -23,6 +24,7 @@ pub mod level;
 pub mod localization;
 pub mod math;
 pub mod ml;
+pub mod model_store;
 pub mod physics;
 pub mod robot;
 pub mod sim;

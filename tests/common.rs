@@ -52,7 +52,13 @@ pub fn model_cache() -> PathBuf {
 pub fn localizer_specs(
     prep: &rafsim::contest::scenario::Prepared,
 ) -> Vec<rafsim::localization::LocalizerSpec> {
-    rafsim::contest::localizer_specs_in(&model_cache(), prep, &|_| {}).expect("the localizers")
+    let store = rafsim::model_store::ModelStore::at(model_cache());
+    rafsim::contest::localizer_specs(prep, || {
+        store
+            .default_ml2(&prep.level, &|_| {})
+            .map(std::sync::Arc::new)
+    })
+    .expect("the localizers")
 }
 
 /// A scenario's match in a fresh headless app, as `rafsim match` plays it (or, with `record`,
@@ -85,7 +91,6 @@ pub fn play_match(
             progress: &|_, _, _| {},
             trajectories: false,
             replay: record,
-            log: &|_| {},
         },
     )
 }

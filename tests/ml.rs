@@ -645,8 +645,8 @@ fn a_dataset_too_large_to_make_is_refused_before_any_work() {
 
 #[test]
 fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_uses() {
-    use rafsim::localization::default_model::{Ml2Training, train_ml2};
     use rafsim::localization::{Estimates, LocalizerSpec, Motion, Roster, TickInput};
+    use rafsim::model_store::{Ml2Training, train_ml2};
     use std::sync::{Arc, Mutex};
     let level = common::official();
     let seen = Mutex::new(Vec::new());
@@ -719,7 +719,7 @@ fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_
 #[test]
 fn every_regressor_the_jobs_panel_offers_localizes_as_well_as_measured() {
     use rafsim::gui::jobs::Jobs;
-    use rafsim::localization::default_model::{Ml2Training, train_ml2};
+    use rafsim::model_store::{Ml2Training, train_ml2};
     let level = common::official();
     let train = |kind| {
         let how = Ml2Training {

@@ -486,7 +486,7 @@ fn a_build_with_opencv_accepts_its_detector_in_a_scenario() {
         ..Overrides::default()
     };
     let prep = scenario::load(&path, &opencv).expect("OpenCV accepted where it is built in");
-    let specs = rafsim::contest::localizer_specs_in(&common::model_cache(), &prep, &|_| {})
+    let specs = rafsim::contest::localizer_specs(&prep, || panic!("no model needed"))
         .expect("no model needed");
     let setup = rafsim::contest::attempt_setup(&prep, &specs, 0, 60.0, None);
     assert_eq!(setup.vision, Some(Backend::Opencv));

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use super::{CliResult, load_level};
 use crate::lab::sklearn::{BenchError, Fitted};
+use crate::model_store::ModelStore;
 
 #[derive(clap::Subcommand, Debug)]
 pub enum BenchCommand {
@@ -89,6 +90,7 @@ pub enum BenchCommand {
 }
 
 pub fn run(c: BenchCommand) -> CliResult {
+    let log = |s: &str| eprintln!("{s}");
     match c {
         BenchCommand::Rf { data, seed } => fit(&data, seed, Fitted::Rf, true),
         BenchCommand::Mlp {
@@ -108,7 +110,7 @@ pub fn run(c: BenchCommand) -> CliResult {
                     .map_err(super::CliError::input)?;
                 eprintln!("playing {} for its frames...", prep.scenario.name);
                 let frames =
-                    crate::lab::bench::match_parity_frames(&prep, every, &|s| eprintln!("{s}"))
+                    crate::lab::bench::match_parity_frames(&prep, every, &ModelStore::user(), &log)
                         .map_err(|e| super::CliError::failed(e.to_string()))?;
                 let what = format!("match frames ({}, every {every})", prep.scenario.name);
                 Some((prep, frames, what))
@@ -131,7 +133,7 @@ pub fn run(c: BenchCommand) -> CliResult {
             }
             let prep = crate::contest::scenario::load(&scenario, &Default::default())
                 .map_err(super::CliError::input)?;
-            let report = crate::lab::bench::match_speed(&prep, secs, &|s| eprintln!("{s}"))
+            let report = crate::lab::bench::match_speed(&prep, secs, &ModelStore::user(), &log)
                 .map_err(|e| super::CliError::failed(e.to_string()))?;
             println!("{report}");
             Ok(())
@@ -147,7 +149,7 @@ pub fn run(c: BenchCommand) -> CliResult {
             };
             let prep =
                 crate::contest::scenario::load(&scenario, &over).map_err(super::CliError::input)?;
-            let report = crate::lab::bench::soak(&prep, runs, &|s| eprintln!("{s}"))
+            let report = crate::lab::bench::soak(&prep, runs, &ModelStore::user(), &log)
                 .map_err(|e| super::CliError::failed(e.to_string()))?;
             println!("{report}");
             Ok(())
@@ -170,7 +172,7 @@ pub fn run(c: BenchCommand) -> CliResult {
             let mut sets = vec![PoseSet::field(&level, poses)];
             if every > 0 {
                 eprintln!("playing {} for its frames...", prep.scenario.name);
-                let set = PoseSet::match_frames(&prep, every, &|s| eprintln!("{s}"))
+                let set = PoseSet::match_frames(&prep, every, &ModelStore::user(), &log)
                     .map_err(|e| super::CliError::failed(e.to_string()))?;
                 sets.push(set);
             }

@@ -5,8 +5,9 @@ use std::sync::Arc;
 
 use super::{CliError, CliResult, load_level, write_file};
 use crate::headless_app;
-use crate::localization::{Estimates, LocalizerSpec, default_model, position_error};
+use crate::localization::{Estimates, LocalizerSpec, position_error};
 use crate::math::wrap_angle;
+use crate::model_store::ModelStore;
 use crate::robot::route::Route;
 use crate::sim::{CameraSensor, Clock, RunSetup, RunStatus, SimConfig};
 use crate::telemetry::{EstimateLog, Telemetry};
@@ -73,7 +74,8 @@ pub fn run(a: Args) -> CliResult {
         .with_route(route);
     setup.max_ticks = Some((a.max_secs * f64::from(setup.config.tick_hz)).ceil() as u64);
     if a.localize.is_some() {
-        let model = default_model::ml2_model(&level, &|s| eprintln!("{s}"))
+        let model = ModelStore::user()
+            .default_ml2(&level, &|s| eprintln!("{s}"))
             .map_err(|e| CliError::failed(e.to_string()))?;
         setup = setup.with_localizers(Backend::Rust, LocalizerSpec::standard(Arc::new(model)));
     }

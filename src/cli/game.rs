@@ -7,6 +7,11 @@ use super::{CliError, CliResult, write_file};
 use crate::contest::report::MatchReport;
 use crate::contest::scenario::{self, Overrides, Prepared};
 use crate::contest::{self, Options, Outcome, Record};
+use crate::level::LoadedLevel;
+use crate::ml::MlError;
+use crate::ml::model::Model;
+use crate::model_store::ModelStore;
+use std::sync::Arc;
 
 #[derive(clap::Args, Debug)]
 pub struct MatchArgs {
@@ -203,27 +208,37 @@ fn run_sweep(a: MatchArgs) -> CliResult {
     }
     let log = |s: &str| eprintln!("{s}");
     // The default ML model is made (or read) once, before the matches share it.
+    let store = ModelStore::user();
+    let model = std::sync::OnceLock::<Arc<Model>>::new();
+    let default_model = |level: &LoadedLevel| -> Result<Arc<Model>, MlError> {
+        if let Some(m) = model.get() {
+            return Ok(m.clone());
+        }
+        let m = Arc::new(store.default_ml2(level, &log)?);
+        Ok(model.get_or_init(|| m).clone())
+    };
     if let Some((s, l)) = pairs.first() {
         let prep = sweep.prepare(*s, l).map_err(CliError::input)?;
-        contest::localizer_specs(&prep, &log).map_err(|e| CliError::failed(e.to_string()))?;
+        contest::localizer_specs(&prep, || default_model(&prep.level))
+            .map_err(|e| CliError::failed(e.to_string()))?;
     }
     let started = std::time::Instant::now();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let play_one = |(seed, loc): &(u64, String)| -> Result<crate::contest::sweep::Row, CliError> {
         let prep = sweep.prepare(*seed, loc).map_err(CliError::input)?;
-        let quiet = |_: &str| {};
+        let specs = contest::localizer_specs(&prep, || default_model(&prep.level))
+            .map_err(|e| CliError::failed(e.to_string()))?;
         let outcome = contest::play(
             &prep,
+            &specs,
             &Options {
                 speed: None,
                 progress: &|_, _, _| {},
                 trajectories: false,
                 replay: None,
-                log: &quiet,
             },
             |_| {},
-        )
-        .map_err(|e| CliError::failed(e.to_string()))?;
+        );
         let row = sweep.row(*seed, loc, &outcome.report);
         let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
         eprintln!(
@@ -295,23 +310,28 @@ fn play(
         ));
         bar.tick();
     };
+    let specs = contest::localizer_specs(prep, || {
+        ModelStore::user()
+            .default_ml2(&prep.level, &log)
+            .map(Arc::new)
+    })
+    .map_err(|e| CliError::failed(e.to_string()))?;
     let started = std::time::Instant::now();
     let outcome = contest::play(
         prep,
+        &specs,
         &Options {
             speed,
             progress: &progress,
             trajectories,
             replay,
-            log: &log,
         },
         |app| {
             if let Some(u) = udp {
                 app.insert_resource(u);
             }
         },
-    )
-    .map_err(|e| CliError::failed(e.to_string()))?;
+    );
     bar.finish_and_clear();
     let wall = started.elapsed().as_secs_f64();
     let simulated: f64 = outcome

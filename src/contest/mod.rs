@@ -19,6 +19,7 @@ use crate::level::SlotKind;
 use crate::localization::{Estimates, LocalizerSpec, position_error};
 use crate::math::{Pose2, wrap_angle};
 use crate::ml::MlError;
+use crate::ml::model::Model;
 use crate::physics::Physics;
 use crate::sim::plugin::SimSet;
 use crate::sim::{CameraSensor, Clock, RunSetup, RunStatus, SimConfig};
@@ -42,8 +43,6 @@ pub struct Options<'a> {
     pub trajectories: bool,
     /// Play these recorded attempts back instead of the autopilot.
     pub replay: Option<&'a Record>,
-    /// Told when the default ML model has to be trained.
-    pub log: &'a dyn Fn(&str),
 }
 
 /// One localizer's (or the truth's) poses over an attempt: (time, pose).
@@ -85,42 +84,22 @@ pub struct RecordedAttempt {
 
 pub const RECORD_FORMAT: &str = "rafsim-replay";
 
-/// The localizers of a run as specs; ML ones on the default model (trained at first use, cached
-/// in [`crate::localization::default_model::cache_dir`]).
-pub fn localizer_specs(prep: &Prepared, log: &dyn Fn(&str)) -> Result<Vec<LocalizerSpec>, MlError> {
-    localizer_specs_in(&crate::localization::default_model::cache_dir(), prep, log)
-}
-
-/// [`localizer_specs`] with the default model's cache in `dir`.
-pub fn localizer_specs_in(
-    dir: &std::path::Path,
+/// The localizers of a prepared scenario as specs, the ML ones on the model `model` gives (asked
+/// for only when one of them needs it: the application finds it, e.g. in its
+/// [`crate::model_store::ModelStore`]).
+pub fn localizer_specs(
     prep: &Prepared,
-    log: &dyn Fn(&str),
+    model: impl FnOnce() -> Result<Arc<Model>, MlError>,
 ) -> Result<Vec<LocalizerSpec>, MlError> {
-    let names = prep.scenario.localizers();
-    let needs_model = names.iter().any(|n| n.starts_with("ml"));
-    let model = if needs_model {
-        Some(Arc::new(crate::localization::default_model::ml2_model_in(
-            dir,
-            &prep.level,
-            log,
-        )?))
+    let ids = prep.scenario.localizers();
+    let model = if ids.iter().any(|l| l.needs_model()) {
+        Some(model()?)
     } else {
         None
     };
-    Ok(names
-        .iter()
-        .filter_map(|n| {
-            Some(match n.as_str() {
-                "truth" => LocalizerSpec::Truth,
-                "odometry" => LocalizerSpec::Odometry,
-                "analytic-ekf" => LocalizerSpec::AnalyticEkf,
-                "ml2" => LocalizerSpec::MlPerMarker(model.clone()?),
-                "ml2-ekf" => LocalizerSpec::MlEkf(model.clone()?),
-                _ => return None,
-            })
-        })
-        .collect())
+    ids.into_iter()
+        .map(|l| LocalizerSpec::of(l, model.as_ref()))
+        .collect()
 }
 
 /// The setup of attempt `k` of a prepared scenario.
@@ -381,7 +360,7 @@ fn judge(
             round: s.round,
             mix: prep.mix.clone(),
             seed: s.seed,
-            driver: s.driver.clone(),
+            driver: s.driver_id(),
             localizers: s.localizers(),
             camera: prep.level.camera.name.clone(),
             camera_hz: s.camera_hz,
@@ -448,23 +427,24 @@ fn judge_match(world: &mut World) {
 
 /// Runs every attempt of the scenario in `app` (a headless app started on any setup) and
 /// judges: the [`MatchRun`] driven one update (one tick) at a time.
-/// A prepared scenario's match in a fresh headless app (`extra` adds to the app before it
-/// starts: a UDP factory server): what `rafsim match` and each pair of a sweep play.
+/// A prepared scenario's match with the localizers `specs` in a fresh headless app (`extra` adds
+/// to the app before it starts: a UDP factory server): what `rafsim match` and each pair of a
+/// sweep play.
 pub fn play(
     prep: &Prepared,
+    specs: &[LocalizerSpec],
     opts: &Options,
     extra: impl FnOnce(&mut App),
-) -> Result<Outcome, MlError> {
-    let specs = localizer_specs(prep, opts.log)?;
+) -> Outcome {
     let first = attempt_setup(
         prep,
-        &specs,
+        specs,
         0,
         prep.scenario.rules.time_limit,
         opts.replay.and_then(|r| r.attempts.first()),
     );
     let mut app = crate::headless_app_with(first, extra);
-    Ok(run(&mut app, prep, &specs, opts))
+    run(&mut app, prep, specs, opts)
 }
 
 pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {

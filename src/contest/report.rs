@@ -7,6 +7,7 @@ use serde::Serialize;
 
 use crate::game::referee::ScoreEvent;
 use crate::level::PartKind;
+use crate::localization::LocalizerId;
 
 /// One localizer's error over an attempt, against the true pose, every tick it had an estimate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -160,8 +161,8 @@ pub struct ScenarioInfo {
     pub round: u8,
     pub mix: Vec<PartKind>,
     pub seed: u64,
-    pub driver: String,
-    pub localizers: Vec<String>,
+    pub driver: LocalizerId,
+    pub localizers: Vec<LocalizerId>,
     pub camera: String,
     pub camera_hz: u32,
     /// Gaussian pixel noise (grey levels).

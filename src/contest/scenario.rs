@@ -15,10 +15,29 @@ use crate::game::rules::{self, Rules};
 use crate::io::FileError;
 use crate::io::locate::field_and_elements;
 use crate::level::{LoadedLevel, PartKind};
+use crate::localization::LocalizerId;
 use crate::robot::OdometryNoise;
 
-/// The localizers a scenario may name.
-pub const LOCALIZERS: &[&str] = &["truth", "odometry", "analytic-ekf", "ml2", "ml2-ekf"];
+/// The localizers a scenario may name (ML approach 1 has no default model), in the order
+/// reports list them.
+pub const LOCALIZERS: [LocalizerId; 5] = [
+    LocalizerId::Truth,
+    LocalizerId::Odometry,
+    LocalizerId::AnalyticEkf,
+    LocalizerId::Ml2,
+    LocalizerId::Ml2Ekf,
+];
+
+/// `name` if a scenario may name it, else the message that says which it may.
+pub fn scenario_localizer(name: &str) -> Result<LocalizerId, String> {
+    match name.parse::<LocalizerId>() {
+        Ok(l) if LOCALIZERS.contains(&l) => Ok(l),
+        _ => Err(format!(
+            "unknown localizer `{name}` (known: {})",
+            LOCALIZERS.map(LocalizerId::name).join(", ")
+        )),
+    }
+}
 
 /// A scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -172,15 +191,20 @@ impl Scenario {
 
     /// Every localizer of the run, the driver and those compared, each once, in the order of
     /// [`LOCALIZERS`] (so the report's order does not depend on how the file lists them).
-    pub fn localizers(&self) -> Vec<String> {
-        let mut out: Vec<String> = Vec::new();
-        for name in std::iter::once(&self.driver).chain(&self.compare) {
-            if !out.contains(name) {
-                out.push(name.clone());
-            }
-        }
-        out.sort_by_key(|n| LOCALIZERS.iter().position(|k| k == n));
+    pub fn localizers(&self) -> Vec<LocalizerId> {
+        // A loaded scenario's names are all known (`check`); none is left out here.
+        let mut out: Vec<LocalizerId> = std::iter::once(&self.driver)
+            .chain(&self.compare)
+            .filter_map(|n| n.parse().ok())
+            .collect();
+        out.sort();
+        out.dedup();
         out
+    }
+
+    /// The localizer the autopilot steers on.
+    pub fn driver_id(&self) -> LocalizerId {
+        scenario_localizer(&self.driver).unwrap_or(LocalizerId::Truth)
     }
 
     /// The first problem with the values, with the field it is in.
@@ -202,14 +226,8 @@ impl Scenario {
         for (field, name) in std::iter::once(("driver", &self.driver))
             .chain(self.compare.iter().map(|n| ("compare", n)))
         {
-            if !LOCALIZERS.contains(&name.as_str()) {
-                return Err((
-                    field,
-                    format!(
-                        "unknown localizer `{name}` (known: {})",
-                        LOCALIZERS.join(", ")
-                    ),
-                ));
+            if let Err(e) = scenario_localizer(name) {
+                return Err((field, e));
             }
         }
         if let Some(o) = &self.odometry {
@@ -229,12 +247,7 @@ impl Scenario {
         if self.camera_hz > 120 {
             return Err(("camera_hz", "camera_hz must be at most 120".into()));
         }
-        if self.camera_hz == 0
-            && self
-                .localizers()
-                .iter()
-                .any(|n| n != "truth" && n != "odometry")
-        {
+        if self.camera_hz == 0 && self.localizers().iter().any(|l| l.uses_camera()) {
             return Err((
                 "camera_hz",
                 "the camera localizers need camera_hz above 0".into(),
@@ -270,7 +283,7 @@ impl Scenario {
             return Err(("expect", "max_run_time must be positive".into()));
         }
         for (name, e) in &self.expect.max_mean_position_error {
-            if !self.localizers().contains(name) {
+            if !self.localizers().iter().any(|l| l.name() == name) {
                 return Err((
                     "expect",
                     format!("max_mean_position_error names `{name}`, which does not run"),
@@ -321,10 +334,10 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
         s.round = r;
     }
     if let Some(l) = &overrides.localizer {
-        if !LOCALIZERS.contains(&l.as_str()) {
+        if scenario_localizer(l).is_err() {
             return Err(cli(format!(
                 "--localizer: unknown `{l}` (known: {})",
-                LOCALIZERS.join(", ")
+                LOCALIZERS.map(LocalizerId::name).join(", ")
             )));
         }
         // The scenario's own driver keeps running beside the new one.

@@ -12,8 +12,9 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::report::MatchReport;
-use super::scenario::{self, LOCALIZERS, Overrides, Prepared};
+use super::scenario::{self, Overrides, Prepared};
 use crate::io::FileError;
+use crate::localization::LocalizerId;
 
 /// What a sweep plays: the scenario's text, the seeds and the driving localizers.
 #[derive(Debug, Clone)]
@@ -25,7 +26,7 @@ pub struct Sweep {
     pub seeds: Vec<u64>,
     pub localizers: Vec<String>,
     /// Every localizer whose error a row reports, in the roster's order.
-    pub columns: Vec<String>,
+    pub columns: Vec<LocalizerId>,
 }
 
 /// One pair's result.
@@ -84,17 +85,17 @@ impl Sweep {
         localizers: Vec<String>,
     ) -> Result<Self, FileError> {
         let text = std::fs::read_to_string(path).map_err(|e| FileError::io(path, &e))?;
-        let mut columns: Vec<String> = Vec::new();
+        let mut columns: Vec<LocalizerId> = Vec::new();
         for l in &localizers {
             let prep = scenario::prepare(&text, path, &Self::overrides_of(&base, 0, l))?;
             // The truth has no error of its own: the report leaves it out.
             for n in prep.scenario.localizers() {
-                if n != "truth" && !columns.contains(&n) {
+                if n != LocalizerId::Truth && !columns.contains(&n) {
                     columns.push(n);
                 }
             }
         }
-        columns.sort_by_key(|n| LOCALIZERS.iter().position(|k| k == n));
+        columns.sort();
         Ok(Self {
             text,
             path: path.to_path_buf(),
@@ -149,7 +150,7 @@ impl Sweep {
                 .map(|c| {
                     best.localizers
                         .iter()
-                        .find(|l| &l.name == c)
+                        .find(|l| l.name == c.name())
                         .map(|l| (1000.0 * l.mean_position_error_m, l.mean_heading_error_deg))
                 })
                 .collect(),

@@ -1,5 +1,5 @@
 //! The jobs panel: a dataset generated and an ML approach 2 model trained in the background
-//! (`localization::default_model::train_ml2`, the default model's own recipe at other grid and
+//! (`model_store::train_ml2`, the default model's own recipe at other grid and
 //! heading steps or with another regressor), with a progress bar; when it is done the model is
 //! saved under `out/` and, if asked, swapped into the run's ML localizers between two ticks
 //! ([`Roster::set_model`]) without stopping the run, and into the session for later restarts.
@@ -17,8 +17,8 @@ use bevy::prelude::*;
 use super::Session;
 use crate::field::Field;
 use crate::localization::Roster;
-use crate::localization::default_model::{ML2_DEFAULT, Ml2Training};
 use crate::ml::model::{Model, ModelKind};
+use crate::model_store::{ML2_DEFAULT, Ml2Training};
 use crate::sim::Clock;
 
 /// What a finished job gives: the model, its rows and training rows, or why it failed.
@@ -194,8 +194,7 @@ fn start(jobs: &mut Jobs, level: Arc<crate::level::LoadedLevel>) {
         return;
     }
     let spawned = Background::spawn("rafsim-job", move |progress| {
-        crate::localization::default_model::train_ml2(&level, &how, progress)
-            .map_err(|e| e.to_string())
+        crate::model_store::train_ml2(&level, &how, progress).map_err(|e| e.to_string())
     });
     match spawned {
         Ok(job) => {

@@ -103,7 +103,7 @@ pub struct Session {
     pub replay: Option<Arc<Record>>,
     pub switch: Arc<TakeoverSwitch>,
     /// The localizers the autopilot can steer on, in the roster's order.
-    pub steerable: Vec<String>,
+    pub steerable: Vec<crate::localization::LocalizerId>,
 }
 
 impl Session {
@@ -138,8 +138,12 @@ impl Session {
         };
         let prep = scenario::prepare(&text, &path, &overrides)
             .map_err(|e| PlayError::Input(e.to_string()))?;
-        let specs = contest::localizer_specs(&prep, &|s| eprintln!("{s}"))
-            .map_err(|e| PlayError::Failed(e.to_string()))?;
+        let specs = contest::localizer_specs(&prep, || {
+            crate::model_store::ModelStore::user()
+                .default_ml2(&prep.level, &|s| eprintln!("{s}"))
+                .map(Arc::new)
+        })
+        .map_err(|e| PlayError::Failed(e.to_string()))?;
         let steerable = prep.scenario.localizers();
         let switch = TakeoverSwitch::new(opts.autopilot, &prep.scenario.driver);
         Ok(Self {
@@ -282,7 +286,7 @@ pub fn play(opts: PlayOptions) -> Result<(), PlayError> {
     ui.localizer = session
         .steerable
         .iter()
-        .position(|n| *n == session.prep.scenario.driver)
+        .position(|n| *n == session.prep.scenario.driver_id())
         .unwrap_or(0);
     let outbox = Outbox::default();
     let mut app = App::new();
@@ -823,7 +827,7 @@ fn apply_ui(
     if session.replay.is_none() {
         session.switch.set_autopilot(ui.autopilot);
         if let Some(name) = session.steerable.get(ui.localizer) {
-            session.switch.set_localizer(name);
+            session.switch.set_localizer(name.name());
         }
     }
     let now = clock.as_ref().map_or(0, |c| c.tick);

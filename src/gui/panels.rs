@@ -565,7 +565,10 @@ fn settings(
             ui.horizontal(|ui| {
                 ui.label("steer on");
                 for (i, name) in session.steerable.iter().enumerate() {
-                    if ui.selectable_label(state.localizer == i, name).clicked() {
+                    if ui
+                        .selectable_label(state.localizer == i, name.name())
+                        .clicked()
+                    {
                         state.localizer = i;
                     }
                 }

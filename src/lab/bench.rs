@@ -1,6 +1,7 @@
 //! Benchmarks shared by `rafsim bench` and `cargo bench`: each prints its measurement beside a
 //! baseline measured in the same run on the same inputs, and the ratio. Never a timed test.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use crate::camera::render::{Frame, ReferenceRenderer, RenderOptions, Renderer};
@@ -51,10 +52,13 @@ impl PoseSet {
     pub fn match_frames(
         prep: &crate::contest::scenario::Prepared,
         every: usize,
+        models: &crate::model_store::ModelStore,
         log: &dyn Fn(&str),
     ) -> Result<Self, crate::ml::MlError> {
         let mut views = Vec::new();
-        each_match_frame(prep, every, log, |_, pose, parts| views.push((pose, parts)))?;
+        each_match_frame(prep, every, models, log, |_, pose, parts| {
+            views.push((pose, parts))
+        })?;
         Ok(Self {
             name: format!("match frames ({}, every {every})", prep.scenario.name),
             views,
@@ -67,10 +71,13 @@ impl PoseSet {
 pub fn each_match_frame(
     prep: &crate::contest::scenario::Prepared,
     every: usize,
+    models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
     mut visit: impl FnMut(&Frame, Pose2, Vec<PartBox>),
 ) -> Result<(), crate::ml::MlError> {
-    let specs = crate::contest::localizer_specs(prep, log)?;
+    let specs = crate::contest::localizer_specs(prep, || {
+        models.default_ml2(&prep.level, log).map(Arc::new)
+    })?;
     let setup =
         crate::contest::attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
     let mut sim = crate::sim::Sim::new(&setup);
@@ -258,12 +265,13 @@ impl std::fmt::Display for RenderReport {
 pub fn match_parity_frames(
     prep: &crate::contest::scenario::Prepared,
     every: usize,
+    models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
 ) -> Result<Vec<super::parity::ParityFrame>, crate::ml::MlError> {
     let level = &prep.level;
     let scene = crate::field::render_scene(level);
     let mut out = Vec::new();
-    each_match_frame(prep, every, log, |frame, pose, parts| {
+    each_match_frame(prep, every, models, log, |frame, pose, parts| {
         out.push(super::parity::ParityFrame {
             condition: None,
             camera: level.camera.clone(),
@@ -417,6 +425,7 @@ fn score_table(
 pub fn match_speed(
     prep: &crate::contest::scenario::Prepared,
     secs: f64,
+    models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
 ) -> Result<String, crate::ml::MlError> {
     use crate::contest::{attempt_setup, localizer_specs};
@@ -425,7 +434,7 @@ pub fn match_speed(
         .iter()
         .map(|s| s.to_string())
         .collect();
-    let specs = localizer_specs(&all, log)?;
+    let specs = localizer_specs(&all, || models.default_ml2(&all.level, log).map(Arc::new))?;
     let mut out = String::new();
     let threads = rayon::current_num_threads();
     out += &format!(
@@ -512,10 +521,11 @@ fn rss_mib() -> Option<f64> {
 pub fn soak(
     prep: &crate::contest::scenario::Prepared,
     runs: u32,
+    models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
 ) -> Result<String, crate::ml::MlError> {
     use crate::contest::{Options, attempt_setup, localizer_specs, run};
-    let specs = localizer_specs(prep, log)?;
+    let specs = localizer_specs(prep, || models.default_ml2(&prep.level, log).map(Arc::new))?;
     let first = attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
     let mut app = crate::headless_app(first);
     let mut out = format!(
@@ -535,7 +545,6 @@ pub fn soak(
                 progress: &|_, _, _| {},
                 trajectories: false,
                 replay: None,
-                log,
             },
         );
         let json = o.report.to_json();

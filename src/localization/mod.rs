@@ -17,11 +17,12 @@
 // Numeric loops over parallel arrays read better indexed.
 #![allow(clippy::needless_range_loop)]
 
-pub mod default_model;
 pub mod flips;
+pub mod id;
 pub mod roster;
 
 pub use flips::{Flips, Verdict};
+pub use id::{LocalizerId, UnknownLocalizer};
 pub use roster::{Estimates, LocalizerSpec, NamedEstimate, Roster};
 
 use std::sync::Arc;

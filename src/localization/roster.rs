@@ -4,11 +4,12 @@
 use std::sync::Arc;
 
 use super::{
-    Ekf, EkfTuning, Flips, GroundTruth, Localizer, MarkerMap, Measurer, MlMarkers, MlPerImage,
-    MlPerMarker, OdometryOnly, PoseEstimate, TickInput,
+    Ekf, EkfTuning, Flips, GroundTruth, Localizer, LocalizerId, MarkerMap, Measurer, MlMarkers,
+    MlPerImage, MlPerMarker, OdometryOnly, PoseEstimate, TickInput,
 };
 use crate::level::LoadedLevel;
 use crate::math::Pose2;
+use crate::ml::MlError;
 use crate::ml::features::Layout;
 use crate::ml::features::MarkerPose;
 use crate::ml::model::Model;
@@ -31,16 +32,38 @@ pub enum LocalizerSpec {
 }
 
 impl LocalizerSpec {
+    /// The localizer `id`, the ML ones on `model` (`None` for an ML one: an error naming it).
+    pub fn of(id: LocalizerId, model: Option<&Arc<Model>>) -> Result<Self, MlError> {
+        let model = || {
+            model
+                .cloned()
+                .ok_or_else(|| MlError::Data(format!("the localizer `{id}` needs a model")))
+        };
+        Ok(match id {
+            LocalizerId::Truth => Self::Truth,
+            LocalizerId::Odometry => Self::Odometry,
+            LocalizerId::AnalyticEkf => Self::AnalyticEkf,
+            LocalizerId::Ml1 => Self::MlPerImage(model()?),
+            LocalizerId::Ml2 => Self::MlPerMarker(model()?),
+            LocalizerId::Ml2Ekf => Self::MlEkf(model()?),
+        })
+    }
+
+    /// Which localizer it is.
+    pub fn id(&self) -> LocalizerId {
+        match self {
+            Self::Truth => LocalizerId::Truth,
+            Self::Odometry => LocalizerId::Odometry,
+            Self::AnalyticEkf => LocalizerId::AnalyticEkf,
+            Self::MlPerImage(_) => LocalizerId::Ml1,
+            Self::MlPerMarker(_) => LocalizerId::Ml2,
+            Self::MlEkf(_) => LocalizerId::Ml2Ekf,
+        }
+    }
+
     /// Its name in reports, logs and scenario files.
     pub fn name(&self) -> &'static str {
-        match self {
-            Self::Truth => "truth",
-            Self::Odometry => "odometry",
-            Self::AnalyticEkf => "analytic-ekf",
-            Self::MlPerImage(_) => "ml1",
-            Self::MlPerMarker(_) => "ml2",
-            Self::MlEkf(_) => "ml2-ekf",
-        }
+        self.id().name()
     }
 
     /// Its model, for the ML ones.
@@ -211,5 +234,29 @@ impl Estimates {
     /// The estimate of the localizer called `name`.
     pub fn get(&self, name: &str) -> Option<PoseEstimate> {
         self.0.iter().find(|e| e.name == name)?.estimate
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One mapping between ids and specs: every id's spec says it back, and an ML one without a
+    /// model is an error naming it (never silently left out of the run).
+    #[test]
+    fn each_id_makes_its_own_spec_and_an_ml_one_needs_its_model() {
+        for id in LocalizerId::ALL {
+            match LocalizerSpec::of(id, None) {
+                Ok(spec) => {
+                    assert!(!id.needs_model());
+                    assert_eq!(spec.id(), id);
+                    assert_eq!(spec.name(), id.name());
+                }
+                Err(e) => {
+                    assert!(id.needs_model());
+                    assert_eq!(e.to_string(), format!("the localizer `{id}` needs a model"));
+                }
+            }
+        }
     }
 }

@@ -1,0 +1,145 @@
+//! Where the application finds the models its localizers take: [`ModelStore`], a folder of model
+//! files that makes the default one at first use (the cache folder from the environment, a
+//! progress bar, the dataset rendered, the file written). The localizers themselves only take a
+//! [`Model`] ([`crate::localization`] reads no environment and writes no file); the CLI, the
+//! window and the tests each hold a store and hand its models on.
+//!
+//! The default model's recipe (what it is trained on, and why) is [`recipe`]; the store keys its
+//! file by what the model was made from ([`default_key`]).
+
+pub mod recipe;
+
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+
+use crate::level::LoadedLevel;
+use crate::ml::MlError;
+use crate::ml::model::Model;
+pub use recipe::{ML2_DEFAULT, Ml2Training, train_ml2};
+
+/// The default model's file name for `level`: the recipe's version, the level's marker-set hash
+/// and the camera (a model is never used with markers or a camera it was not made for).
+pub fn default_key(level: &LoadedLevel) -> String {
+    let cam = &level.camera;
+    format!(
+        "ml2-knn-sincos-v10-{:016x}-{}-{}x{}-{:.1}.model",
+        level.marker_set_hash(),
+        cam.name,
+        cam.width,
+        cam.height,
+        cam.fx
+    )
+}
+
+/// A folder of model files: the default ML model is read from it, or trained and saved there at
+/// first use.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ModelStore {
+    dir: PathBuf,
+}
+
+impl ModelStore {
+    /// The user's cache: `$RAFSIM_CACHE`, else `$XDG_CACHE_HOME/rafsim`, else `~/.cache/rafsim`.
+    pub fn user() -> Self {
+        Self::user_from(&|k| std::env::var_os(k))
+    }
+
+    /// [`Self::user`] with the environment read through `var`.
+    pub fn user_from(var: &dyn Fn(&str) -> Option<OsString>) -> Self {
+        let dir = if let Some(d) = var("RAFSIM_CACHE") {
+            PathBuf::from(d)
+        } else if let Some(d) = var("XDG_CACHE_HOME") {
+            PathBuf::from(d).join("rafsim")
+        } else {
+            var("HOME").map_or_else(
+                || PathBuf::from(".rafsim-cache"),
+                |h| PathBuf::from(h).join(".cache/rafsim"),
+            )
+        };
+        Self { dir }
+    }
+
+    /// The store in `dir` (tests keep their own, away from the user's).
+    pub fn at(dir: impl Into<PathBuf>) -> Self {
+        Self { dir: dir.into() }
+    }
+
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// The default ML approach 2 model for `level` ([`recipe`]), training it first if this store
+    /// has none yet (a progress bar on the terminal; `log` tells the user what happens).
+    pub fn default_ml2(&self, level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlError> {
+        let path = self.dir.join(default_key(level));
+        if let Ok(m) = Model::load(&path, Some(level.marker_set_hash())) {
+            return Ok(m);
+        }
+        log(&format!(
+            "training the default ML model (first use; cached as {})",
+            path.display()
+        ));
+        let bar = indicatif::ProgressBar::new(1000);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "default ML model: dataset A [{bar:40}] {percent} %, {eta} left",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        let started = std::time::Instant::now();
+        let trained = train_ml2(level, &ML2_DEFAULT, &|f| {
+            bar.set_position((f * 1000.0) as u64);
+        });
+        bar.finish_and_clear();
+        let (m, rows, train) = trained?;
+        let sigma = m.header.residual_sigma.unwrap_or_default();
+        log(&format!(
+            "default ML model: held-out RMS error {:.1} mm, {:.1} mm, {:.1} deg",
+            sigma[0] * 1e3,
+            sigma[1] * 1e3,
+            sigma[2].to_degrees()
+        ));
+        std::fs::create_dir_all(&self.dir).map_err(|e| format!("{}: {e}", self.dir.display()))?;
+        m.save(&path)?;
+        log(&format!(
+            "default ML model: trained on {train} of {rows} rows in {:.1} s ({:.1} s with its dataset)",
+            m.header.train_seconds,
+            started.elapsed().as_secs_f64()
+        ));
+        Model::load(&path, Some(level.marker_set_hash()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_users_cache_is_rafsim_cache_then_xdg_then_home() {
+        let env = |vars: &'static [(&'static str, &'static str)]| {
+            move |k: &str| {
+                vars.iter()
+                    .find(|(n, _)| *n == k)
+                    .map(|(_, v)| OsString::from(v))
+            }
+        };
+        let all = env(&[
+            ("RAFSIM_CACHE", "/r"),
+            ("XDG_CACHE_HOME", "/x"),
+            ("HOME", "/h"),
+        ]);
+        assert_eq!(ModelStore::user_from(&all).dir(), Path::new("/r"));
+        let xdg = env(&[("XDG_CACHE_HOME", "/x"), ("HOME", "/h")]);
+        assert_eq!(ModelStore::user_from(&xdg).dir(), Path::new("/x/rafsim"));
+        let home = env(&[("HOME", "/h")]);
+        assert_eq!(
+            ModelStore::user_from(&home).dir(),
+            Path::new("/h/.cache/rafsim")
+        );
+        let none = env(&[]);
+        assert_eq!(
+            ModelStore::user_from(&none).dir(),
+            Path::new(".rafsim-cache")
+        );
+    }
+}

@@ -5,8 +5,10 @@
 //! controller.
 //!
 //! A controller sees what the robot knows, never the truth: its odometry, its wheels and every
-//! localizer's latest estimate ([`ControlInput`]). Owns no ECS state; `sim` holds the run's
-//! controller as the `Driver` resource.
+//! estimator's latest estimate ([`ControlInput`]; [`Estimators`] cannot give the truth's). One
+//! whose setup drives on the truth (the autopilot of the truth scenarios) says so
+//! ([`MakeController::sees_truth`]) and is given it apart, in [`ControlInput::truth`]. Owns no ECS
+//! state; `sim` holds the run's controller as the `Driver` resource.
 
 use std::sync::Arc;
 
@@ -15,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::game::factory::FactoryDesk;
 use crate::level::LoadedLevel;
-use crate::localization::Estimates;
+use crate::localization::{Estimators, PoseEstimate};
 use crate::math::Pose2;
 use crate::robot::route::{Route, RouteFollower};
 use crate::robot::{DriveCommand, RobotConfig, WheelState};
@@ -29,8 +31,12 @@ pub struct ControlInput<'a> {
     pub odometry: Pose2,
     pub wheels: WheelState,
     pub robot: &'a RobotConfig,
-    /// Every localizer's estimate after the previous tick.
-    pub estimates: &'a Estimates,
+    /// Every estimator's estimate after the previous tick (never the truth's).
+    pub estimates: Estimators<'a>,
+    /// The true pose after the previous tick, as the truth "localizer" gives it: only for a
+    /// controller whose setup drives on it ([`ControllerSetup::sees_truth`]) and only in a run
+    /// whose roster has the truth; else `None`.
+    pub truth: Option<PoseEstimate>,
     /// The latest command from outside the run (keyboard, external program, test).
     pub teleop: DriveCommand,
     /// Whether the magnet holds a part (the real magnet's current sense).
@@ -74,9 +80,22 @@ pub enum ControllerSetup {
 /// Makes a fresh controller for a run on a level.
 pub trait MakeController: std::fmt::Debug + Send + Sync {
     fn make(&self, level: &Arc<LoadedLevel>) -> Box<dyn Controller>;
+    /// Whether its controllers drive on the truth (given in [`ControlInput::truth`]).
+    fn sees_truth(&self) -> bool {
+        false
+    }
 }
 
 impl ControllerSetup {
+    /// Whether the controller it builds is given the truth: only a custom one whose setup says
+    /// it drives on it.
+    pub fn sees_truth(&self) -> bool {
+        match self {
+            Self::Custom(m) => m.sees_truth(),
+            Self::Teleop | Self::Route(_) | Self::Replay(_) => false,
+        }
+    }
+
     /// A fresh controller for a new run.
     pub fn build(&self, level: &Arc<LoadedLevel>) -> Box<dyn Controller> {
         match self {

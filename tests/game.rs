@@ -83,7 +83,10 @@ fn every_round_reaches_its_maximum_under_the_analytic_ekf_for_other_seeds() {
             );
             assert_max_score(&o, &format!("round {round} seed {seed}"));
             let ekf = &o.report.attempts[0].localizers;
-            let ekf = ekf.iter().find(|l| l.name == "analytic-ekf").unwrap();
+            let ekf = ekf
+                .iter()
+                .find(|l| l.name.name() == "analytic-ekf")
+                .unwrap();
             assert!(ekf.mean_position_error_m < 0.02, "{ekf:?}");
         }
     }
@@ -698,10 +701,11 @@ fn a_run_with_takeovers_replays_byte_for_byte() {
     let prep = scenario::load(&path, &overrides).unwrap();
     let specs = common::localizer_specs(&prep);
     let (run, mut setup) = MatchRun::new(Arc::new(prep.clone()), specs, None, false);
-    let switch = TakeoverSwitch::new(false, &prep.scenario.driver);
+    let switch = TakeoverSwitch::new(false, prep.scenario.driver_id());
     let takeover = TakeoverSetup {
         autopilot: prep.scenario.autopilot_setup(),
         switch: switch.clone(),
+        truth: false,
     };
     let run = run.with_controller(ControllerSetup::Custom(Arc::new(takeover)), &mut setup);
     let mut app = rafsim::headless_app_with(setup.clone(), |app| {

@@ -257,7 +257,7 @@ fn localizers_run_side_by_side_and_the_analytic_ekf_beats_odometry() {
         app.update();
         let e = &app.world().resource::<Estimates>().0;
         assert_eq!(
-            e.iter().map(|e| e.name.as_str()).collect::<Vec<_>>(),
+            e.iter().map(|e| e.id.name()).collect::<Vec<_>>(),
             ["truth", "odometry", "analytic-ekf"]
         );
         let truth = e[0].estimate.unwrap().pose;
@@ -838,7 +838,7 @@ fn flipped_views_of_d_are_resolved_by_the_mount_and_the_others_left_alone() {
 #[test]
 fn a_wall_markers_two_upright_solutions_are_both_handed_on_and_the_ekf_takes_the_predicted_one() {
     use rafsim::localization::{Ekf, Flips, Localizer, MarkerMap, Motion, TickInput};
-    use rafsim::localization::{Verdict, position_error};
+    use rafsim::localization::{LocalizerId, Verdict, position_error};
     let l = common::official();
     let raw = MarkerMap::raw(&l);
     let flips = Flips::new(&l);
@@ -864,13 +864,13 @@ fn a_wall_markers_two_upright_solutions_are_both_handed_on_and_the_ekf_takes_the
             odometry: Motion::default(),
             markers: Some(&frame),
         };
-        let mut ekf = Ekf::new("analytic-ekf", MarkerMap::new(&l), Some(*truth));
+        let mut ekf = Ekf::new(LocalizerId::AnalyticEkf, MarkerMap::new(&l), Some(*truth));
         ekf.update(&input);
         let e = ekf.estimate().unwrap();
         if e.fix && position_error(&e.pose, truth) < 0.02 {
             ekf_near += 1;
         }
-        let mut plain = Ekf::new("analytic-ekf", MarkerMap::raw(&l), Some(*truth));
+        let mut plain = Ekf::new(LocalizerId::AnalyticEkf, MarkerMap::raw(&l), Some(*truth));
         plain.update(&input);
         raw_fixed += usize::from(plain.estimate().unwrap().fix);
     }
@@ -935,7 +935,9 @@ fn the_second_solution_computed_again_is_the_detectors_own() {
 
 #[test]
 fn an_ekf_started_half_a_metre_off_is_lost_and_finds_itself_again() {
-    use rafsim::localization::{Ekf, Localizer, MarkerMap, Motion, TickInput, position_error};
+    use rafsim::localization::{
+        Ekf, Localizer, LocalizerId, MarkerMap, Motion, TickInput, position_error,
+    };
     let l = common::official();
     let scene = rafsim::field::render_scene(&l);
     let vision = rafsim::vision::Vision::new(
@@ -959,7 +961,7 @@ fn an_ekf_started_half_a_metre_off_is_lost_and_finds_itself_again() {
     assert!(seen.len() >= 2, "{}", seen.len());
     let wrong = rafsim::math::Pose2::new(truth.x - 0.5, truth.y + 0.2, truth.theta);
     let run = |relocalize_after: u32| {
-        let mut ekf = Ekf::new("analytic-ekf", MarkerMap::new(&l), Some(wrong));
+        let mut ekf = Ekf::new(LocalizerId::AnalyticEkf, MarkerMap::new(&l), Some(wrong));
         ekf.relocalize_after = relocalize_after;
         let mut found_at = None;
         for k in 0..40 {

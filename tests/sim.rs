@@ -652,3 +652,67 @@ fn the_history_renders_every_frame_again_and_reruns_the_localizers_to_the_same_e
     assert_eq!(h.ticks.first().map(|t| t.tick), Some(1));
     assert!(h.ticks.len() <= 10);
 }
+
+/// No controller is given the truth unless its setup says it drives on it: with the truth in
+/// the roster, a controller reads only the estimators (the truth's estimate is `None` to it and
+/// absent from its list), and `ControlInput::truth` is `None`; the same controller whose setup
+/// says it drives on the truth gets the roster's truth there, from the second tick on (the
+/// first tick's estimates are empty), and still not among the estimators.
+#[test]
+fn only_a_controller_whose_setup_drives_on_the_truth_is_given_it() {
+    use rafsim::control::{ControlInput, Controller, ControllerSetup, MakeController};
+    use rafsim::localization::{LocalizerId, LocalizerSpec};
+    use rafsim::robot::DriveCommand;
+    use std::sync::Mutex;
+    type Seen = Arc<Mutex<Vec<(bool, bool, Vec<LocalizerId>)>>>;
+    #[derive(Debug)]
+    struct Probe {
+        sees: bool,
+        seen: Seen,
+    }
+    struct ProbeController(Seen);
+    impl MakeController for Probe {
+        fn make(&self, _: &Arc<LoadedLevel>) -> Box<dyn Controller> {
+            Box::new(ProbeController(self.seen.clone()))
+        }
+        fn sees_truth(&self) -> bool {
+            self.sees
+        }
+    }
+    impl Controller for ProbeController {
+        fn command(&mut self, input: &ControlInput) -> DriveCommand {
+            let ids = input.estimates.iter().map(|e| e.id).collect();
+            let hidden = input.estimates.get(LocalizerId::Truth).is_none();
+            if let Ok(mut s) = self.0.lock() {
+                s.push((input.truth.is_some(), hidden, ids));
+            }
+            DriveCommand::from_twist(0.1, 0.0, 0.3)
+        }
+    }
+    for sees in [false, true] {
+        let seen: Seen = Arc::default();
+        let mut setup = RunSetup::new(Arc::new(common::official()))
+            .with_config(no_camera())
+            .with_localizers(
+                rafsim::vision::Backend::Rust,
+                vec![LocalizerSpec::Truth, LocalizerSpec::Odometry],
+            );
+        setup.controller = ControllerSetup::Custom(Arc::new(Probe {
+            sees,
+            seen: seen.clone(),
+        }));
+        setup.max_ticks = Some(20);
+        let mut sim = Sim::new(&setup);
+        while !sim.finished() {
+            sim.step();
+        }
+        let seen = seen.lock().unwrap();
+        assert_eq!(seen.len(), 20);
+        for (k, (truth, hidden, ids)) in seen.iter().enumerate() {
+            assert!(hidden, "tick {k}: the truth among the estimators");
+            assert_eq!(*truth, sees && k > 0, "tick {k}");
+            let want: &[LocalizerId] = if k > 0 { &[LocalizerId::Odometry] } else { &[] };
+            assert_eq!(ids, want, "tick {k}");
+        }
+    }
+}

@@ -5,8 +5,7 @@ use std::sync::Arc;
 
 use super::{CliError, CliResult, load_level, write_file};
 use crate::headless_app;
-use crate::localization::{Estimates, LocalizerSpec, position_error};
-use crate::math::wrap_angle;
+use crate::localization::{Estimates, LocalizerId, LocalizerSpec, pose_error};
 use crate::model_store::ModelStore;
 use crate::robot::route::Route;
 use crate::sim::{CameraSensor, Clock, RunSetup, RunStatus, SimConfig};
@@ -119,18 +118,21 @@ pub fn run(a: Args) -> CliResult {
         let log = world.resource::<EstimateLog>();
         // Each localizer's error along the route: every tick where it has an estimate.
         let along = |k: usize| {
-            let t = log.names.iter().position(|n| n == "truth")?;
-            let mut sums = crate::contest::report::ErrorSums::new(&log.names[k]);
+            let t = log.names.iter().position(|n| *n == LocalizerId::Truth)?;
+            let mut sums = crate::contest::report::ErrorSums::new(log.names[k]);
             for r in &log.records {
                 if let (Some(truth), Some(est)) = (r.estimates[t], r.estimates[k]) {
-                    let dth = wrap_angle(est.pose.theta - truth.pose.theta).to_degrees();
-                    sums.add(position_error(&est.pose, &truth.pose), dth);
+                    sums.add(pose_error(&est.pose, &truth.pose));
                 }
             }
             Some(sums.finish())
         };
-        if let Some(truth) = e.get("truth") {
-            for (k, est) in e.0.iter().enumerate().filter(|(_, e)| e.name != "truth") {
+        if let Some(truth) = e.get(LocalizerId::Truth) {
+            for (k, est) in
+                e.0.iter()
+                    .enumerate()
+                    .filter(|(_, e)| e.id != LocalizerId::Truth)
+            {
                 if let Some(p) = est.estimate {
                     let path = along(k).map_or(String::new(), |s| {
                         format!(
@@ -139,13 +141,12 @@ pub fn run(a: Args) -> CliResult {
                             1e3 * s.max_position_error_m
                         )
                     });
+                    let e = pose_error(&p.pose, &truth.pose);
                     println!(
                         "  {:<13} {path}ends {:.1} mm, {:.2} deg from the truth",
-                        est.name,
-                        1000.0 * position_error(&p.pose, &truth.pose),
-                        wrap_angle(p.pose.theta - truth.pose.theta)
-                            .to_degrees()
-                            .abs()
+                        est.id.name(),
+                        1000.0 * e.position,
+                        e.heading_deg.abs()
                     );
                 }
             }

@@ -414,15 +414,8 @@ fn finish(
         write_file(path, outcome.report.to_json().as_bytes())?;
     }
     if let Some(dir) = trajectories {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::failed(format!("{}: {e}", dir.display())))?;
         let best = outcome.report.best_attempt;
-        for (name, poses) in &outcome.trajectories[best] {
-            write_file(
-                &dir.join(format!("{name}.tum")),
-                contest::tum(poses).as_bytes(),
-            )?;
-        }
+        contest::write_tum(dir, &outcome.trajectories[best]).map_err(CliError::failed)?;
     }
     if let Some(path) = record {
         let text = serde_json::to_string(&outcome.record)

@@ -16,8 +16,8 @@ use crate::control::{CommandLog, ControllerSetup};
 use crate::game::GameSetup;
 use crate::game::referee::Referee;
 use crate::level::SlotKind;
-use crate::localization::{Estimates, LocalizerSpec, position_error};
-use crate::math::{Pose2, wrap_angle};
+use crate::localization::{Estimates, LocalizerId, LocalizerSpec, pose_error};
+use crate::math::Pose2;
 use crate::ml::MlError;
 use crate::ml::model::Model;
 use crate::physics::Physics;
@@ -46,7 +46,7 @@ pub struct Options<'a> {
 }
 
 /// One localizer's (or the truth's) poses over an attempt: (time, pose).
-pub type Trajectory = (String, Vec<(f64, Pose2)>);
+pub type Trajectory = (LocalizerId, Vec<(f64, Pose2)>);
 
 /// What a match gives: the report, and per attempt its commands and trajectories.
 pub struct Outcome {
@@ -342,7 +342,7 @@ fn judge(
         let value = b
             .localizers
             .iter()
-            .find(|l| &l.name == name)
+            .find(|l| l.name.name() == name)
             .map_or(f64::INFINITY, |l| l.mean_position_error_m);
         expectations.push(Expectation {
             what: format!("{name} mean position error <= {max} m"),
@@ -530,12 +530,12 @@ impl AttemptWatch {
             self.sums = estimates
                 .0
                 .iter()
-                .filter(|e| e.name != "truth")
-                .map(|e| ErrorSums::new(&e.name))
+                .filter(|e| e.id != LocalizerId::Truth)
+                .map(|e| ErrorSums::new(e.id))
                 .collect();
             if trajectories {
-                self.traj = std::iter::once("truth".to_string())
-                    .chain(self.sums.iter().map(|s| s.name.clone()))
+                self.traj = std::iter::once(LocalizerId::Truth)
+                    .chain(self.sums.iter().map(|s| s.name))
                     .map(|n| (n, Vec::new()))
                     .collect();
             }
@@ -543,13 +543,10 @@ impl AttemptWatch {
         for (sum, e) in self
             .sums
             .iter_mut()
-            .zip(estimates.0.iter().filter(|e| e.name != "truth"))
+            .zip(estimates.0.iter().filter(|e| e.id != LocalizerId::Truth))
         {
             if let Some(p) = e.estimate {
-                sum.add(
-                    position_error(&p.pose, &truth),
-                    wrap_angle(p.pose.theta - truth.theta).to_degrees(),
-                );
+                sum.add(pose_error(&p.pose, &truth));
                 if frame {
                     sum.frame(p.fix);
                 }
@@ -562,7 +559,7 @@ impl AttemptWatch {
             self.traj[0].1.push((t, truth));
             for (tr, e) in self.traj[1..]
                 .iter_mut()
-                .zip(estimates.0.iter().filter(|e| e.name != "truth"))
+                .zip(estimates.0.iter().filter(|e| e.id != LocalizerId::Truth))
             {
                 if let Some(p) = e.estimate {
                     tr.1.push((t, p.pose));
@@ -671,6 +668,19 @@ pub fn tum(poses: &[(f64, Pose2)]) -> String {
         );
     }
     s
+}
+
+/// Writes each trajectory as `{dir}/{name}.tum` ([`tum`]), the folder made first: what
+/// `rafsim match --trajectories` and the window's export write. Says which file failed.
+#[cfg(not(target_arch = "wasm32"))]
+pub fn write_tum(dir: &std::path::Path, trajectories: &[Trajectory]) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for (name, poses) in trajectories {
+        let path = dir.join(format!("{name}.tum"));
+        crate::io::write_atomic(&path, tum(poses).as_bytes())
+            .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// Reads a record, checking its format and its scenario.

@@ -7,12 +7,12 @@ use serde::Serialize;
 
 use crate::game::referee::ScoreEvent;
 use crate::level::PartKind;
-use crate::localization::LocalizerId;
+use crate::localization::{LocalizerId, PoseError};
 
 /// One localizer's error over an attempt, against the true pose, every tick it had an estimate.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct LocalizerError {
-    pub name: String,
+    pub name: LocalizerId,
     pub samples: u64,
     pub mean_position_error_m: f64,
     pub rms_position_error_m: f64,
@@ -25,9 +25,9 @@ pub struct LocalizerError {
 }
 
 /// Running sums for [`LocalizerError`].
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct ErrorSums {
-    pub name: String,
+    pub name: LocalizerId,
     n: u64,
     sum: f64,
     sq: f64,
@@ -40,14 +40,24 @@ pub struct ErrorSums {
 }
 
 impl ErrorSums {
-    pub fn new(name: &str) -> Self {
+    pub fn new(name: LocalizerId) -> Self {
         Self {
-            name: name.to_string(),
-            ..Default::default()
+            name,
+            n: 0,
+            sum: 0.0,
+            sq: 0.0,
+            max: 0.0,
+            hsum: 0.0,
+            hsq: 0.0,
+            hmax: 0.0,
+            fixes: 0,
+            frames: 0,
         }
     }
 
-    pub fn add(&mut self, position_error: f64, heading_error_deg: f64) {
+    /// One tick's error.
+    pub fn add(&mut self, e: PoseError) {
+        let (position_error, heading_error_deg) = (e.position, e.heading_deg);
         self.n += 1;
         self.sum += position_error;
         self.sq += position_error * position_error;
@@ -66,7 +76,7 @@ impl ErrorSums {
     pub fn finish(&self) -> LocalizerError {
         let n = self.n.max(1) as f64;
         LocalizerError {
-            name: self.name.clone(),
+            name: self.name,
             samples: self.n,
             mean_position_error_m: self.sum / n,
             rms_position_error_m: (self.sq / n).sqrt(),

@@ -182,7 +182,7 @@ impl Scenario {
     /// The autopilot this scenario asks for: steering on its driver, with its tuning.
     pub fn autopilot_setup(&self) -> crate::game::autopilot::AutopilotSetup {
         crate::game::autopilot::AutopilotSetup {
-            localizer: self.driver.clone(),
+            localizer: self.driver_id(),
             cruise: self.autopilot.cruise,
             dock_speed: self.autopilot.dock_speed,
             ..Default::default()

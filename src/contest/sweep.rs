@@ -150,7 +150,7 @@ impl Sweep {
                 .map(|c| {
                     best.localizers
                         .iter()
-                        .find(|l| l.name == c.name())
+                        .find(|l| l.name == *c)
                         .map(|l| (1000.0 * l.mean_position_error_m, l.mean_heading_error_deg))
                 })
                 .collect(),

@@ -20,14 +20,15 @@ use super::factory::Request;
 use super::planner::{Grid, Rect};
 use crate::control::{ControlInput, Controller, MakeController};
 use crate::level::{LoadedLevel, PartKind, SlotKind};
+use crate::localization::LocalizerId;
 use crate::math::wrap_angle;
 use crate::robot::DriveCommand;
 
 /// How the autopilot drives, and which localizer it believes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AutopilotSetup {
-    /// The name of the localizer whose estimate it steers on (`truth`, `analytic-ekf`, ...).
-    pub localizer: String,
+    /// The localizer whose estimate it steers on.
+    pub localizer: LocalizerId,
     /// Cruise speed (m/s) on free paths.
     pub cruise: f64,
     /// Speed (m/s) in the last centimetres of a dock.
@@ -39,7 +40,7 @@ pub struct AutopilotSetup {
 impl Default for AutopilotSetup {
     fn default() -> Self {
         Self {
-            localizer: "analytic-ekf".into(),
+            localizer: LocalizerId::AnalyticEkf,
             cruise: 0.6,
             dock_speed: 0.12,
             max_turn: 5.0,
@@ -50,6 +51,11 @@ impl Default for AutopilotSetup {
 impl MakeController for AutopilotSetup {
     fn make(&self, level: &Arc<LoadedLevel>) -> Box<dyn Controller> {
         Box::new(Autopilot::new(self.clone(), level.clone()))
+    }
+
+    /// The truth scenarios' autopilot steers on the truth.
+    fn sees_truth(&self) -> bool {
+        self.localizer == LocalizerId::Truth
     }
 }
 
@@ -132,8 +138,8 @@ struct Dock {
 
 impl Autopilot {
     /// Steer on another localizer from the next tick on (the plan stays).
-    pub fn set_localizer(&mut self, name: &str) {
-        self.setup.localizer = name.to_string();
+    pub fn set_localizer(&mut self, id: LocalizerId) {
+        self.setup.localizer = id;
     }
 
     pub fn new(setup: AutopilotSetup, level: Arc<LoadedLevel>) -> Self {
@@ -362,7 +368,11 @@ impl Autopilot {
             }
             return DriveCommand::STOP;
         }
-        let Some(est) = input.estimates.get(&self.setup.localizer) else {
+        let est = match self.setup.localizer {
+            LocalizerId::Truth => input.truth,
+            l => input.estimates.get(l),
+        };
+        let Some(est) = est else {
             // No estimate yet: turn on the spot until markers give one.
             return DriveCommand::from_twist(0.0, 1.0, track);
         };

@@ -14,20 +14,21 @@ use std::sync::{Arc, Mutex};
 use crate::control::{ControlInput, Controller, MakeController};
 use crate::game::autopilot::{Autopilot, AutopilotSetup};
 use crate::level::LoadedLevel;
+use crate::localization::LocalizerId;
 use crate::robot::DriveCommand;
 
 /// Who drives, shared between the run's controller and the window.
 #[derive(Debug)]
 pub struct TakeoverSwitch {
     autopilot: AtomicBool,
-    localizer: Mutex<String>,
+    localizer: Mutex<LocalizerId>,
 }
 
 impl TakeoverSwitch {
-    pub fn new(autopilot: bool, localizer: &str) -> Arc<Self> {
+    pub fn new(autopilot: bool, localizer: LocalizerId) -> Arc<Self> {
         Arc::new(Self {
             autopilot: AtomicBool::new(autopilot),
-            localizer: Mutex::new(localizer.to_string()),
+            localizer: Mutex::new(localizer),
         })
     }
 
@@ -40,17 +41,17 @@ impl TakeoverSwitch {
     }
 
     /// The localizer the autopilot steers on.
-    pub fn localizer(&self) -> String {
+    pub fn localizer(&self) -> LocalizerId {
         self.localizer
             .lock()
-            .map(|l| l.clone())
-            .unwrap_or_else(|e| e.into_inner().clone())
+            .map(|l| *l)
+            .unwrap_or_else(|e| *e.into_inner())
     }
 
-    pub fn set_localizer(&self, name: &str) {
+    pub fn set_localizer(&self, id: LocalizerId) {
         match self.localizer.lock() {
-            Ok(mut l) => *l = name.to_string(),
-            Err(e) => *e.into_inner() = name.to_string(),
+            Ok(mut l) => *l = id,
+            Err(e) => *e.into_inner() = id,
         }
     }
 }
@@ -60,6 +61,9 @@ impl TakeoverSwitch {
 pub struct TakeoverSetup {
     pub autopilot: AutopilotSetup,
     pub switch: Arc<TakeoverSwitch>,
+    /// Whether the switch may put the autopilot on the truth (a run that steers on it: the
+    /// truth scenarios), so that its controller is given the truth.
+    pub truth: bool,
 }
 
 impl MakeController for TakeoverSetup {
@@ -70,6 +74,10 @@ impl MakeController for TakeoverSetup {
             autopilot: None,
         })
     }
+
+    fn sees_truth(&self) -> bool {
+        self.truth
+    }
 }
 
 /// Teleop, or the autopilot while the switch says so.
@@ -77,7 +85,7 @@ pub struct Takeover {
     setup: TakeoverSetup,
     level: Arc<LoadedLevel>,
     /// The autopilot of the current takeover, and the localizer it was made for.
-    autopilot: Option<(Autopilot, String)>,
+    autopilot: Option<(Autopilot, LocalizerId)>,
 }
 
 impl Controller for Takeover {
@@ -89,13 +97,13 @@ impl Controller for Takeover {
         let localizer = self.setup.switch.localizer();
         let (autopilot, steering) = self.autopilot.get_or_insert_with(|| {
             let setup = AutopilotSetup {
-                localizer: localizer.clone(),
+                localizer,
                 ..self.setup.autopilot.clone()
             };
-            (Autopilot::new(setup, self.level.clone()), localizer.clone())
+            (Autopilot::new(setup, self.level.clone()), localizer)
         });
         if *steering != localizer {
-            autopilot.set_localizer(&localizer);
+            autopilot.set_localizer(localizer);
             *steering = localizer;
         }
         autopilot.command(input)

@@ -38,7 +38,7 @@ use crate::control::{ControllerSetup, Teleop};
 use crate::field::Field;
 use crate::game::referee::Referee;
 use crate::game::takeover::{TakeoverSetup, TakeoverSwitch};
-use crate::localization::LocalizerSpec;
+use crate::localization::{LocalizerId, LocalizerSpec};
 use crate::physics::Physics;
 use crate::sim::{Clock, Robot};
 use crate::{HoldAt, SimPlugin};
@@ -103,7 +103,7 @@ pub struct Session {
     pub replay: Option<Arc<Record>>,
     pub switch: Arc<TakeoverSwitch>,
     /// The localizers the autopilot can steer on, in the roster's order.
-    pub steerable: Vec<crate::localization::LocalizerId>,
+    pub steerable: Vec<LocalizerId>,
 }
 
 impl Session {
@@ -145,7 +145,7 @@ impl Session {
         })
         .map_err(|e| PlayError::Failed(e.to_string()))?;
         let steerable = prep.scenario.localizers();
-        let switch = TakeoverSwitch::new(opts.autopilot, &prep.scenario.driver);
+        let switch = TakeoverSwitch::new(opts.autopilot, prep.scenario.driver_id());
         Ok(Self {
             text,
             path,
@@ -219,6 +219,7 @@ impl Session {
         let takeover = TakeoverSetup {
             autopilot: s.autopilot_setup(),
             switch: self.switch.clone(),
+            truth: self.steerable.contains(&LocalizerId::Truth),
         };
         let run = run.with_controller(ControllerSetup::Custom(Arc::new(takeover)), &mut setup);
         (run, setup)
@@ -827,7 +828,7 @@ fn apply_ui(
     if session.replay.is_none() {
         session.switch.set_autopilot(ui.autopilot);
         if let Some(name) = session.steerable.get(ui.localizer) {
-            session.switch.set_localizer(name.name());
+            session.switch.set_localizer(*name);
         }
     }
     let now = clock.as_ref().map_or(0, |c| c.tick);
@@ -1150,7 +1151,7 @@ fn draw_gizmos(
         }
     }
     {
-        for (i, (name, estimate)) in shown.iter().enumerate() {
+        for (i, &(name, estimate)) in shown.iter().enumerate() {
             let Some(p) = estimate else { continue };
             if !panel.shown(name) {
                 continue;
@@ -1245,18 +1246,16 @@ fn exports(world: &mut World) {
             }
             Export::Trajectories => {
                 let folder = dir.join(format!("tum-{tick}"));
-                std::fs::create_dir_all(&folder)
-                    .map_err(|e| format!("{}: {e}", folder.display()))?;
-                let mut files: Vec<(String, Vec<(f64, crate::math::Pose2)>)> = Vec::new();
+                let mut files: Vec<contest::Trajectory> = Vec::new();
                 if let Some(t) = world.get_resource::<crate::telemetry::Telemetry>() {
                     files.push((
-                        "truth".into(),
+                        LocalizerId::Truth,
                         t.records.iter().map(|r| (r.time, r.truth)).collect(),
                     ));
                 }
                 if let Some(log) = world.get_resource::<crate::telemetry::EstimateLog>() {
-                    for (i, name) in log.names.iter().enumerate() {
-                        if name == "truth" {
+                    for (i, &name) in log.names.iter().enumerate() {
+                        if name == LocalizerId::Truth {
                             continue;
                         }
                         let poses = log
@@ -1266,14 +1265,10 @@ fn exports(world: &mut World) {
                                 Some((r.time, r.estimates.get(i).copied().flatten()?.pose))
                             })
                             .collect();
-                        files.push((name.clone(), poses));
+                        files.push((name, poses));
                     }
                 }
-                for (name, poses) in &files {
-                    let path = folder.join(format!("{name}.tum"));
-                    crate::io::write_atomic(&path, contest::tum(poses).as_bytes())
-                        .map_err(|e| format!("{}: {e}", path.display()))?;
-                }
+                contest::write_tum(&folder, &files)?;
                 Ok(format!(
                     "{} ({} trajectories)",
                     folder.display(),

@@ -22,8 +22,8 @@ use crate::contest::MatchRun;
 use crate::field::Field;
 use crate::game::referee::Referee;
 use crate::level::{PartKind, SlotKind};
-use crate::localization::Estimates;
-use crate::math::{Pose2, matrix_from_rodrigues, wrap_angle};
+use crate::localization::{Estimates, LocalizerId, pose_error};
+use crate::math::{Pose2, matrix_from_rodrigues};
 use crate::physics::Physics;
 use crate::sim::{CameraFrame, Clock, Driver, Robot, RunStatus};
 use crate::telemetry::history::History;
@@ -40,8 +40,8 @@ const PALETTE: &[[f32; 3]] = &[
 ];
 
 /// A localizer's colour: white for the truth, else by its place in the roster.
-pub fn colour_of(index: usize, name: &str) -> [f32; 3] {
-    if name == "truth" {
+pub fn colour_of(index: usize, id: LocalizerId) -> [f32; 3] {
+    if id == LocalizerId::Truth {
         [1.0, 1.0, 1.0]
     } else {
         PALETTE[index % PALETTE.len()]
@@ -60,14 +60,14 @@ fn part_egui(kind: PartKind) -> Color32 {
 #[derive(Resource, Default)]
 pub struct PanelState {
     /// Localizers switched off in the map, the plots and the 3D view.
-    pub hidden: BTreeSet<String>,
+    pub hidden: BTreeSet<LocalizerId>,
     /// The frame (and its observations) in the camera panel: the latest, the frozen one or the
     /// timeline's (chosen by `gui::upload_frame`).
     pub frame: Option<Arc<CameraFrame>>,
     pub observations: Option<Arc<FrameObservations>>,
     /// The classroom view: only these two localizers (and the truth) in the map, the plots
     /// and the 3D view, and their conclusions side by side for a frozen frame.
-    pub compare: Option<(String, String)>,
+    pub compare: Option<(LocalizerId, LocalizerId)>,
     /// Draw each marker's axes from its rvec/tvec.
     pub no_axes: bool,
     /// Show the robot's eye drawn by the GPU under the CPU frame.
@@ -109,10 +109,10 @@ pub enum Export {
 
 impl PanelState {
     /// Whether a localizer is drawn.
-    pub fn shown(&self, name: &str) -> bool {
-        match &self.compare {
-            Some((a, b)) => name == a || name == b || name == "truth",
-            None => !self.hidden.contains(name),
+    pub fn shown(&self, id: LocalizerId) -> bool {
+        match self.compare {
+            Some((a, b)) => id == a || id == b || id == LocalizerId::Truth,
+            None => !self.hidden.contains(&id),
         }
     }
 }
@@ -372,7 +372,10 @@ fn hud(
         }
     });
     ui.separator();
-    let driving = v.driver.as_ref().map_or_else(String::new, |d| d.0.status());
+    let driving = v
+        .driver
+        .as_ref()
+        .map_or_else(String::new, |d| d.controller.status());
     ui.horizontal(|ui| {
         let mut on = state.autopilot;
         if session.replay.is_none() && ui.checkbox(&mut on, "autopilot (G)").changed() {
@@ -443,7 +446,7 @@ fn hud(
 /// The truth and each localizer's estimate (by name) at one tick.
 type Moment = (
     Pose2,
-    Vec<(String, Option<crate::localization::PoseEstimate>)>,
+    Vec<(LocalizerId, Option<crate::localization::PoseEstimate>)>,
 );
 
 /// The robot's true pose at the tick shown: the timeline's (from the history), or now.
@@ -459,18 +462,18 @@ pub fn estimates_shown(
     scrub: Option<u64>,
     log: Option<&EstimateLog>,
     live: Option<&Estimates>,
-) -> Vec<(String, Option<crate::localization::PoseEstimate>)> {
+) -> Vec<(LocalizerId, Option<crate::localization::PoseEstimate>)> {
     match (scrub, log, live) {
         (Some(t), Some(log), _) => estimates_at(log, t)
             .map(|r| {
                 log.names
                     .iter()
-                    .cloned()
+                    .copied()
                     .zip(r.estimates.iter().copied())
                     .collect()
             })
             .unwrap_or_default(),
-        (None, _, Some(est)) => est.0.iter().map(|e| (e.name.clone(), e.estimate)).collect(),
+        (None, _, Some(est)) => est.0.iter().map(|e| (e.id, e.estimate)).collect(),
         _ => Vec::new(),
     }
 }
@@ -501,7 +504,7 @@ fn localizer_table(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut 
             ui.label("σ mm");
             ui.label("fix");
             ui.end_row();
-            for (i, (name, estimate)) in est.iter().enumerate() {
+            for (i, &(name, estimate)) in est.iter().enumerate() {
                 let mut on = panel.shown(name);
                 ui.horizontal(|ui| {
                     if ui
@@ -509,12 +512,12 @@ fn localizer_table(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut 
                         .changed()
                     {
                         if on {
-                            panel.hidden.remove(name);
+                            panel.hidden.remove(&name);
                         } else {
-                            panel.hidden.insert(name.clone());
+                            panel.hidden.insert(name);
                         }
                     }
-                    let label = ui.colored_label(egui_colour(colour_of(i, name)), name);
+                    let label = ui.colored_label(egui_colour(colour_of(i, name)), name.name());
                     if let Some(p) = estimate {
                         label.on_hover_text(format!(
                             "x {:+.3} m, y {:+.3} m, θ {:+.1}°",
@@ -526,9 +529,12 @@ fn localizer_table(ui: &mut egui::Ui, v: &RunView, state: &UiState, panel: &mut 
                 });
                 match estimate {
                     Some(p) => {
-                        let d = (p.pose.position() - truth.position()).length();
-                        let dh = wrap_angle(p.pose.theta - truth.theta).to_degrees();
-                        ui.monospace(format!("{:5.1} {:+5.1}", 1000.0 * d, dh));
+                        let e = pose_error(&p.pose, &truth);
+                        ui.monospace(format!(
+                            "{:5.1} {:+5.1}",
+                            1000.0 * e.position,
+                            e.heading_deg
+                        ));
                         let sxy = (p.covariance[0][0] + p.covariance[1][1]).max(0.0).sqrt();
                         ui.monospace(format!("{:5.1}", 1000.0 * sxy));
                         ui.label(if p.fix { "yes" } else { "" });
@@ -812,7 +818,7 @@ fn conclusions(
     let explained: Vec<(&str, Vec<Option<Pose2>>)> = setup
         .localizers
         .iter()
-        .filter(|l| panel.shown(l.name()))
+        .filter(|l| panel.shown(l.id()))
         .filter_map(|l| Some((l.name(), l.per_marker(&field.level, &markers)?)))
         .collect();
     ui.label(format!(
@@ -836,10 +842,8 @@ fn conclusions(
                 ui.monospace(format!("{:.2}", m.reprojection_error));
                 for (_, poses) in &explained {
                     match poses.get(k).copied().flatten() {
-                        Some(p) => ui.monospace(format!(
-                            "{:6.0}",
-                            1000.0 * (p.position() - truth.position()).length()
-                        )),
+                        Some(p) => ui
+                            .monospace(format!("{:6.0}", 1000.0 * pose_error(&p, &truth).position)),
                         None => ui.monospace("     -"),
                     };
                 }
@@ -854,8 +858,8 @@ fn conclusions(
         return;
     };
     ui.label("what each concluded in that tick:");
-    for (i, name) in rec.0.names.iter().enumerate() {
-        if name == "truth" || !panel.shown(name) {
+    for (i, &name) in rec.0.names.iter().enumerate() {
+        if name == LocalizerId::Truth || !panel.shown(name) {
             continue;
         }
         let text = match rec.1.estimates.get(i).copied().flatten() {
@@ -864,7 +868,7 @@ fn conclusions(
                 e.pose.x,
                 e.pose.y,
                 e.pose.theta.to_degrees(),
-                1000.0 * (e.pose.position() - truth.position()).length(),
+                1000.0 * pose_error(&e.pose, &truth).position,
                 if e.fix {
                     ", fixed by markers"
                 } else {
@@ -879,10 +883,16 @@ fn conclusions(
 
 /// The classroom view (two localizers side by side) and "what if".
 fn classroom(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState, w: &mut WhatIf) {
-    let names: Vec<String> = v
+    let names: Vec<LocalizerId> = v
         .log
         .as_ref()
-        .map(|l| l.names.iter().filter(|n| *n != "truth").cloned().collect())
+        .map(|l| {
+            l.names
+                .iter()
+                .filter(|n| **n != LocalizerId::Truth)
+                .copied()
+                .collect()
+        })
         .unwrap_or_default();
     egui::CollapsingHeader::new("compare two localizers")
         .default_open(false)
@@ -893,18 +903,18 @@ fn classroom(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState, w: &mut Wha
                 .changed()
             {
                 panel.compare = match (on, names.first(), names.get(1)) {
-                    (true, Some(a), Some(b)) => Some((a.clone(), b.clone())),
-                    (true, Some(a), None) => Some((a.clone(), a.clone())),
+                    (true, Some(&a), Some(&b)) => Some((a, b)),
+                    (true, Some(&a), None) => Some((a, a)),
                     _ => None,
                 };
             }
             if let Some((a, b)) = &mut panel.compare {
                 for (label, pick) in [("A", a), ("B", b)] {
                     egui::ComboBox::from_label(label)
-                        .selected_text(pick.clone())
+                        .selected_text(pick.name())
                         .show_ui(ui, |ui| {
-                            for n in &names {
-                                ui.selectable_value(pick, n.clone(), n);
+                            for &n in &names {
+                                ui.selectable_value(pick, n, n.name());
                             }
                         });
                 }
@@ -972,10 +982,10 @@ fn classroom(ui: &mut egui::Ui, v: &RunView, panel: &mut PanelState, w: &mut Wha
                     let mm =
                         |e: Option<f64>| e.map_or("-".into(), |e| format!("{:.1}", 1000.0 * e));
                     for (n, run, new) in &w.errors {
-                        if n == "truth" {
+                        if *n == LocalizerId::Truth {
                             continue;
                         }
-                        ui.label(n);
+                        ui.label(n.name());
                         ui.monospace(mm(*run));
                         ui.monospace(mm(*new));
                         ui.end_row();
@@ -1142,8 +1152,8 @@ fn map_panel(
     for (log, dashed) in logs {
         let Some(log) = log else { continue };
         let at = estimates_at(log, until);
-        for (i, name) in log.names.iter().enumerate() {
-            if name == "truth" || !panel.shown(name) {
+        for (i, &name) in log.names.iter().enumerate() {
+            if name == LocalizerId::Truth || !panel.shown(name) {
                 continue;
             }
             let colour = egui_colour(colour_of(i, name));
@@ -1246,8 +1256,8 @@ fn error_plot(
                 let Some(log) = log else { continue };
                 let n = log.records.len();
                 let step = (n / 1500).max(1);
-                for (i, name) in log.names.iter().enumerate() {
-                    if name == "truth" || !panel.shown(name) {
+                for (i, &name) in log.names.iter().enumerate() {
+                    if name == LocalizerId::Truth || !panel.shown(name) {
                         continue;
                     }
                     let pts: egui_plot::PlotPoints = (0..n)
@@ -1256,7 +1266,7 @@ fn error_plot(
                             let r = &log.records[j];
                             let e = r.estimates.get(i).copied().flatten()?;
                             let t = telemetry_at(tel, r.tick)?;
-                            let d = (e.pose.position() - t.truth.position()).length();
+                            let d = pose_error(&e.pose, &t.truth).position;
                             Some([r.time, 1000.0 * d])
                         })
                         .collect();
@@ -1265,7 +1275,7 @@ fn error_plot(
                         egui_plot::Line::new(format!("{name} (what if)"), pts)
                             .style(egui_plot::LineStyle::dashed_loose())
                     } else {
-                        egui_plot::Line::new(name.clone(), pts)
+                        egui_plot::Line::new(name.name(), pts)
                     };
                     plot.line(line.color(colour));
                 }

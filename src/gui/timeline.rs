@@ -45,7 +45,7 @@ pub struct WhatIf {
     pub status: String,
     rerun: Option<Rerun>,
     /// The localizers' mean position error (m): the run's and the rerun's, by name.
-    pub errors: Vec<(String, Option<f64>, Option<f64>)>,
+    pub errors: Vec<(crate::localization::LocalizerId, Option<f64>, Option<f64>)>,
     /// The tick the errors were summed to.
     errors_at: u64,
     /// Render and detect every frame again ("what if the camera or the detector...").
@@ -278,7 +278,7 @@ pub fn what_if(
                     .position(|m| m == n)
                     .and_then(|i| errs.get(i).copied().flatten())
             });
-            (n.clone(), run, e)
+            (*n, run, e)
         })
         .collect();
     w.errors_at = tick;

@@ -453,7 +453,7 @@ pub fn match_speed(
             setup.localizers = vec![crate::localization::LocalizerSpec::Truth];
             setup.controller = crate::control::ControllerSetup::Custom(std::sync::Arc::new(
                 crate::game::autopilot::AutopilotSetup {
-                    localizer: "truth".into(),
+                    localizer: crate::localization::LocalizerId::Truth,
                     ..Default::default()
                 },
             ));

@@ -5,7 +5,7 @@
 use plotters::prelude::*;
 
 use crate::level::Level;
-use crate::localization::position_error;
+use crate::localization::{LocalizerId, position_error};
 use crate::telemetry::EstimateLog;
 
 fn font() {
@@ -58,14 +58,14 @@ pub(crate) fn legend<'a, CT: plotters::coord::CoordTranslate>(
 }
 
 /// A localizer's colour in the figures (the window's roster uses its own).
-fn colour_of(name: &str, k: usize) -> RGBColor {
-    match name {
-        "truth" => BLACK,
-        "odometry" => RGBColor(150, 150, 150),
-        "analytic-ekf" => RGBColor(31, 119, 180),
-        "ml2" => RGBColor(255, 127, 14),
-        "ml2-ekf" => RGBColor(44, 160, 44),
-        _ => {
+fn colour_of(id: LocalizerId, k: usize) -> RGBColor {
+    match id {
+        LocalizerId::Truth => BLACK,
+        LocalizerId::Odometry => RGBColor(150, 150, 150),
+        LocalizerId::AnalyticEkf => RGBColor(31, 119, 180),
+        LocalizerId::Ml2 => RGBColor(255, 127, 14),
+        LocalizerId::Ml2Ekf => RGBColor(44, 160, 44),
+        LocalizerId::Ml1 => {
             let (r, g, b) = Palette99::pick(k).to_rgba().rgb();
             RGBColor(r, g, b)
         }
@@ -73,8 +73,8 @@ fn colour_of(name: &str, k: usize) -> RGBColor {
 }
 
 /// Whether a localizer is drawn as dots (an estimate per frame, unfiltered) or a line.
-fn dotted(name: &str) -> bool {
-    name == "ml2" || name == "ml1"
+fn dotted(id: LocalizerId) -> bool {
+    matches!(id, LocalizerId::Ml2 | LocalizerId::Ml1)
 }
 
 /// Every localizer's path over the field (the level's sheet, its solids and floor markers) and
@@ -83,7 +83,7 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
     let t = log
         .names
         .iter()
-        .position(|n| n == "truth")
+        .position(|n| *n == LocalizerId::Truth)
         .ok_or("the run logged no truth")?;
     let (w, h) = level.floor.size;
     let end = log.records.last().map_or(1.0, |r| r.time).max(1e-3);
@@ -145,7 +145,7 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
         let mut order: Vec<usize> = (0..log.names.len()).filter(|&k| k != t).collect();
         order.push(t);
         for k in order {
-            let name = &log.names[k];
+            let name = log.names[k];
             let c = colour_of(name, k);
             let path: Vec<(f64, f64)> = log
                 .records
@@ -162,7 +162,7 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
                 })
                 .collect();
             let label = if k == t {
-                name.clone()
+                name.to_string()
             } else {
                 let mean = errs.iter().map(|p| p.1).sum::<f64>() / errs.len().max(1) as f64;
                 format!("{name}: mean {:.1} mm", mean * 1e3)

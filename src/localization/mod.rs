@@ -23,7 +23,7 @@ pub mod roster;
 
 pub use flips::{Flips, Verdict};
 pub use id::{LocalizerId, UnknownLocalizer};
-pub use roster::{Estimates, LocalizerSpec, NamedEstimate, Roster};
+pub use roster::{Estimates, Estimators, LocalizerSpec, NamedEstimate, Roster};
 
 use std::sync::Arc;
 
@@ -70,7 +70,8 @@ pub struct TickInput<'a> {
 
 /// A pose estimator fed each tick's [`TickInput`].
 pub trait Localizer: Send + Sync {
-    fn name(&self) -> &str;
+    /// Which localizer this is: its estimates' key.
+    fn id(&self) -> LocalizerId;
     fn update(&mut self, input: &TickInput);
     fn estimate(&self) -> Option<PoseEstimate>;
     /// Goes on with `model` (an ML localizer; the others have none to change). The window's
@@ -99,8 +100,8 @@ impl GroundTruth {
         Self(None)
     }
 
-    pub fn name(&self) -> &str {
-        "truth"
+    pub fn id(&self) -> LocalizerId {
+        LocalizerId::Truth
     }
 
     pub fn update(&mut self, truth: Pose2) {
@@ -125,8 +126,8 @@ impl OdometryOnly {
 }
 
 impl Localizer for OdometryOnly {
-    fn name(&self) -> &str {
-        "odometry"
+    fn id(&self) -> LocalizerId {
+        LocalizerId::Odometry
     }
     fn update(&mut self, i: &TickInput) {
         dead_reckon(&mut self.0, i.odometry);
@@ -342,7 +343,7 @@ impl Measurer for MlMarkers {
 /// An extended Kalman filter on (x, y, θ): predicts with odometry, updates with each measurement
 /// that passes a Mahalanobis gate (χ², 3 degrees of freedom, 99 %).
 pub struct Ekf<M: Measurer> {
-    name: String,
+    id: LocalizerId,
     measurer: M,
     state: Option<(Pose2, [[f64; 3]; 3])>,
     fix: bool,
@@ -410,14 +411,14 @@ impl EkfTuning {
 
 impl<M: Measurer> Ekf<M> {
     /// Starts at `start` when given, else at the first frame's measurements.
-    pub fn new(name: &str, measurer: M, start: Option<Pose2>) -> Self {
-        Self::tuned(name, measurer, start, &EkfTuning::default())
+    pub fn new(id: LocalizerId, measurer: M, start: Option<Pose2>) -> Self {
+        Self::tuned(id, measurer, start, &EkfTuning::default())
     }
 
     /// [`Ekf::new`] with `tuning`.
-    pub fn tuned(name: &str, measurer: M, start: Option<Pose2>, tuning: &EkfTuning) -> Self {
+    pub fn tuned(id: LocalizerId, measurer: M, start: Option<Pose2>, tuning: &EkfTuning) -> Self {
         Self {
-            name: name.into(),
+            id,
             measurer,
             state: start.map(|p| {
                 (
@@ -446,8 +447,8 @@ fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
 }
 
 impl<M: Measurer> Localizer for Ekf<M> {
-    fn name(&self) -> &str {
-        &self.name
+    fn id(&self) -> LocalizerId {
+        self.id
     }
 
     fn set_model(&mut self, model: &Arc<Model>) {
@@ -622,8 +623,8 @@ impl MlPerImage {
 }
 
 impl Localizer for MlPerImage {
-    fn name(&self) -> &str {
-        "ml1"
+    fn id(&self) -> LocalizerId {
+        LocalizerId::Ml1
     }
     fn set_model(&mut self, model: &Arc<Model>) {
         self.model = model.clone();
@@ -683,8 +684,8 @@ impl MlPerMarker {
 }
 
 impl Localizer for MlPerMarker {
-    fn name(&self) -> &str {
-        "ml2"
+    fn id(&self) -> LocalizerId {
+        LocalizerId::Ml2
     }
     fn set_model(&mut self, model: &Arc<Model>) {
         self.model = model.clone();
@@ -713,4 +714,22 @@ pub fn heading_deg(p: &Pose2) -> f64 {
 /// Distance between positions (m).
 pub fn position_error(a: &Pose2, b: &Pose2) -> f64 {
     (DVec2::new(a.x, a.y) - DVec2::new(b.x, b.y)).length()
+}
+
+/// An estimate's error against the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseError {
+    /// Distance between the positions (m).
+    pub position: f64,
+    /// Heading, the estimate's minus the truth's, wrapped to (−180°, 180°] (deg).
+    pub heading_deg: f64,
+}
+
+/// The error of `estimate` against `truth`: what the report, `rafsim drive`, the history's "what
+/// if" sums and the window's table, plot and inspector all measure.
+pub fn pose_error(estimate: &Pose2, truth: &Pose2) -> PoseError {
+    PoseError {
+        position: position_error(estimate, truth),
+        heading_deg: wrap_angle(estimate.theta - truth.theta).to_degrees(),
+    }
 }

@@ -154,7 +154,7 @@ impl Roster {
                 LocalizerSpec::Truth => Member::Truth(GroundTruth::new()),
                 LocalizerSpec::Odometry => Member::Estimator(Box::new(OdometryOnly::new(start))),
                 LocalizerSpec::AnalyticEkf => Member::Estimator(Box::new(Ekf::tuned(
-                    "analytic-ekf",
+                    LocalizerId::AnalyticEkf,
                     MarkerMap::new(level),
                     Some(start),
                     tuning,
@@ -167,7 +167,7 @@ impl Roster {
                     MlPerMarker::new(m.clone()).with_flips(Flips::new(level)),
                 )),
                 LocalizerSpec::MlEkf(m) => Member::Estimator(Box::new(Ekf::tuned(
-                    "ml2-ekf",
+                    LocalizerId::Ml2Ekf,
                     // The model's own held-out error is its measurement noise.
                     MlMarkers::new(m.clone()).with_flips(Flips::new(level)),
                     Some(start),
@@ -201,20 +201,17 @@ impl Roster {
     pub fn update(&mut self, input: &TickInput, truth: Pose2, out: &mut Estimates) {
         out.0.clear();
         for m in &mut self.members {
-            let (name, estimate) = match m {
+            let (id, estimate) = match m {
                 Member::Truth(t) => {
                     t.update(truth);
-                    (t.name(), t.estimate())
+                    (t.id(), t.estimate())
                 }
                 Member::Estimator(l) => {
                     l.update(input);
-                    (l.name(), l.estimate())
+                    (l.id(), l.estimate())
                 }
             };
-            out.0.push(NamedEstimate {
-                name: name.to_string(),
-                estimate,
-            });
+            out.0.push(NamedEstimate { id, estimate });
         }
     }
 }
@@ -222,7 +219,7 @@ impl Roster {
 /// One localizer's latest estimate (`None` before its first fix).
 #[derive(Debug, Clone, PartialEq)]
 pub struct NamedEstimate {
-    pub name: String,
+    pub id: LocalizerId,
     pub estimate: Option<PoseEstimate>,
 }
 
@@ -231,9 +228,35 @@ pub struct NamedEstimate {
 pub struct Estimates(pub Vec<NamedEstimate>);
 
 impl Estimates {
-    /// The estimate of the localizer called `name`.
-    pub fn get(&self, name: &str) -> Option<PoseEstimate> {
-        self.0.iter().find(|e| e.name == name)?.estimate
+    /// The estimate of localizer `id` (the truth's too: the window and the report read it).
+    pub fn get(&self, id: LocalizerId) -> Option<PoseEstimate> {
+        self.0.iter().find(|e| e.id == id)?.estimate
+    }
+
+    /// What a controller may read of them: the estimators', never the truth's.
+    pub fn estimators(&self) -> Estimators<'_> {
+        Estimators(self)
+    }
+}
+
+/// The estimators' latest estimates, without the truth: what a controller is given
+/// (`control::ControlInput`). A controller that drives on the truth is given it apart, by its
+/// setup.
+#[derive(Debug, Clone, Copy)]
+pub struct Estimators<'a>(&'a Estimates);
+
+impl<'a> Estimators<'a> {
+    /// The estimate of estimator `id` (`None` for the truth).
+    pub fn get(&self, id: LocalizerId) -> Option<PoseEstimate> {
+        if id == LocalizerId::Truth {
+            return None;
+        }
+        self.0.get(id)
+    }
+
+    /// Every estimator's estimate, in the roster's order.
+    pub fn iter(&self) -> impl Iterator<Item = &'a NamedEstimate> + use<'a> {
+        self.0.0.iter().filter(|e| e.id != LocalizerId::Truth)
     }
 }
 

@@ -19,7 +19,7 @@ use crate::game::GameSetup;
 use crate::game::factory::FactoryDesk;
 use crate::game::referee::{Finish, Referee};
 use crate::level::{LoadedLevel, PartKind, PartSpawn, SlotKind};
-use crate::localization::{Estimates, LocalizerSpec, Roster, TickInput};
+use crate::localization::{Estimates, LocalizerId, LocalizerSpec, Roster, TickInput};
 use crate::math::Pose2;
 use crate::ml::features::MarkerPose;
 use crate::physics::Physics;
@@ -206,9 +206,21 @@ pub struct Robot {
     pub holding: bool,
 }
 
-/// The run's controller.
+/// The run's controller, and whether its setup lets it see the truth.
 #[derive(Resource)]
-pub struct Driver(pub Box<dyn Controller>);
+pub struct Driver {
+    pub controller: Box<dyn Controller>,
+    pub sees_truth: bool,
+}
+
+impl Driver {
+    pub fn new(setup: &ControllerSetup, level: &Arc<LoadedLevel>) -> Self {
+        Self {
+            controller: setup.build(level),
+            sees_truth: setup.sees_truth(),
+        }
+    }
+}
 
 /// Why a run ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -311,12 +323,17 @@ pub fn input_phase(
             odometry: odo.pose,
             wheels: robot.wheels,
             robot: &robot.config,
-            estimates,
+            estimates: estimates.estimators(),
+            truth: if driver.sees_truth {
+                estimates.get(LocalizerId::Truth)
+            } else {
+                None
+            },
             teleop: teleop.0,
             holding: robot.holding,
             factory: desk.as_ref(),
         };
-        robot.command = driver.0.command(&input);
+        robot.command = driver.controller.command(&input);
         desk.is_some_and(|d| d.answered())
     };
     if answered && let Some(r) = referee {
@@ -570,7 +587,7 @@ pub fn status_phase(
             Finish::Complete => RunEnd::MatchComplete,
             Finish::TimeLimit => RunEnd::TimeLimit,
         })
-    } else if driver.0.finished() && at_rest {
+    } else if driver.controller.finished() && at_rest {
         Some(RunEnd::ControllerDone)
     } else if max_ticks.is_some_and(|m| clock.tick >= m) {
         Some(RunEnd::TickLimit)
@@ -691,7 +708,7 @@ impl Sim {
                 holding: false,
             },
             odometry: Odometry::new(start, config.stream_seed(Stream::Odometry)),
-            driver: Driver(setup.controller.build(&level)),
+            driver: Driver::new(&setup.controller, &level),
             teleop: Teleop::default(),
             physics: Physics::with_parts(&level, start, config.dt(), &spawns),
             camera: CameraSensor::new(&level, config),

@@ -171,7 +171,7 @@ pub fn mean_errors(log: &EstimateLog, history: &History) -> Vec<Option<f64>> {
         };
         for (s, e) in sums.iter_mut().zip(&r.estimates) {
             if let Some(e) = e {
-                s.0 += (e.pose.position() - t.truth.position()).length();
+                s.0 += crate::localization::pose_error(&e.pose, &t.truth).position;
                 s.1 += 1;
             }
         }

@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 
 use bevy::prelude::Resource;
 
-use crate::localization::{Estimates, PoseEstimate};
+use crate::localization::{Estimates, LocalizerId, PoseEstimate};
 use crate::math::Pose2;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -63,8 +63,8 @@ impl Telemetry {
 /// Every localizer's estimate at every tick of a run.
 #[derive(Debug, Clone, Default, Resource)]
 pub struct EstimateLog {
-    /// The localizers' names, in the roster's order.
-    pub names: Vec<String>,
+    /// The localizers, in the roster's order.
+    pub names: Vec<LocalizerId>,
     pub records: Vec<EstimateRecord>,
 }
 
@@ -80,7 +80,7 @@ impl EstimateLog {
     /// The estimates after tick `tick` (at `time` s).
     pub fn push(&mut self, tick: u64, time: f64, estimates: &Estimates) {
         if self.names.is_empty() {
-            self.names = estimates.0.iter().map(|e| e.name.clone()).collect();
+            self.names = estimates.0.iter().map(|e| e.id).collect();
         }
         self.records.push(EstimateRecord {
             tick,

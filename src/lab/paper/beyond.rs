@@ -12,7 +12,7 @@ use rand_distr::{Distribution, Normal};
 use super::{Part, Report, Run, analytic_mean, field_samples};
 use crate::localization::flips::resolve_images;
 use crate::localization::{
-    Ekf, Flips, Localizer, MarkerMap, MlMarkers, MlPerMarker, TickInput, average,
+    Ekf, Flips, Localizer, LocalizerId, MarkerMap, MlMarkers, MlPerMarker, TickInput, average,
 };
 use crate::math::{Pose2, wrap_angle};
 use crate::ml::dataset::{Dataset, Image, per_image, per_marker, split, theta_deg};
@@ -174,13 +174,13 @@ pub(super) fn section(run: &Run, a: &Dataset, d: &Dataset, report: &mut Report) 
         &per_image_avg(&|im| MlPerMarker::per_marker(&rf2_all, &flips.resolve_all(&im.markers))),
     );
     let start = d.images.first().map(|i| i.pose);
-    let mut ekf_a = Ekf::new("analytic-ekf", MarkerMap::new(level), start);
+    let mut ekf_a = Ekf::new(LocalizerId::AnalyticEkf, MarkerMap::new(level), start);
     push(
         "analytic EKF along D (odometry + markers)",
         &along_route(&mut ekf_a, d, cfg.seed),
     );
     let mut ekf_ml = Ekf::new(
-        "ml2-ekf",
+        LocalizerId::Ml2Ekf,
         MlMarkers {
             model: std::sync::Arc::new(rf2_all),
             sigma,

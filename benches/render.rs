@@ -6,7 +6,7 @@ use rafsim::lab::bench::PoseSet;
 
 fn main() {
     let path = std::path::Path::new("levels/scenarios/round3_analytic.ron");
-    let prep = match rafsim::contest::scenario::load(path, &Default::default()) {
+    let prep = match rafsim::competition::scenario::load(path, &Default::default()) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("{e}");

@@ -15,7 +15,6 @@ use std::sync::Arc;
 use bevy::prelude::Resource;
 use serde::{Deserialize, Serialize};
 
-use crate::game::factory::FactoryDesk;
 use crate::level::LoadedLevel;
 use crate::localization::{Estimators, PoseEstimate};
 use crate::math::Pose2;
@@ -42,7 +41,15 @@ pub struct ControlInput<'a> {
     /// Whether the magnet holds a part (the real magnet's current sense).
     pub holding: bool,
     /// The factory server, in a match.
-    pub factory: Option<&'a FactoryDesk<'a>>,
+    pub factory: Option<&'a dyn Factory>,
+}
+
+/// The factory server as a controller asks it in-process (the rules' protocol: `IWP`, `OWP`,
+/// `MAP`, `MBP`, `PING`, `CTL`); the competition's desk answers (`competition::factory`), so
+/// nothing here depends on the competition.
+pub trait Factory {
+    /// The answer to `request`; `None` for a request the server would not answer.
+    fn ask(&self, request: &str) -> Option<String>;
 }
 
 /// Decides the wheel command of each tick.

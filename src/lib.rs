@@ -12,10 +12,9 @@
 pub mod aruco;
 pub mod camera;
 pub mod cli;
-pub mod contest;
+pub mod competition;
 pub mod control;
 pub mod field;
-pub mod game;
 #[cfg(feature = "gui")]
 pub mod gui;
 pub mod io;

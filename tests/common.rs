@@ -50,10 +50,10 @@ pub fn model_cache() -> PathBuf {
 
 /// The localizers of a prepared scenario, the ML ones on the tests' own model cache.
 pub fn localizer_specs(
-    prep: &rafsim::contest::scenario::Prepared,
+    prep: &rafsim::competition::scenario::Prepared,
 ) -> Vec<rafsim::localization::LocalizerSpec> {
     let store = rafsim::model_store::ModelStore::at(model_cache());
-    rafsim::contest::localizer_specs(prep, || {
+    rafsim::competition::localizer_specs(prep, || {
         store
             .default_ml2(&prep.level, &|_| {})
             .map(std::sync::Arc::new)
@@ -65,16 +65,16 @@ pub fn localizer_specs(
 /// as `rafsim replay` plays the record back), the ML localizers on the tests' model cache.
 pub fn play_match(
     path: &Path,
-    overrides: &rafsim::contest::scenario::Overrides,
-    record: Option<&rafsim::contest::Record>,
-) -> rafsim::contest::Outcome {
-    use rafsim::contest;
+    overrides: &rafsim::competition::scenario::Overrides,
+    record: Option<&rafsim::competition::Record>,
+) -> rafsim::competition::Outcome {
+    use rafsim::competition;
     let prep = match record {
-        Some(r) => contest::prepare_replay(r).expect("the record's scenario loads"),
-        None => contest::scenario::load(path, overrides).expect("the scenario loads"),
+        Some(r) => competition::prepare_replay(r).expect("the record's scenario loads"),
+        None => competition::scenario::load(path, overrides).expect("the scenario loads"),
     };
     let specs = localizer_specs(&prep);
-    let first = contest::attempt_setup(
+    let first = competition::attempt_setup(
         &prep,
         &specs,
         0,
@@ -82,11 +82,11 @@ pub fn play_match(
         record.and_then(|r| r.attempts.first()),
     );
     let mut app = rafsim::headless_app(first);
-    contest::run(
+    competition::play_in(
         &mut app,
         &prep,
         &specs,
-        &contest::Options {
+        &competition::Options {
             speed: None,
             progress: &|_, _, _| {},
             trajectories: false,

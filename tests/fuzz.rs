@@ -319,10 +319,10 @@ fn mutated_scenarios_load_or_are_refused() {
             .replace("../robotatfactory4.ron", &level);
     fuzz("scenario", valid.into_bytes(), 8, |b| {
         let (_d, p) = file_with("scenario.ron", b);
-        let prep =
-            rafsim::contest::scenario::load(&p, &Default::default()).map_err(|e| e.to_string())?;
+        let prep = rafsim::competition::scenario::load(&p, &Default::default())
+            .map_err(|e| e.to_string())?;
         // An accepted scenario makes a run that starts.
-        let setup = rafsim::contest::attempt_setup(&prep, &[], 0, 1.0, None);
+        let setup = rafsim::competition::attempt_setup(&prep, &[], 0, 1.0, None);
         let mut sim = rafsim::Sim::new(&setup);
         sim.step();
         Ok(())
@@ -342,8 +342,8 @@ fn mutated_match_records_load_or_are_refused() {
             magnet: k % 2 == 0,
         })
         .collect();
-    let rec = rafsim::contest::Record {
-        format: rafsim::contest::RECORD_FORMAT.into(),
+    let rec = rafsim::competition::Record {
+        format: rafsim::competition::RECORD_FORMAT.into(),
         version: 1,
         scenario_path: "scenario.ron".into(),
         scenario_text: text,
@@ -352,7 +352,7 @@ fn mutated_match_records_load_or_are_refused() {
             rafsim::io::fnv1a(std::fs::read(common::official_path()).unwrap())
         ),
         overrides: Default::default(),
-        attempts: vec![rafsim::contest::RecordedAttempt {
+        attempts: vec![rafsim::competition::RecordedAttempt {
             seed: 3,
             clock_start: Some(50),
             commands: rafsim::control::CommandLog { commands },
@@ -361,18 +361,18 @@ fn mutated_match_records_load_or_are_refused() {
     let valid = serde_json::to_vec_pretty(&rec).unwrap();
     fuzz("record", valid, 9, |b| {
         let (_d, p) = file_with("run.replay", b);
-        let rec = rafsim::contest::read_record(&p).map_err(|e| e.to_string())?;
-        rafsim::contest::prepare_replay(&rec).map_err(|e| e.to_string())?;
+        let rec = rafsim::competition::read_record(&p).map_err(|e| e.to_string())?;
+        rafsim::competition::prepare_replay(&rec).map_err(|e| e.to_string())?;
         Ok(())
     });
 }
 
 #[test]
 fn mutated_factory_datagrams_get_an_answer_or_none() {
-    use rafsim::game::factory::{Request, answer};
+    use rafsim::competition::factory::{Request, answer};
     let level = common::official();
-    let mix = rafsim::game::rules::round_mix(3).unwrap();
-    let referee = rafsim::game::referee::Referee::new(
+    let mix = rafsim::competition::rules::round_mix(3).unwrap();
+    let referee = rafsim::competition::referee::Referee::new(
         &level.level,
         Default::default(),
         &mix,

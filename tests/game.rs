@@ -13,11 +13,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Duration;
 
-use rafsim::contest::scenario::{self, Overrides};
-use rafsim::contest::{self, Outcome};
+use rafsim::competition::GameSetup;
+use rafsim::competition::referee::Referee;
+use rafsim::competition::scenario::{self, Overrides};
+use rafsim::competition::{self, Outcome};
 use rafsim::control::Teleop;
-use rafsim::game::GameSetup;
-use rafsim::game::referee::Referee;
 use rafsim::level::{PartKind, PartSpawn};
 use rafsim::math::Pose2;
 use rafsim::robot::DriveCommand;
@@ -27,7 +27,7 @@ fn scenario_path(name: &str) -> PathBuf {
     common::root().join("levels/scenarios").join(name)
 }
 
-fn play_with(path: &Path, overrides: &Overrides, record: Option<&contest::Record>) -> Outcome {
+fn play_with(path: &Path, overrides: &Overrides, record: Option<&competition::Record>) -> Outcome {
     common::play_match(path, overrides, record)
 }
 
@@ -221,7 +221,7 @@ fn reports_are_identical_across_runs_and_a_replay_reproduces_them() {
     let dir = common::tmp();
     let path = dir.path().join("run.replay");
     std::fs::write(&path, text).unwrap();
-    let rec = contest::read_record(&path).unwrap();
+    let rec = competition::read_record(&path).unwrap();
     let replayed = play_with(Path::new(""), &Overrides::default(), Some(&rec));
     assert_eq!(replayed.report.to_json(), a.report.to_json());
     // A different seed is a different match.
@@ -376,7 +376,8 @@ fn the_factory_server_speaks_the_rules_protocol_on_udp() {
     let mut game = GameSetup::round(3).unwrap();
     game.rules.start_delay = 1.0;
     let setup = RunSetup::new(level).with_game(game);
-    let server = rafsim::game::udp::UdpFactory::bind("127.0.0.1:0".parse().unwrap()).unwrap();
+    let server =
+        rafsim::competition::udp::UdpFactory::bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let addr = server.local_addr().unwrap();
     let mut app = rafsim::headless_app_with(setup, |app| {
         app.insert_resource(server);
@@ -468,7 +469,7 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
     // The layout, from where each part stands at the start (IW1..IW4 left to right).
     let prep = scenario::load(&path, &Overrides::default()).unwrap();
     let specs = common::localizer_specs(&prep);
-    let app = rafsim::headless_app(contest::attempt_setup(&prep, &specs, 0, 300.0, None));
+    let app = rafsim::headless_app(competition::attempt_setup(&prep, &specs, 0, 300.0, None));
     let (w, level) = (app.world(), common::official());
     let mut layout = ['X'; 4];
     for (pose, rec) in w
@@ -690,9 +691,9 @@ fn the_binarys_factory_server_answers_a_client_through_a_whole_round() {
 /// report, byte for byte.
 #[test]
 fn a_run_with_takeovers_replays_byte_for_byte() {
-    use rafsim::contest::{MatchPlugin, MatchRun};
+    use rafsim::competition::takeover::{TakeoverSetup, TakeoverSwitch};
+    use rafsim::competition::{MatchPlugin, MatchRun};
     use rafsim::control::ControllerSetup;
-    use rafsim::game::takeover::{TakeoverSetup, TakeoverSwitch};
     let path = scenario_path("round3_analytic.ron");
     let overrides = Overrides {
         time_limit: Some(40.0),

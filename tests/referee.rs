@@ -11,12 +11,12 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use rafsim::contest::report::AttemptReport;
-use rafsim::contest::scenario::{self, Overrides};
-use rafsim::contest::{self, Outcome, Record, RecordedAttempt};
+use rafsim::competition::referee::Referee;
+use rafsim::competition::report::AttemptReport;
+use rafsim::competition::rules::{Penalties, Rules};
+use rafsim::competition::scenario::{self, Overrides};
+use rafsim::competition::{self, Outcome, Record, RecordedAttempt};
 use rafsim::control::CommandLog;
-use rafsim::game::referee::Referee;
-use rafsim::game::rules::{Penalties, Rules};
 use rafsim::level::{PartKind, PartSpawn};
 use rafsim::math::Pose2;
 use rafsim::physics::Physics;
@@ -558,11 +558,11 @@ fn scenario_file(
 fn record(path: &Path, logs: &[Vec<DriveCommand>]) -> Record {
     let prep = scenario::load(path, &Overrides::default()).expect("the scenario loads");
     Record {
-        format: contest::RECORD_FORMAT.into(),
+        format: competition::RECORD_FORMAT.into(),
         version: 1,
         scenario_path: path.display().to_string(),
         scenario_text: std::fs::read_to_string(path).unwrap(),
-        level_fnv: contest::level_fnv(&prep),
+        level_fnv: competition::level_fnv(&prep),
         overrides: Overrides::default(),
         attempts: logs
             .iter()
@@ -678,7 +678,7 @@ fn each_attempt_draws_the_parts_again_from_seed_plus_k() {
     let specs = common::localizer_specs(&prep);
     let layouts: Vec<String> = (0..6)
         .map(|k| {
-            let setup = contest::attempt_setup(&prep, &specs, k, 600.0, None);
+            let setup = competition::attempt_setup(&prep, &specs, k, 600.0, None);
             assert_eq!(setup.config.seed, 5 + u64::from(k));
             let app = rafsim::headless_app(setup);
             app.world()
@@ -802,7 +802,7 @@ fn penalties_decide_the_best_attempt_through_the_total_time() {
 #[test]
 fn the_factory_answers_every_request_with_the_slots_in_the_rules_order() {
     use PartKind::{Blue, Green, Red};
-    use rafsim::game::factory::{Request, answer};
+    use rafsim::competition::factory::{Request, answer};
     let rules = Rules {
         processing_delay: 1.0,
         start_delay: 1.0,
@@ -953,7 +953,8 @@ fn the_clock_starts_at_the_first_answer_or_the_first_move_after_the_go() {
 /// answer was given (which starts the clock). The referee lists the level's 16 slots.
 #[test]
 fn the_desk_answers_the_robots_program_as_the_server_would() {
-    use rafsim::game::factory::FactoryDesk;
+    use rafsim::competition::factory::FactoryDesk;
+    use rafsim::control::Factory;
     let rules = Rules {
         start_delay: 1.0,
         ..Rules::default()

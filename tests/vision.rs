@@ -479,15 +479,15 @@ fn the_dictionary_is_opencvs_byte_for_byte() {
 #[cfg(feature = "opencv")]
 #[test]
 fn a_build_with_opencv_accepts_its_detector_in_a_scenario() {
-    use rafsim::contest::scenario::{self, Overrides};
+    use rafsim::competition::scenario::{self, Overrides};
     let path = common::root().join("levels/scenarios/round1_analytic.ron");
     let opencv = Overrides {
         detector: Some(Backend::Opencv),
         ..Overrides::default()
     };
     let prep = scenario::load(&path, &opencv).expect("OpenCV accepted where it is built in");
-    let specs = rafsim::contest::localizer_specs(&prep, || panic!("no model needed"))
+    let specs = rafsim::competition::localizer_specs(&prep, || panic!("no model needed"))
         .expect("no model needed");
-    let setup = rafsim::contest::attempt_setup(&prep, &specs, 0, 60.0, None);
+    let setup = rafsim::competition::attempt_setup(&prep, &specs, 0, 60.0, None);
     assert_eq!(setup.vision, Some(Backend::Opencv));
 }

@@ -106,7 +106,7 @@ pub fn run(c: BenchCommand) -> CliResult {
         } => {
             let l = load_level(&level)?;
             let matches = if every > 0 {
-                let prep = crate::contest::scenario::load(&scenario, &Default::default())
+                let prep = crate::competition::scenario::load(&scenario, &Default::default())
                     .map_err(super::CliError::input)?;
                 eprintln!("playing {} for its frames...", prep.scenario.name);
                 let frames =
@@ -131,7 +131,7 @@ pub fn run(c: BenchCommand) -> CliResult {
             if !(secs.is_finite() && secs > 0.0 && secs <= 3600.0) {
                 return Err(super::CliError::input("--secs must be in (0, 3600]"));
             }
-            let prep = crate::contest::scenario::load(&scenario, &Default::default())
+            let prep = crate::competition::scenario::load(&scenario, &Default::default())
                 .map_err(super::CliError::input)?;
             let report = crate::lab::bench::match_speed(&prep, secs, &ModelStore::user(), &log)
                 .map_err(|e| super::CliError::failed(e.to_string()))?;
@@ -143,12 +143,12 @@ pub fn run(c: BenchCommand) -> CliResult {
             runs,
             secs,
         } => {
-            let over = crate::contest::scenario::Overrides {
+            let over = crate::competition::scenario::Overrides {
                 time_limit: Some(secs),
                 ..Default::default()
             };
-            let prep =
-                crate::contest::scenario::load(&scenario, &over).map_err(super::CliError::input)?;
+            let prep = crate::competition::scenario::load(&scenario, &over)
+                .map_err(super::CliError::input)?;
             let report = crate::lab::bench::soak(&prep, runs, &ModelStore::user(), &log)
                 .map_err(|e| super::CliError::failed(e.to_string()))?;
             println!("{report}");
@@ -162,7 +162,7 @@ pub fn run(c: BenchCommand) -> CliResult {
             repeats,
         } => {
             use crate::lab::bench::PoseSet;
-            let prep = crate::contest::scenario::load(&scenario, &Default::default())
+            let prep = crate::competition::scenario::load(&scenario, &Default::default())
                 .map_err(super::CliError::input)?;
             let mut level = (*prep.level).clone();
             if let Some(p) = camera {

@@ -119,7 +119,7 @@ pub fn run(a: Args) -> CliResult {
         // Each localizer's error along the route: every tick where it has an estimate.
         let along = |k: usize| {
             let t = log.names.iter().position(|n| *n == LocalizerId::Truth)?;
-            let mut sums = crate::contest::report::ErrorSums::new(log.names[k]);
+            let mut sums = crate::competition::report::ErrorSums::new(log.names[k]);
             for r in &log.records {
                 if let (Some(truth), Some(est)) = (r.estimates[t], r.estimates[k]) {
                     sums.add(pose_error(&est.pose, &truth.pose));

@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use super::{CliError, CliResult, write_file};
-use crate::contest::report::MatchReport;
-use crate::contest::scenario::{self, Overrides, Prepared};
-use crate::contest::{self, Options, Outcome, Record};
+use crate::competition::report::MatchReport;
+use crate::competition::scenario::{self, Overrides, Prepared};
+use crate::competition::{self, Options, Outcome, Record};
 use crate::level::LoadedLevel;
 use crate::ml::MlError;
 use crate::ml::model::Model;
@@ -125,7 +125,7 @@ pub fn run_match(a: MatchArgs) -> CliResult {
     let udp = match &a.factory_udp {
         Some(text) => {
             let addr = udp_addr(text)?;
-            let server = crate::game::udp::UdpFactory::bind(addr)
+            let server = crate::competition::udp::UdpFactory::bind(addr)
                 .map_err(|e| CliError::input(format!("--factory-udp {addr}: {e}")))?;
             if let Ok(at) = server.local_addr() {
                 println!("factory server on udp://{at}");
@@ -145,7 +145,7 @@ pub fn run_match(a: MatchArgs) -> CliResult {
 
 /// `rafsim match SCENARIO --seeds … [--localizer A,B] [--csv F] [--shard K/N | --merge …]`.
 fn run_sweep(a: MatchArgs) -> CliResult {
-    use crate::contest::sweep::{Sweep, parse_seeds, shard_of};
+    use crate::competition::sweep::{Sweep, parse_seeds, shard_of};
     for (given, flag) in [
         (a.report.is_some(), "--report"),
         (a.trajectories.is_some(), "--trajectories"),
@@ -219,37 +219,38 @@ fn run_sweep(a: MatchArgs) -> CliResult {
     };
     if let Some((s, l)) = pairs.first() {
         let prep = sweep.prepare(*s, l).map_err(CliError::input)?;
-        contest::localizer_specs(&prep, || default_model(&prep.level))
+        competition::localizer_specs(&prep, || default_model(&prep.level))
             .map_err(|e| CliError::failed(e.to_string()))?;
     }
     let started = std::time::Instant::now();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let play_one = |(seed, loc): &(u64, String)| -> Result<crate::contest::sweep::Row, CliError> {
-        let prep = sweep.prepare(*seed, loc).map_err(CliError::input)?;
-        let specs = contest::localizer_specs(&prep, || default_model(&prep.level))
-            .map_err(|e| CliError::failed(e.to_string()))?;
-        let outcome = contest::play(
-            &prep,
-            &specs,
-            &Options {
-                speed: None,
-                progress: &|_, _, _| {},
-                trajectories: false,
-                replay: None,
-            },
-            |_| {},
-        );
-        let row = sweep.row(*seed, loc, &outcome.report);
-        let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-        eprintln!(
-            "[{n}/{}] seed {seed}, {loc}: {}/{} in {:.2} s",
-            pairs.len(),
-            row.score,
-            row.max_score,
-            row.run_time
-        );
-        Ok(row)
-    };
+    let play_one =
+        |(seed, loc): &(u64, String)| -> Result<crate::competition::sweep::Row, CliError> {
+            let prep = sweep.prepare(*seed, loc).map_err(CliError::input)?;
+            let specs = competition::localizer_specs(&prep, || default_model(&prep.level))
+                .map_err(|e| CliError::failed(e.to_string()))?;
+            let outcome = competition::play(
+                &prep,
+                &specs,
+                &Options {
+                    speed: None,
+                    progress: &|_, _, _| {},
+                    trajectories: false,
+                    replay: None,
+                },
+                |_| {},
+            );
+            let row = sweep.row(*seed, loc, &outcome.report);
+            let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            eprintln!(
+                "[{n}/{}] seed {seed}, {loc}: {}/{} in {:.2} s",
+                pairs.len(),
+                row.score,
+                row.max_score,
+                row.run_time
+            );
+            Ok(row)
+        };
     #[cfg(not(target_arch = "wasm32"))]
     let rows: Vec<_> = {
         use rayon::prelude::*;
@@ -257,7 +258,7 @@ fn run_sweep(a: MatchArgs) -> CliResult {
     };
     #[cfg(target_arch = "wasm32")]
     let rows: Vec<_> = pairs.iter().map(play_one).collect();
-    let rows: Vec<crate::contest::sweep::Row> = rows.into_iter().collect::<Result<_, _>>()?;
+    let rows: Vec<crate::competition::sweep::Row> = rows.into_iter().collect::<Result<_, _>>()?;
     print!("{}", sweep.table(&rows));
     println!(
         "{} matches in {:.1} s on {} threads",
@@ -279,8 +280,8 @@ fn run_sweep(a: MatchArgs) -> CliResult {
 }
 
 pub fn run_replay(a: ReplayArgs) -> CliResult {
-    let rec = contest::read_record(&a.record).map_err(CliError::input)?;
-    let prep = contest::prepare_replay(&rec).map_err(CliError::input)?;
+    let rec = competition::read_record(&a.record).map_err(CliError::input)?;
+    let prep = competition::prepare_replay(&rec).map_err(CliError::input)?;
     let outcome = play(&prep, None, None, a.trajectories.is_some(), Some(&rec))?;
     finish(
         &outcome,
@@ -292,7 +293,7 @@ pub fn run_replay(a: ReplayArgs) -> CliResult {
 
 fn play(
     prep: &Prepared,
-    udp: Option<crate::game::udp::UdpFactory>,
+    udp: Option<crate::competition::udp::UdpFactory>,
     speed: Option<f64>,
     trajectories: bool,
     replay: Option<&Record>,
@@ -310,14 +311,14 @@ fn play(
         ));
         bar.tick();
     };
-    let specs = contest::localizer_specs(prep, || {
+    let specs = competition::localizer_specs(prep, || {
         ModelStore::user()
             .default_ml2(&prep.level, &log)
             .map(Arc::new)
     })
     .map_err(|e| CliError::failed(e.to_string()))?;
     let started = std::time::Instant::now();
-    let outcome = contest::play(
+    let outcome = competition::play(
         prep,
         &specs,
         &Options {
@@ -415,7 +416,7 @@ fn finish(
     }
     if let Some(dir) = trajectories {
         let best = outcome.report.best_attempt;
-        contest::write_tum(dir, &outcome.trajectories[best]).map_err(CliError::failed)?;
+        competition::write_tum(dir, &outcome.trajectories[best]).map_err(CliError::failed)?;
     }
     if let Some(path) = record {
         let text = serde_json::to_string(&outcome.record)

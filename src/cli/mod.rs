@@ -123,7 +123,7 @@ pub fn run(cli: Cli) -> CliResult {
         Command::Drive(a) => drive::run(a),
         Command::Match(a) => game::run_match(a),
         Command::Replay(a) if a.window => {
-            let rec = crate::contest::read_record(&a.record).map_err(CliError::input)?;
+            let rec = crate::competition::read_record(&a.record).map_err(CliError::input)?;
             play::run(a.play(), Some(rec))
         }
         Command::Replay(a) => game::run_replay(a),

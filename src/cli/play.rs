@@ -52,7 +52,7 @@ pub struct PlayArgs {
 }
 
 #[cfg(feature = "gui")]
-pub fn run(a: PlayArgs, replay: Option<crate::contest::Record>) -> CliResult {
+pub fn run(a: PlayArgs, replay: Option<crate::competition::Record>) -> CliResult {
     use crate::gui::{PlayError, PlayOptions, play};
     if !crate::gui::controls::SPEEDS.contains(&a.speed) {
         return Err(CliError::input(format!(
@@ -101,7 +101,7 @@ pub fn run(a: PlayArgs, replay: Option<crate::contest::Record>) -> CliResult {
 }
 
 #[cfg(not(feature = "gui"))]
-pub fn run(_: PlayArgs, _: Option<crate::contest::Record>) -> CliResult {
+pub fn run(_: PlayArgs, _: Option<crate::competition::Record>) -> CliResult {
     Err(CliError::failed(
         "this rafsim was built without the window (feature `gui`); headless: `rafsim match \
          SCENARIO`, `rafsim replay RECORD`",

@@ -2,7 +2,7 @@
 //! detections, every localizer against the truth, the match's HUD.
 //!
 //! The window adds drawing and input only. The run is the headless one: `SimPlugin`'s
-//! `FixedUpdate` chain and the match's judge (`contest::MatchPlugin`) in the same order, fed the
+//! `FixedUpdate` chain and the match's judge (`competition::MatchPlugin`) in the same order, fed the
 //! same `RunSetup` a scenario gives `rafsim match`; the keyboard writes `Teleop` (the command a
 //! controller reads in the input phase) and the takeover switch, the pause and single step hold
 //! the run between ticks ([`crate::HoldAt`]), and the speed scales Bevy's virtual clock, so a
@@ -32,12 +32,12 @@ use bevy::window::{PresentMode, WindowResolution};
 use bevy_egui::input::EguiWantsInput;
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 
-use crate::contest::scenario::{self, Overrides, Prepared};
-use crate::contest::{self, MatchPlugin, MatchRun, Record};
+use crate::competition::referee::Referee;
+use crate::competition::scenario::{self, Overrides, Prepared};
+use crate::competition::takeover::{TakeoverSetup, TakeoverSwitch};
+use crate::competition::{self, MatchPlugin, MatchRun, Record};
 use crate::control::{ControllerSetup, Teleop};
 use crate::field::Field;
-use crate::game::referee::Referee;
-use crate::game::takeover::{TakeoverSetup, TakeoverSwitch};
 use crate::localization::{LocalizerId, LocalizerSpec};
 use crate::physics::Physics;
 use crate::sim::{Clock, Robot};
@@ -138,7 +138,7 @@ impl Session {
         };
         let prep = scenario::prepare(&text, &path, &overrides)
             .map_err(|e| PlayError::Input(e.to_string()))?;
-        let specs = contest::localizer_specs(&prep, || {
+        let specs = competition::localizer_specs(&prep, || {
             crate::model_store::ModelStore::user()
                 .default_ml2(&prep.level, &|s| eprintln!("{s}"))
                 .map(Arc::new)
@@ -1246,7 +1246,7 @@ fn exports(world: &mut World) {
             }
             Export::Trajectories => {
                 let folder = dir.join(format!("tum-{tick}"));
-                let mut files: Vec<contest::Trajectory> = Vec::new();
+                let mut files: Vec<competition::Trajectory> = Vec::new();
                 if let Some(t) = world.get_resource::<crate::telemetry::Telemetry>() {
                     files.push((
                         LocalizerId::Truth,
@@ -1268,7 +1268,7 @@ fn exports(world: &mut World) {
                         files.push((name, poses));
                     }
                 }
-                contest::write_tum(&folder, &files)?;
+                competition::write_tum(&folder, &files)?;
                 Ok(format!(
                     "{} ({} trajectories)",
                     folder.display(),

@@ -50,7 +50,7 @@ impl PoseSet {
     /// scenario says (the autopilot on its localizer), until the attempt ends: close to walls,
     /// dividers and parts, the parts where the physics had them.
     pub fn match_frames(
-        prep: &crate::contest::scenario::Prepared,
+        prep: &crate::competition::scenario::Prepared,
         every: usize,
         models: &crate::model_store::ModelStore,
         log: &dyn Fn(&str),
@@ -69,17 +69,17 @@ impl PoseSet {
 /// Calls `visit` with every `every`-th frame the camera takes in the scenario's first attempt
 /// (as the sim rendered it), the robot's pose and the parts where the physics had them.
 pub fn each_match_frame(
-    prep: &crate::contest::scenario::Prepared,
+    prep: &crate::competition::scenario::Prepared,
     every: usize,
     models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
     mut visit: impl FnMut(&Frame, Pose2, Vec<PartBox>),
 ) -> Result<(), crate::ml::MlError> {
-    let specs = crate::contest::localizer_specs(prep, || {
+    let specs = crate::competition::localizer_specs(prep, || {
         models.default_ml2(&prep.level, log).map(Arc::new)
     })?;
     let setup =
-        crate::contest::attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
+        crate::competition::attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
     let mut sim = crate::sim::Sim::new(&setup);
     let mut taken = 0usize;
     while !sim.finished() {
@@ -263,7 +263,7 @@ impl std::fmt::Display for RenderReport {
 /// The frames a match takes (every `every`-th of the scenario's first attempt, as the sim
 /// rendered them) with their truth, for `bench vision`.
 pub fn match_parity_frames(
-    prep: &crate::contest::scenario::Prepared,
+    prep: &crate::competition::scenario::Prepared,
     every: usize,
     models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
@@ -423,14 +423,14 @@ fn score_table(
 /// localizer (truth, odometry, analytic EKF, ML approach 2, ML approach 2 fused) on, for `secs`
 /// simulated seconds; beside it the same run with the camera off (baseline); phase by phase.
 pub fn match_speed(
-    prep: &crate::contest::scenario::Prepared,
+    prep: &crate::competition::scenario::Prepared,
     secs: f64,
     models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
 ) -> Result<String, crate::ml::MlError> {
-    use crate::contest::{attempt_setup, localizer_specs};
+    use crate::competition::{attempt_setup, localizer_specs};
     let mut all = prep.clone();
-    all.scenario.compare = crate::contest::scenario::LOCALIZERS
+    all.scenario.compare = crate::competition::scenario::LOCALIZERS
         .iter()
         .map(|s| s.to_string())
         .collect();
@@ -452,7 +452,7 @@ pub fn match_speed(
             // The autopilot cannot drive on a localizer that gets no frames.
             setup.localizers = vec![crate::localization::LocalizerSpec::Truth];
             setup.controller = crate::control::ControllerSetup::Custom(std::sync::Arc::new(
-                crate::game::autopilot::AutopilotSetup {
+                crate::competition::autopilot::AutopilotSetup {
                     localizer: crate::localization::LocalizerId::Truth,
                     ..Default::default()
                 },
@@ -519,12 +519,12 @@ fn rss_mib() -> Option<f64> {
 /// `rafsim bench soak`: the same match `runs` times in one app, restarted by a new setup each
 /// time (the window's restart path), resident memory after each; every report must be the same.
 pub fn soak(
-    prep: &crate::contest::scenario::Prepared,
+    prep: &crate::competition::scenario::Prepared,
     runs: u32,
     models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
 ) -> Result<String, crate::ml::MlError> {
-    use crate::contest::{Options, attempt_setup, localizer_specs, run};
+    use crate::competition::{Options, attempt_setup, localizer_specs, play_in};
     let specs = localizer_specs(prep, || models.default_ml2(&prep.level, log).map(Arc::new))?;
     let first = attempt_setup(prep, &specs, 0, prep.scenario.rules.time_limit, None);
     let mut app = crate::headless_app(first);
@@ -536,7 +536,7 @@ pub fn soak(
     let mut rss = Vec::new();
     for k in 0..runs {
         let t = Instant::now();
-        let o = run(
+        let o = play_in(
             &mut app,
             prep,
             &specs,

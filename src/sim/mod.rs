@@ -13,11 +13,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::render::{Frame, RenderOptions, Renderer};
 use crate::camera::scene::{PartBox, Scene};
+use crate::competition::GameSetup;
+use crate::competition::factory::FactoryDesk;
+use crate::competition::referee::{Finish, Referee};
 use crate::control::{CommandLog, ControlInput, Controller, ControllerSetup, Teleop};
 use crate::field::{Field, part_boxes};
-use crate::game::GameSetup;
-use crate::game::factory::FactoryDesk;
-use crate::game::referee::{Finish, Referee};
 use crate::level::{LoadedLevel, PartKind, PartSpawn, SlotKind};
 use crate::localization::{Estimates, LocalizerId, LocalizerSpec, Roster, TickInput};
 use crate::math::Pose2;
@@ -331,7 +331,7 @@ pub fn input_phase(
             },
             teleop: teleop.0,
             holding: robot.holding,
-            factory: desk.as_ref(),
+            factory: desk.as_ref().map(|d| d as &dyn crate::control::Factory),
         };
         robot.command = driver.controller.command(&input);
         desk.is_some_and(|d| d.answered())

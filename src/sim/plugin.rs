@@ -22,9 +22,9 @@ use super::{
     history_phase, input_phase, localization_phase, perception_phase, physics_phase, referee_phase,
     sensor_phase, status_phase, telemetry_phase,
 };
+use crate::competition::referee::Referee;
 use crate::control::{CommandLog, Teleop};
 use crate::field::Field;
-use crate::game::referee::Referee;
 use crate::localization::{Estimates, Roster};
 use crate::physics::Physics;
 use crate::robot::odometry::Odometry;
@@ -48,7 +48,7 @@ pub enum SimSet {
     /// Records (and the [`History`], where one is kept), then whether the run has ended.
     Telemetry,
     /// Observers of the finished tick, above the simulation: the match's judge
-    /// (`contest::MatchPlugin`). They read the tick's results and may
+    /// (`competition::MatchPlugin`). They read the tick's results and may
     /// insert a new [`RunSetup`] (the next attempt), never change this run's state.
     Watch,
 }
@@ -134,7 +134,7 @@ impl Plugin for SimPlugin {
         app.add_systems(
             FixedUpdate,
             serve_factory_udp
-                .run_if(resource_exists::<crate::game::udp::UdpFactory>)
+                .run_if(resource_exists::<crate::competition::udp::UdpFactory>)
                 .after(referee_system)
                 .in_set(SimSet::Referee),
         );
@@ -241,7 +241,7 @@ fn referee_system(
 
 #[cfg(not(target_arch = "wasm32"))]
 fn serve_factory_udp(
-    mut udp: ResMut<crate::game::udp::UdpFactory>,
+    mut udp: ResMut<crate::competition::udp::UdpFactory>,
     referee: Option<ResMut<Referee>>,
     clock: Res<Clock>,
 ) {

@@ -11,8 +11,8 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
+use crate::competition::autopilot::{Autopilot, AutopilotSetup};
 use crate::control::{ControlInput, Controller, MakeController};
-use crate::game::autopilot::{Autopilot, AutopilotSetup};
 use crate::level::LoadedLevel;
 use crate::localization::LocalizerId;
 use crate::robot::DriveCommand;

@@ -8,6 +8,7 @@
 //! [`answer`] is the whole protocol as a pure function of the referee's state; the in-process
 //! API (what the autopilot asks) and the UDP server ([`super::udp`]) both call it.
 
+use crate::control::Factory;
 use crate::level::SlotKind;
 
 use super::referee::Referee;
@@ -103,19 +104,21 @@ impl<'a> FactoryDesk<'a> {
         }
     }
 
+    /// Whether a real answer was given.
+    pub fn answered(&self) -> bool {
+        self.asked.get()
+    }
+}
+
+impl Factory for FactoryDesk<'_> {
     /// Asks the server; `None` for a request it would not answer.
-    pub fn ask(&self, request: &str) -> Option<String> {
+    fn ask(&self, request: &str) -> Option<String> {
         let r = Request::parse(request.as_bytes())?;
         let (text, real) = answer(self.referee, self.tick, r);
         if real {
             self.asked.set(true);
         }
         Some(text)
-    }
-
-    /// Whether a real answer was given.
-    pub fn answered(&self) -> bool {
-        self.asked.get()
     }
 }
 

@@ -1,10 +1,6 @@
 //! A match: a scenario's attempts in its slot, run through the same `SimPlugin` app as every
 //! other run (one app, restarted for each attempt by a new `RunSetup`), judged by the referee,
-//! reported ([`report`]), recorded and replayed ([`Record`]).
-
-pub mod report;
-pub mod scenario;
-pub mod sweep;
+//! reported ([`super::report`]), recorded and replayed ([`Record`]).
 
 use std::sync::Arc;
 
@@ -12,9 +8,13 @@ use bevy::app::{App, Plugin};
 use bevy::prelude::{FixedUpdate, IntoScheduleConfigs, Mut, Resource, World, resource_exists};
 use serde::{Deserialize, Serialize};
 
+use super::report::{
+    AttemptReport, ErrorSums, Expectation, MatchReport, PartFinal, Penalty, ScenarioInfo,
+};
+use super::scenario::{Overrides, Prepared};
+use crate::competition::GameSetup;
+use crate::competition::referee::Referee;
 use crate::control::{CommandLog, ControllerSetup};
-use crate::game::GameSetup;
-use crate::game::referee::Referee;
 use crate::level::SlotKind;
 use crate::localization::{Estimates, LocalizerId, LocalizerSpec, pose_error};
 use crate::math::Pose2;
@@ -24,10 +24,6 @@ use crate::physics::Physics;
 use crate::sim::plugin::SimSet;
 use crate::sim::{CameraSensor, Clock, RunSetup, RunStatus, SimConfig};
 use crate::vision::Backend;
-use report::{
-    AttemptReport, ErrorSums, Expectation, MatchReport, PartFinal, Penalty, ScenarioInfo,
-};
-use scenario::{Overrides, Prepared};
 
 /// Ticks an attempt may take beyond its time limit before it is cut (the robot never asks the
 /// server, so the clock never starts).
@@ -321,7 +317,7 @@ fn judge(
     trajectories: Vec<Vec<Trajectory>>,
 ) -> Outcome {
     let s = &prep.scenario;
-    let best = report::best_attempt(&attempts);
+    let best = super::report::best_attempt(&attempts);
     let b = &attempts[best];
     let mut expectations = Vec::new();
     if let Some(min) = s.expect.min_score {
@@ -425,8 +421,6 @@ fn judge_match(world: &mut World) {
     world.resource_scope(|world, mut run: Mut<MatchRun>| run.after_tick(world));
 }
 
-/// Runs every attempt of the scenario in `app` (a headless app started on any setup) and
-/// judges: the [`MatchRun`] driven one update (one tick) at a time.
 /// A prepared scenario's match with the localizers `specs` in a fresh headless app (`extra` adds
 /// to the app before it starts: a UDP factory server): what `rafsim match` and each pair of a
 /// sweep play.
@@ -444,10 +438,12 @@ pub fn play(
         opts.replay.and_then(|r| r.attempts.first()),
     );
     let mut app = crate::headless_app_with(first, extra);
-    run(&mut app, prep, specs, opts)
+    play_in(&mut app, prep, specs, opts)
 }
 
-pub fn run(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {
+/// Runs every attempt of the scenario in `app` (a headless app started on any setup) and
+/// judges: the [`MatchRun`] driven one update (one tick) at a time.
+pub fn play_in(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {
     install_judge(app);
     let (run, setup) = MatchRun::new(
         Arc::new(prep.clone()),
@@ -633,7 +629,7 @@ impl AttemptWatch {
             penalties,
             total_time,
             parts_in_outgoing: referee.parts_in_outgoing(),
-            robot_final: report::FinalPose {
+            robot_final: super::report::FinalPose {
                 x: robot.x,
                 y: robot.y,
                 theta_deg: robot.theta.to_degrees(),
@@ -713,7 +709,7 @@ pub fn read_record(path: &std::path::Path) -> Result<Record, crate::io::FileErro
 
 /// Loads a match from a record: the scenario from its own text, as recorded.
 pub fn prepare_replay(rec: &Record) -> Result<Prepared, crate::io::FileError> {
-    let prep = scenario::prepare(
+    let prep = super::scenario::prepare(
         &rec.scenario_text,
         std::path::Path::new(&rec.scenario_path),
         &rec.overrides,

@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use crate::game::referee::ScoreEvent;
+use crate::competition::referee::ScoreEvent;
 use crate::level::PartKind;
 use crate::localization::{LocalizerId, PoseError};
 

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::CameraConfig;
-use crate::game::rules::{self, Rules};
+use crate::competition::rules::{self, Rules};
 use crate::io::FileError;
 use crate::io::locate::field_and_elements;
 use crate::level::{LoadedLevel, PartKind};
@@ -124,7 +124,7 @@ pub struct Tuning {
 
 impl Default for Tuning {
     fn default() -> Self {
-        let d = crate::game::autopilot::AutopilotSetup::default();
+        let d = crate::competition::autopilot::AutopilotSetup::default();
         Self {
             cruise: d.cruise,
             dock_speed: d.dock_speed,
@@ -180,8 +180,8 @@ pub struct Prepared {
 
 impl Scenario {
     /// The autopilot this scenario asks for: steering on its driver, with its tuning.
-    pub fn autopilot_setup(&self) -> crate::game::autopilot::AutopilotSetup {
-        crate::game::autopilot::AutopilotSetup {
+    pub fn autopilot_setup(&self) -> crate::competition::autopilot::AutopilotSetup {
+        crate::competition::autopilot::AutopilotSetup {
             localizer: self.driver_id(),
             cruise: self.autopilot.cruise,
             dock_speed: self.autopilot.dock_speed,

@@ -21,7 +21,7 @@ use super::planner::{Grid, Rect};
 use crate::control::{ControlInput, Controller, MakeController};
 use crate::level::{LoadedLevel, PartKind, SlotKind};
 use crate::localization::LocalizerId;
-use crate::math::wrap_angle;
+use crate::math::{Pose2, wrap_angle};
 use crate::robot::DriveCommand;
 
 /// How the autopilot drives, and which localizer it believes.
@@ -386,37 +386,7 @@ impl Autopilot {
         let confidence = (0.02 / sigma.max(1e-9)).clamp(0.3, 1.0);
         match self.phase.clone() {
             Phase::WaitGo => DriveCommand::STOP,
-            Phase::Decide => {
-                self.read_board(input);
-                if self.job.is_some() {
-                    // A grab to retry or a part to carry on.
-                    self.travel_to_leg(here);
-                    return DriveCommand::STOP;
-                }
-                match self.choose(here) {
-                    Some(job) => {
-                        let lv = &self.level.level;
-                        self.log.push(format!(
-                            "tick {}: {} -> {}",
-                            input.tick, lv.slots[job.from].name, lv.slots[job.to].name
-                        ));
-                        self.job = Some(job);
-                        self.leg = Leg::Pick;
-                        self.tries = 0;
-                        self.travel_to_leg(here);
-                    }
-                    None if self.machines_busy() => {
-                        self.phase = Phase::Wait {
-                            until: input.tick + 10,
-                        };
-                    }
-                    None => {
-                        self.log.push(format!("tick {}: done", input.tick));
-                        self.phase = Phase::Done;
-                    }
-                }
-                DriveCommand::STOP
-            }
+            Phase::Decide => self.decide(input, here),
             Phase::Wait { until } => {
                 if input.tick >= until {
                     self.phase = Phase::Decide;
@@ -432,151 +402,10 @@ impl Autopilot {
                 if lost {
                     return self.look_for_markers(&pose, input);
                 }
-                let goal = *path.last().unwrap_or(&here);
-                let to_goal = goal - here;
-                let remaining = path_remaining(&path, here) + to_goal.length().min(0.01);
-                if remaining < best - 0.005 {
-                    self.phase = Phase::Travel {
-                        path: path.clone(),
-                        heading,
-                        best: remaining,
-                        since: input.tick,
-                    };
-                } else if input.tick > since + 200 && to_goal.length() >= 0.01 {
-                    self.log
-                        .push(format!("tick {}: stuck, backing off", input.tick));
-                    self.phase = Phase::Unstick {
-                        until: input.tick + 60,
-                    };
-                    return DriveCommand::STOP;
-                }
-                if to_goal.length() < 0.01 {
-                    let err = wrap_angle(heading - pose.theta);
-                    if err.abs() < 0.03 && input.wheels.left.abs() + input.wheels.right.abs() < 0.1
-                    {
-                        self.phase = Phase::Dock {
-                            start: here,
-                            best: f64::INFINITY,
-                            since: input.tick,
-                        };
-                        return DriveCommand::STOP;
-                    }
-                    return self.turn_command(err, input);
-                }
-                if to_goal.length() < 0.06 {
-                    // The last centimetres: straight at the point, turning on the spot first.
-                    let alpha = wrap_angle(to_goal.to_angle() - pose.theta);
-                    if alpha.abs() > 0.35 {
-                        return self.turn_command(alpha, input);
-                    }
-                    let v = (1.5 * to_goal.length() + 0.03) * alpha.cos();
-                    return DriveCommand::from_twist(v, 4.0 * alpha, track);
-                }
-                let target = pursuit_point(&path, here, 0.12);
-                let d = target - here;
-                let alpha = wrap_angle(d.to_angle() - pose.theta);
-                if alpha.abs() > 0.7 {
-                    return self.turn_command(alpha, input);
-                }
-                // Brake to stop at the goal: v² = 2 a s with a gentle a.
-                let v = (self.setup.cruise * confidence).min((2.0 * 0.8 * remaining).sqrt() + 0.02)
-                    * alpha.cos();
-                let l = d.length().max(0.02);
-                let omega = (2.0 * v * alpha.sin() / l + 2.0 * alpha)
-                    .clamp(-self.setup.max_turn, self.setup.max_turn);
-                DriveCommand::from_twist(v, omega, track)
+                self.travel(input, &pose, confidence, (&path, heading, best, since))
             }
-            Phase::Dock { start, best, since } => {
-                let Some(slot) = self.target_slot() else {
-                    self.phase = Phase::Decide;
-                    return DriveCommand::STOP;
-                };
-                let dock = self.dock(slot);
-                let forward = -dock.opening;
-                // Along: how far the axle still is from the contact point; across: off the line.
-                let rel = here - dock.contact;
-                let along = -rel.dot(forward);
-                let across = rel.perp_dot(forward);
-                let heading_err = wrap_angle(dock.heading - pose.theta);
-                let travelled = (here - start).dot(forward);
-                let omega = (4.0 * heading_err + 20.0 * across).clamp(-1.5, 1.5);
-                if along < best - 0.001 {
-                    self.phase = Phase::Dock {
-                        start,
-                        best: along,
-                        since: input.tick,
-                    };
-                }
-                // Half a second without a millimetre of progress: blocked.
-                let stalled = input.tick > since + 50 && along >= best - 0.001;
-                match self.leg {
-                    Leg::Pick => {
-                        self.magnet = true;
-                        if input.holding {
-                            self.log.push(format!("tick {}: holding", input.tick));
-                            self.leg = Leg::Drop;
-                            self.phase = Phase::Backout;
-                            return DriveCommand::STOP;
-                        }
-                        if travelled > APPROACH + 0.03 || stalled {
-                            self.tries += 1;
-                            self.magnet = false;
-                            self.log.push(format!(
-                                "tick {}: missed the grab (try {})",
-                                input.tick, self.tries
-                            ));
-                            if self.tries >= GRAB_TRIES
-                                && let Some(j) = self.job.take()
-                            {
-                                self.skipped.push(j.from);
-                            }
-                            self.phase = Phase::Backout;
-                            return DriveCommand::STOP;
-                        }
-                        let v = (self.setup.dock_speed + 2.0 * along.max(0.0))
-                            .min(self.setup.cruise * 0.5);
-                        DriveCommand::from_twist(v, omega, track)
-                    }
-                    Leg::Drop => {
-                        if !input.holding {
-                            // Lost the part on the way: choose again from what the server says.
-                            self.log
-                                .push(format!("tick {}: dropped the part", input.tick));
-                            self.job = None;
-                            self.magnet = false;
-                            self.phase = Phase::Backout;
-                            return DriveCommand::STOP;
-                        }
-                        if along <= 0.003 || stalled || travelled > APPROACH + 0.02 {
-                            self.magnet = false;
-                            self.log.push(format!(
-                                "tick {}: released at {}",
-                                input.tick, self.level.level.slots[slot].name
-                            ));
-                            self.job = None;
-                            self.phase = Phase::Backout;
-                            return DriveCommand::STOP;
-                        }
-                        let v = (self.setup.dock_speed * 0.5 + 2.0 * along)
-                            .min(self.setup.cruise * 0.5);
-                        DriveCommand::from_twist(v, omega, track)
-                    }
-                }
-            }
-            Phase::Backout => {
-                // Back to the docking point of the slot just served (or the job's next leg's
-                // slot when the grab missed: then its own docking point).
-                let slot = self.last_slot.unwrap_or(0);
-                let dock = self.dock(slot);
-                let rel = here - dock.contact;
-                let out = rel.dot(dock.opening);
-                if out >= APPROACH * 0.8 {
-                    self.phase = Phase::Decide;
-                    return DriveCommand::STOP;
-                }
-                let heading_err = wrap_angle(dock.heading - pose.theta);
-                DriveCommand::from_twist(-0.25, 3.0 * heading_err, track)
-            }
+            Phase::Dock { start, best, since } => self.docking(input, &pose, start, best, since),
+            Phase::Backout => self.backout(input, &pose),
             Phase::Unstick { until } => {
                 if input.tick >= until {
                     self.phase = Phase::Decide;
@@ -586,6 +415,209 @@ impl Autopilot {
             }
             Phase::Done => DriveCommand::STOP,
         }
+    }
+
+    /// Choosing the next job from the board (or waiting for a machine, or done).
+    fn decide(&mut self, input: &ControlInput, here: DVec2) -> DriveCommand {
+        self.read_board(input);
+        if self.job.is_some() {
+            // A grab to retry or a part to carry on.
+            self.travel_to_leg(here);
+            return DriveCommand::STOP;
+        }
+        match self.choose(here) {
+            Some(job) => {
+                let lv = &self.level.level;
+                self.log.push(format!(
+                    "tick {}: {} -> {}",
+                    input.tick, lv.slots[job.from].name, lv.slots[job.to].name
+                ));
+                self.job = Some(job);
+                self.leg = Leg::Pick;
+                self.tries = 0;
+                self.travel_to_leg(here);
+            }
+            None if self.machines_busy() => {
+                self.phase = Phase::Wait {
+                    until: input.tick + 10,
+                };
+            }
+            None => {
+                self.log.push(format!("tick {}: done", input.tick));
+                self.phase = Phase::Done;
+            }
+        }
+        DriveCommand::STOP
+    }
+
+    /// Following the path to a docking point, then turning square to the slot; backing off when
+    /// no progress is made for two seconds. `leg`: the path, the heading at its end, the best
+    /// distance left so far and the tick it was reached.
+    fn travel(
+        &mut self,
+        input: &ControlInput,
+        pose: &Pose2,
+        confidence: f64,
+        (path, heading, best, since): (&[DVec2], f64, f64, u64),
+    ) -> DriveCommand {
+        let track = input.robot.track;
+        let here = DVec2::new(pose.x, pose.y);
+        let goal = *path.last().unwrap_or(&here);
+        let to_goal = goal - here;
+        let remaining = path_remaining(path, here) + to_goal.length().min(0.01);
+        if remaining < best - 0.005 {
+            self.phase = Phase::Travel {
+                path: path.to_vec(),
+                heading,
+                best: remaining,
+                since: input.tick,
+            };
+        } else if input.tick > since + 200 && to_goal.length() >= 0.01 {
+            self.log
+                .push(format!("tick {}: stuck, backing off", input.tick));
+            self.phase = Phase::Unstick {
+                until: input.tick + 60,
+            };
+            return DriveCommand::STOP;
+        }
+        if to_goal.length() < 0.01 {
+            let err = wrap_angle(heading - pose.theta);
+            if err.abs() < 0.03 && input.wheels.left.abs() + input.wheels.right.abs() < 0.1 {
+                self.phase = Phase::Dock {
+                    start: here,
+                    best: f64::INFINITY,
+                    since: input.tick,
+                };
+                return DriveCommand::STOP;
+            }
+            return self.turn_command(err, input);
+        }
+        if to_goal.length() < 0.06 {
+            // The last centimetres: straight at the point, turning on the spot first.
+            let alpha = wrap_angle(to_goal.to_angle() - pose.theta);
+            if alpha.abs() > 0.35 {
+                return self.turn_command(alpha, input);
+            }
+            let v = (1.5 * to_goal.length() + 0.03) * alpha.cos();
+            return DriveCommand::from_twist(v, 4.0 * alpha, track);
+        }
+        let target = pursuit_point(path, here, 0.12);
+        let d = target - here;
+        let alpha = wrap_angle(d.to_angle() - pose.theta);
+        if alpha.abs() > 0.7 {
+            return self.turn_command(alpha, input);
+        }
+        // Brake to stop at the goal: v² = 2 a s with a gentle a.
+        let v = (self.setup.cruise * confidence).min((2.0 * 0.8 * remaining).sqrt() + 0.02)
+            * alpha.cos();
+        let l = d.length().max(0.02);
+        let omega = (2.0 * v * alpha.sin() / l + 2.0 * alpha)
+            .clamp(-self.setup.max_turn, self.setup.max_turn);
+        DriveCommand::from_twist(v, omega, track)
+    }
+
+    /// Straight in to the slot, square, working the magnet: grab (or miss and retry) or release.
+    fn docking(
+        &mut self,
+        input: &ControlInput,
+        pose: &Pose2,
+        start: DVec2,
+        best: f64,
+        since: u64,
+    ) -> DriveCommand {
+        let track = input.robot.track;
+        let here = DVec2::new(pose.x, pose.y);
+        let Some(slot) = self.target_slot() else {
+            self.phase = Phase::Decide;
+            return DriveCommand::STOP;
+        };
+        let dock = self.dock(slot);
+        let forward = -dock.opening;
+        // Along: how far the axle still is from the contact point; across: off the line.
+        let rel = here - dock.contact;
+        let along = -rel.dot(forward);
+        let across = rel.perp_dot(forward);
+        let heading_err = wrap_angle(dock.heading - pose.theta);
+        let travelled = (here - start).dot(forward);
+        let omega = (4.0 * heading_err + 20.0 * across).clamp(-1.5, 1.5);
+        if along < best - 0.001 {
+            self.phase = Phase::Dock {
+                start,
+                best: along,
+                since: input.tick,
+            };
+        }
+        // Half a second without a millimetre of progress: blocked.
+        let stalled = input.tick > since + 50 && along >= best - 0.001;
+        match self.leg {
+            Leg::Pick => {
+                self.magnet = true;
+                if input.holding {
+                    self.log.push(format!("tick {}: holding", input.tick));
+                    self.leg = Leg::Drop;
+                    self.phase = Phase::Backout;
+                    return DriveCommand::STOP;
+                }
+                if travelled > APPROACH + 0.03 || stalled {
+                    self.tries += 1;
+                    self.magnet = false;
+                    self.log.push(format!(
+                        "tick {}: missed the grab (try {})",
+                        input.tick, self.tries
+                    ));
+                    if self.tries >= GRAB_TRIES
+                        && let Some(j) = self.job.take()
+                    {
+                        self.skipped.push(j.from);
+                    }
+                    self.phase = Phase::Backout;
+                    return DriveCommand::STOP;
+                }
+                let v = (self.setup.dock_speed + 2.0 * along.max(0.0)).min(self.setup.cruise * 0.5);
+                DriveCommand::from_twist(v, omega, track)
+            }
+            Leg::Drop => {
+                if !input.holding {
+                    // Lost the part on the way: choose again from what the server says.
+                    self.log
+                        .push(format!("tick {}: dropped the part", input.tick));
+                    self.job = None;
+                    self.magnet = false;
+                    self.phase = Phase::Backout;
+                    return DriveCommand::STOP;
+                }
+                if along <= 0.003 || stalled || travelled > APPROACH + 0.02 {
+                    self.magnet = false;
+                    self.log.push(format!(
+                        "tick {}: released at {}",
+                        input.tick, self.level.level.slots[slot].name
+                    ));
+                    self.job = None;
+                    self.phase = Phase::Backout;
+                    return DriveCommand::STOP;
+                }
+                let v = (self.setup.dock_speed * 0.5 + 2.0 * along).min(self.setup.cruise * 0.5);
+                DriveCommand::from_twist(v, omega, track)
+            }
+        }
+    }
+
+    /// Backing out of the slot just served to its docking point.
+    fn backout(&mut self, input: &ControlInput, pose: &Pose2) -> DriveCommand {
+        let track = input.robot.track;
+        let here = DVec2::new(pose.x, pose.y);
+        // Back to the docking point of the slot just served (or the job's next leg's
+        // slot when the grab missed: then its own docking point).
+        let slot = self.last_slot.unwrap_or(0);
+        let dock = self.dock(slot);
+        let rel = here - dock.contact;
+        let out = rel.dot(dock.opening);
+        if out >= APPROACH * 0.8 {
+            self.phase = Phase::Decide;
+            return DriveCommand::STOP;
+        }
+        let heading_err = wrap_angle(dock.heading - pose.theta);
+        DriveCommand::from_twist(-0.25, 3.0 * heading_err, track)
     }
 }
 

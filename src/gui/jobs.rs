@@ -14,12 +14,21 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use bevy::prelude::*;
 
-use super::Session;
+use super::session::Session;
 use crate::field::Field;
 use crate::localization::Roster;
 use crate::ml::model::{Model, ModelKind};
 use crate::model_store::{ML2_DEFAULT, Ml2Training};
 use crate::sim::Clock;
+
+pub(super) fn plugin(app: &mut App) {
+    app.init_resource::<Jobs>().add_systems(
+        Update,
+        jobs_system
+            .after(super::timeline::what_if)
+            .in_set(super::GuiSet::Update),
+    );
+}
 
 /// What a finished job gives: the model, its rows and training rows, or why it failed.
 type JobResult = Result<(Model, usize, usize), String>;
@@ -127,7 +136,7 @@ pub fn jobs_system(
     field: Option<Res<Field>>,
     clock: Option<Res<Clock>>,
 ) {
-    let _cpu = super::span();
+    let _cpu = super::dev_tools::span();
     if std::mem::take(&mut jobs.asked) && jobs.job.is_none() {
         match &field {
             Some(f) => start(&mut jobs, f.level.clone()),

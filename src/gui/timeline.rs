@@ -21,6 +21,20 @@ use crate::telemetry::EstimateLog;
 use crate::telemetry::history::{FrameRecord, History, Rerun, mean_errors};
 use crate::vision::perception::FrameObservations;
 
+pub(super) fn plugin(app: &mut App) {
+    app.init_resource::<Replayed>()
+        .init_resource::<WhatIf>()
+        .init_resource::<crate::telemetry::history::History>()
+        .add_systems(
+            Update,
+            (
+                rerender.before(super::view::upload_frame),
+                what_if.after(super::view::upload_frame),
+            )
+                .in_set(super::GuiSet::Update),
+        );
+}
+
 /// The frame the timeline shows, rendered again from the history.
 #[derive(Resource, Default)]
 pub struct Replayed {
@@ -147,7 +161,7 @@ pub fn rerender(
     field: Option<Res<Field>>,
     mut shown: ResMut<Replayed>,
 ) {
-    let _cpu = super::span();
+    let _cpu = super::dev_tools::span();
     let (Some(at), Some(history), Some(mut camera), Some(field)) =
         (ui.scrub, history, camera, field)
     else {
@@ -192,7 +206,7 @@ pub fn what_if(
     camera: Option<Res<CameraSensor>>,
     perception: Option<Res<crate::vision::perception::Perception>>,
 ) {
-    let _cpu = super::span();
+    let _cpu = super::dev_tools::span();
     let (Some(live), Some(setup)) = (live, setup) else {
         return;
     };

@@ -199,7 +199,21 @@ impl Validator<'_> {
         }
     }
 
+    /// Every rule group in turn; each records its problems where they are. The dictionary the
+    /// level names, if it is known.
     fn check(&mut self, level: &Level) -> Option<&'static Dictionary> {
+        let dict = self.check_dictionary(level);
+        self.check_sizes(level);
+        // Solids first: markers and slots are checked against them.
+        self.check_solids(level);
+        self.check_markers(level, dict);
+        self.check_slots_and_parts(level);
+        self.check_start(level);
+        dict
+    }
+
+    /// The dictionary is one we know.
+    fn check_dictionary(&mut self, level: &Level) -> Option<&'static Dictionary> {
         let dict = Dictionary::by_name(&level.dictionary);
         if dict.is_none() {
             let at = self.places("dictionary").0;
@@ -212,6 +226,11 @@ impl Validator<'_> {
                 ),
             );
         }
+        dict
+    }
+
+    /// The floor's size and albedos, and how many of each list a level may hold.
+    fn check_sizes(&mut self, level: &Level) {
         let (fw, fh) = level.floor.size;
         let floor_at = self.places("floor").0;
         if !(fw > 0.0 && fh > 0.0 && fw.is_finite() && fh.is_finite()) {
@@ -247,9 +266,10 @@ impl Validator<'_> {
                 self.at(floor_at, format!("floor {name} must be in [0, 1], got {a}"));
             }
         }
-        let (hw, hh) = (fw / 2.0, fh / 2.0);
+    }
 
-        // Solids first: markers are checked against them.
+    /// Each solid a box above the floor, and no two overlapping.
+    fn check_solids(&mut self, level: &Level) {
         let (solids_at, solid_pos) = self.places("solids");
         for (i, s) in level.solids.iter().enumerate() {
             let at = solid_pos.get(i).copied().unwrap_or(solids_at);
@@ -306,8 +326,12 @@ impl Validator<'_> {
                 }
             }
         }
+    }
 
-        // Markers: ids unique and inside the dictionary, placed on the floor or on a face.
+    /// Markers: ids unique and inside the dictionary, placed on the floor or on a face.
+    fn check_markers(&mut self, level: &Level, dict: Option<&'static Dictionary>) {
+        let (fw, fh) = level.floor.size;
+        let (hw, hh) = (fw / 2.0, fh / 2.0);
         let mut seen: HashMap<u32, Pos> = HashMap::new();
         let mut check_id = |v: &mut Self, id: u32, size: f64, at: Pos| {
             if let Some(d) = dict
@@ -402,8 +426,13 @@ impl Validator<'_> {
                 );
             }
         }
+    }
 
-        // Slots and parts.
+    /// Slots named once, on the floor, clear of solids; the part's size; parts in known slots,
+    /// one a slot.
+    fn check_slots_and_parts(&mut self, level: &Level) {
+        let (fw, fh) = level.floor.size;
+        let (hw, hh) = (fw / 2.0, fh / 2.0);
         let (sl_at, sl_pos) = self.places("slots");
         let mut slot_names: HashMap<&str, Pos> = HashMap::new();
         for (i, s) in level.slots.iter().enumerate() {
@@ -460,8 +489,10 @@ impl Validator<'_> {
                 self.at(at, format!("two parts in slot `{}`", part.slot));
             }
         }
+    }
 
-        // Start.
+    /// The start area and the start pose inside it.
+    fn check_start(&mut self, level: &Level) {
         let a = &level.start_area;
         if !(a.min.0 < a.max.0 && a.min.1 < a.max.1) {
             let at = self.places("start_area").0;
@@ -475,7 +506,6 @@ impl Validator<'_> {
                 format!("start_pose ({}, {}) is outside the start area", sp.x, sp.y),
             );
         }
-        dict
     }
 }
 

@@ -18,7 +18,7 @@ use glam::{DMat3, DVec2, DVec3};
 use crate::camera::CameraConfig;
 use crate::camera::scene::{Scene, marker_albedo};
 use crate::field::Field;
-use crate::level::{PartKind, SolidKind};
+use crate::level::{Level, LoadedLevel, PartKind, SolidKind};
 use crate::math::Pose2;
 
 /// A world point (z-up, f64) in Bevy's frame (y-up).
@@ -191,9 +191,21 @@ pub fn spawn_field(
     field: &Field,
     parts: &[PartKind],
 ) {
-    let scene = &field.scene;
-    let level = &field.level;
-    // Floor print, 2.5 mm a texel, on a darker surround.
+    spawn_floor(commands, meshes, materials, images, &field.scene);
+    spawn_solids(commands, meshes, materials, &field.level.level);
+    spawn_wall_markers(commands, meshes, materials, images, &field.scene);
+    spawn_parts(commands, meshes, materials, &field.level.level, parts);
+    spawn_robot(commands, meshes, materials, &field.level);
+}
+
+/// The floor print, 2.5 mm a texel, on a darker surround.
+fn spawn_floor(
+    commands: &mut Commands,
+    meshes: &mut Assets<Mesh>,
+    materials: &mut Assets<StandardMaterial>,
+    images: &mut Assets<Image>,
+    scene: &Scene,
+) {
     let (w, h, px) = floor_texture(scene, 0.0025);
     let floor_img = images.add(image_of(w, h, px));
     let hx = w as f32 * 0.0025 / 2.0;
@@ -220,8 +232,16 @@ pub fn spawn_field(
         Transform::from_translation(Vec3::new(0.0, -0.001, 0.0))
             .with_rotation(rot_to_bevy(DMat3::IDENTITY)),
     ));
-    // Solids.
-    for s in &level.level.solids {
+}
+
+/// The solids: walls grey by their albedo, dividers and obstacles in their own colours.
+fn spawn_solids(
+    commands: &mut Commands,
+    meshes: &mut Assets<Mesh>,
+    materials: &mut Assets<StandardMaterial>,
+    level: &Level,
+) {
+    for s in &level.solids {
         let min = DVec3::new(s.min.0, s.min.1, s.min.2);
         let max = DVec3::new(s.max.0, s.max.1, s.max.2);
         let size = (max - min).as_vec3();
@@ -242,7 +262,16 @@ pub fn spawn_field(
                 .with_rotation(rot_to_bevy(DMat3::IDENTITY)),
         ));
     }
-    // Wall markers: a quad just off their face, textured from the dictionary.
+}
+
+/// Wall markers: a quad just off their face, textured from the dictionary.
+fn spawn_wall_markers(
+    commands: &mut Commands,
+    meshes: &mut Assets<Mesh>,
+    materials: &mut Assets<StandardMaterial>,
+    images: &mut Assets<Image>,
+    scene: &Scene,
+) {
     for m in scene.markers.iter().filter(|m| m.on_box.is_some()) {
         let (n, px) = marker_texture(m.cells, 8);
         let img = images.add(image_of(n, n, px));
@@ -259,7 +288,16 @@ pub fn spawn_field(
                 .with_rotation(rot_to_bevy(m.rotation)),
         ));
     }
-    // Parts.
+}
+
+/// The parts (placed by [`sync`]) and their materials, one a kind.
+fn spawn_parts(
+    commands: &mut Commands,
+    meshes: &mut Assets<Mesh>,
+    materials: &mut Assets<StandardMaterial>,
+    level: &Level,
+    parts: &[PartKind],
+) {
     let mats = PartMaterials([PartKind::Red, PartKind::Green, PartKind::Blue].map(|k| {
         let [r, g, b] = part_colour(k);
         materials.add(StandardMaterial {
@@ -268,7 +306,7 @@ pub fn spawn_field(
             ..default()
         })
     }));
-    let (px, py, pz) = level.level.part.size;
+    let (px, py, pz) = level.part.size;
     let part_mesh = meshes.add(Cuboid::new(px as f32, py as f32, pz as f32));
     for (i, kind) in parts.iter().enumerate() {
         commands.spawn((
@@ -280,7 +318,15 @@ pub fn spawn_field(
         ));
     }
     commands.insert_resource(mats);
-    // The robot: body, wheels, magnet plate, camera; children of a root at the axle centre.
+}
+
+/// The robot: body, wheels, magnet plate, camera; children of a root at the axle centre.
+fn spawn_robot(
+    commands: &mut Commands,
+    meshes: &mut Assets<Mesh>,
+    materials: &mut Assets<StandardMaterial>,
+    level: &LoadedLevel,
+) {
     let r = &level.robot;
     let [bl, bw, bh] = r.body;
     let body = commands

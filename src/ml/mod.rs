@@ -12,6 +12,7 @@ pub mod knn;
 pub mod metrics;
 pub mod mlp;
 pub mod model;
+pub mod regressor;
 
 /// Why learning, predicting or reading a model or dataset failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

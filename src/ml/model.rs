@@ -34,17 +34,18 @@
 
 use std::path::Path;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::MlError;
 use super::dataset::Rows;
 use super::extra::{Branches, Kernel, Linear};
-use super::forest::{self, Forest, TrainData, Tree};
+use super::forest::{self, Forest, TrainData};
 use super::knn::Knn;
 use super::mlp::Mlp;
+use super::regressor::{
+    Boosted, Fit, GbFit, KnnFit, LassoFit, Mean, MeanFit, MlpFit, Predict, RfFit, RidgeFit, SvrFit,
+    TrainSet, TreeFit,
+};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum ModelKind {
@@ -108,15 +109,8 @@ pub enum Approach {
 }
 
 #[derive(Debug, Serialize, Deserialize)]
-struct Boosted {
-    init: f64,
-    rate: f64,
-    trees: Vec<Tree>,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
 enum Regressor {
-    Mean(f64),
+    Mean(Mean),
     Rf(Forest),
     Knn(Knn),
     Mlp(Mlp),
@@ -255,15 +249,11 @@ fn rf_params(seed: u64) -> forest::Params {
     }
 }
 
-fn mean(y: &[f64]) -> f64 {
-    y.iter().sum::<f64>() / y.len().max(1) as f64
-}
-
 impl Regressor {
-    /// Fits one regressor per target column, in parallel (for `rf` all the trees of all the
-    /// targets in one parallel batch; for `knn` one regressor for every column, as its
-    /// neighbours do not depend on the target). Target `i`'s random stream is seeded by
-    /// `seed + i`.
+    /// Fits the targets with `kind`'s regressor ([`super::regressor`]): in parallel, for `rf`
+    /// all the trees of all the targets in one parallel batch, for `knn` one regressor for
+    /// every column (its neighbours do not depend on the target). Target `i`'s random stream
+    /// is seeded by `seed + i`.
     fn fit_all(
         kind: ModelKind,
         x: &[f64],
@@ -271,123 +261,55 @@ impl Regressor {
         ys: &[Vec<f64>],
         seed: u64,
     ) -> Result<Vec<Self>, MlError> {
-        let seeded = ys
-            .par_iter()
-            .enumerate()
-            .map(|(i, y)| (y, seed.wrapping_add(i as u64)));
+        fn each<F: Fit>(
+            fit: F,
+            data: &TrainSet,
+            seed: u64,
+            wrap: impl Fn(F::Object) -> Regressor,
+        ) -> Result<Vec<Regressor>, MlError> {
+            Ok(fit.fit(data, seed)?.into_iter().map(wrap).collect())
+        }
+        let data = TrainSet::new(x, d, ys);
         match kind {
-            ModelKind::Baseline => Ok(ys.iter().map(|y| Regressor::Mean(mean(y))).collect()),
-            ModelKind::Rf => {
-                let data = TrainData::new(x, d);
-                let cols: Vec<&[f64]> = ys.iter().map(Vec::as_slice).collect();
-                Ok(Forest::fit_many(&data, &cols, &rf_params(seed))
-                    .into_iter()
-                    .map(Regressor::Rf)
-                    .collect())
-            }
-            ModelKind::Gb => {
-                let data = TrainData::new(x, d);
-                Ok(seeded.map(|(y, s)| Self::boost(&data, y, s)).collect())
-            }
-            // One search for every target (the neighbours are the same).
-            ModelKind::Knn => Ok(vec![Regressor::Knn(Knn::fit(x, d, ys, 5)?)]),
-            ModelKind::Mlp => Ok(Mlp::fit_many(x, d, ys, seed)
-                .into_iter()
-                .map(Regressor::Mlp)
-                .collect()),
-            ModelKind::Ridge => seeded
-                .map(|(y, _)| Linear::ridge(x, d, y).map(Regressor::Linear))
-                .collect(),
-            ModelKind::Lasso => seeded
-                .map(|(y, _)| Linear::lasso(x, d, y).map(Regressor::Linear))
-                .collect(),
-            ModelKind::Tree => seeded
-                .map(|(y, s)| Branches::fit(x, d, y, s).map(Regressor::Branches))
-                .collect(),
-            ModelKind::Svr => seeded
-                .map(|(y, _)| Kernel::fit(x, d, y).map(Regressor::Kernel))
-                .collect(),
+            ModelKind::Baseline => each(MeanFit, &data, seed, Regressor::Mean),
+            ModelKind::Rf => each(RfFit(rf_params(seed)), &data, seed, Regressor::Rf),
+            ModelKind::Gb => each(GbFit, &data, seed, Regressor::Gb),
+            ModelKind::Knn => each(KnnFit { k: 5 }, &data, seed, Regressor::Knn),
+            ModelKind::Mlp => each(MlpFit, &data, seed, Regressor::Mlp),
+            ModelKind::Ridge => each(RidgeFit, &data, seed, Regressor::Linear),
+            ModelKind::Lasso => each(LassoFit, &data, seed, Regressor::Linear),
+            ModelKind::Tree => each(TreeFit, &data, seed, Regressor::Branches),
+            ModelKind::Svr => each(SvrFit, &data, seed, Regressor::Kernel),
         }
     }
 
-    /// Gradient boosting with squared error: each stage fits a depth-3 tree to the residuals.
-    fn boost(data: &TrainData, y: &[f64], seed: u64) -> Self {
-        let init = mean(y);
-        let mut f = vec![init; y.len()];
-        let ones = vec![1u32; y.len()];
-        let p = forest::Params {
-            n_trees: 1,
-            bootstrap: false,
-            max_depth: Some(3),
-            ..forest::Params::default()
-        };
-        let mut trees = Vec::with_capacity(100);
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut scratch = forest::Scratch::default();
-        for _ in 0..100 {
-            let r: Vec<f64> = y.iter().zip(&f).map(|(a, b)| a - b).collect();
-            let t = Tree::fit(data, &r, &ones, &p, &mut rng, &mut scratch);
-            for (fi, s) in f.iter_mut().zip(t.predict_train(data)) {
-                *fi += 0.1 * s;
-            }
-            trees.push(t);
+    /// The fitted regressor, as the one interface every kind has.
+    fn fitted(&self) -> &dyn Predict {
+        match self {
+            Regressor::Mean(m) => m,
+            Regressor::Rf(r) => r,
+            Regressor::Knn(k) => k,
+            Regressor::Mlp(m) => m,
+            Regressor::Gb(b) => b,
+            Regressor::Linear(l) => l,
+            Regressor::Branches(t) => t,
+            Regressor::Kernel(k) => k,
         }
-        Regressor::Gb(Boosted {
-            init,
-            rate: 0.1,
-            trees,
-        })
     }
 
     /// How many targets this regressor predicts.
     fn outputs(&self) -> usize {
-        match self {
-            Regressor::Knn(k) => k.n_targets(),
-            _ => 1,
-        }
+        self.fitted().outputs()
     }
 
-    /// Whether this regressor is safe to use on rows of `n_features` (indices and sizes in range,
-    /// trees acyclic): a model file is either whole and safe, or refused.
+    /// Whether this regressor is safe to use on rows of `n_features`.
     fn check(&self, n_features: usize) -> Result<(), MlError> {
-        match self {
-            Regressor::Mean(m) if !m.is_finite() => Err(format!("a mean of {m}").into()),
-            Regressor::Mean(_) => Ok(()),
-            Regressor::Rf(r) => Ok(r.check(n_features)?),
-            Regressor::Knn(k) => Ok(k.check(n_features)?),
-            Regressor::Mlp(m) => m.check(n_features),
-            Regressor::Gb(b) => {
-                if !(b.init.is_finite() && b.rate.is_finite()) {
-                    return Err(format!("boosting from {} at rate {}", b.init, b.rate).into());
-                }
-                b.trees.iter().try_for_each(|t| t.check(n_features))?;
-                Ok(())
-            }
-            Regressor::Linear(l) => l.check(n_features),
-            Regressor::Branches(t) => t.check(n_features),
-            Regressor::Kernel(k) => k.check(n_features),
-        }
+        self.fitted().check(n_features)
     }
 
     /// One column of predictions per output.
     fn predict(&self, x: &[f64], d: usize) -> Vec<Vec<f64>> {
-        let n = x.len() / d.max(1);
-        match self {
-            Regressor::Mean(m) => vec![vec![*m; n]],
-            Regressor::Rf(r) => vec![r.predict(x)],
-            Regressor::Knn(k) => k.predict(x),
-            Regressor::Mlp(m) => vec![m.predict(x)],
-            Regressor::Gb(b) => vec![
-                x.chunks(d.max(1))
-                    .map(|r| {
-                        b.init + b.rate * b.trees.iter().map(|t| t.predict_one(r)).sum::<f64>()
-                    })
-                    .collect(),
-            ],
-            Regressor::Linear(l) => vec![l.predict(x)],
-            Regressor::Branches(t) => vec![t.predict(x, d)],
-            Regressor::Kernel(k) => vec![k.predict(x)],
-        }
+        self.fitted().predict(x, d)
     }
 }
 

@@ -87,10 +87,8 @@ pub fn play_match(
         &prep,
         &specs,
         &competition::Options {
-            speed: None,
-            progress: &|_, _, _| {},
-            trajectories: false,
             replay: record,
+            ..Default::default()
         },
     )
 }

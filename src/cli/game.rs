@@ -229,17 +229,7 @@ fn run_sweep(a: MatchArgs) -> CliResult {
             let prep = sweep.prepare(*seed, loc).map_err(CliError::input)?;
             let specs = competition::localizer_specs(&prep, || default_model(&prep.level))
                 .map_err(|e| CliError::failed(e.to_string()))?;
-            let outcome = competition::play(
-                &prep,
-                &specs,
-                &Options {
-                    speed: None,
-                    progress: &|_, _, _| {},
-                    trajectories: false,
-                    replay: None,
-                },
-                |_| {},
-            );
+            let outcome = competition::play(&prep, &specs, &Options::default(), |_| {});
             let row = sweep.row(*seed, loc, &outcome.report);
             let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             eprintln!(

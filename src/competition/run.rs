@@ -41,6 +41,18 @@ pub struct Options<'a> {
     pub replay: Option<&'a Record>,
 }
 
+impl Default for Options<'_> {
+    /// Flat out, silent, no trajectories, the scenario's own driving.
+    fn default() -> Self {
+        Self {
+            speed: None,
+            progress: &|_, _, _| {},
+            trajectories: false,
+            replay: None,
+        }
+    }
+}
+
 /// One localizer's (or the truth's) poses over an attempt: (time, pose).
 pub type Trajectory = (LocalizerId, Vec<(f64, Pose2)>);
 

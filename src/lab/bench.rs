@@ -536,17 +536,7 @@ pub fn soak(
     let mut rss = Vec::new();
     for k in 0..runs {
         let t = Instant::now();
-        let o = play_in(
-            &mut app,
-            prep,
-            &specs,
-            &Options {
-                speed: None,
-                progress: &|_, _, _| {},
-                trajectories: false,
-                replay: None,
-            },
-        );
+        let o = play_in(&mut app, prep, &specs, &Options::default());
         let json = o.report.to_json();
         let same = first_json.get_or_insert_with(|| json.clone()) == &json;
         let m = rss_mib();

@@ -60,7 +60,7 @@ impl LocalizerId {
 
 impl fmt::Display for LocalizerId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        f.pad(self.name())
     }
 }
 
@@ -120,6 +120,9 @@ mod tests {
                 l
             );
         }
+        // Widths and alignment apply, as to the name's own string (the match summary's table).
+        assert_eq!(format!("[{:<14}]", LocalizerId::Ml2Ekf), "[ml2-ekf       ]");
+        assert_eq!(format!("[{:>8}]", LocalizerId::Ml2), "[     ml2]");
         let e = "lidar".parse::<LocalizerId>().unwrap_err();
         assert_eq!(
             e.to_string(),

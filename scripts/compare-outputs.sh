@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Compares what two rafsim binaries write, byte for byte: every shipped scenario's match report,
 # a sweep's CSV and table, `rafsim drive --localize` (estimates CSV, telemetry, plot, printout),
-# a full match's TUM trajectories, and with --paper `rafsim paper --scale small`'s files. For a
+# a full match's TUM trajectories, and with --paper `rafsim paper --scale small`'s files (all but
+# their measured timings). For a
 # change that must not change behaviour (issue 27): build the binary before and after, then
 #   scripts/compare-outputs.sh OLD_BINARY NEW_BINARY [--time-limit S] [--paper]
 # Exit 0 when everything is the same, 1 (listing what differs) otherwise. Both binaries read
@@ -33,7 +34,7 @@ same() { # what, file or folder A, file or folder B
     differs=1
   fi
 }
-both() { # name, then the arguments; each binary's outputs go under $work/{old,new}/name
+run_both() { # name, then the arguments; each binary's outputs go under $work/{old,new}/name
   local name=$1
   shift
   for side in old new; do
@@ -51,7 +52,10 @@ both() { # name, then the arguments; each binary's outputs go under $work/{old,n
     # Nor are the output folder's own names.
     sed -i "s#$out#OUT#g" "$out/stdout"
   done
-  same "$name" "$work/old/$name" "$work/new/$name"
+}
+both() { # run_both, then compare
+  run_both "$@"
+  same "$1" "$work/old/$1" "$work/new/$1"
 }
 for s in levels/scenarios/*.ron; do
   n=$(basename "$s" .ron)
@@ -65,7 +69,18 @@ both "drive tour --localize --plot" drive --level levels/robotatfactory4.ron \
   --route levels/routes/tour.ron --max-secs 12 --localize '{}/loc.csv' --plot '{}/plot.png' \
   --out '{}/telemetry.csv'
 if [ $paper = 1 ]; then
-  both "paper --scale small" paper --scale small --out '{}/results'
+  run_both "paper --scale small" paper --scale small --out '{}/results'
+  # The tables' timings (training and response times, the datasets' generation) are measured,
+  # not computed: left out, every other number compared.
+  for side in old new; do
+    d="$work/$side/paper --scale small/results/small"
+    sed -i -E '/Training time|Response time|generated in/d' "$d"/*.md "$d"/*.csv
+    sed -i -E 's/,[^,]*,[^,]*$//' "$d/models.csv"
+    # (README.md holds the models table too; its other tables are compared whole in their files.)
+    sed -i -E 's/\| [^|]* \| [^|]* \|$/|/' "$d/models.md" "$d/README.md"
+  done
+  same "paper --scale small (all but the timings)" "$work/old/paper --scale small" \
+    "$work/new/paper --scale small"
 fi
 [ $differs = 0 ] && echo "all the same" || echo "some outputs differ"
 exit $differs

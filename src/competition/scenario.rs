@@ -312,15 +312,39 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
     let at = |field: &str| field_and_elements(text, field).map_or((1, 1), |(p, _)| p);
     s.check()
         .map_err(|(field, m)| FileError::invalid(path, at(field).0, at(field).1, m))?;
-    // Overrides are checked as the command line's.
-    let cli = |m: String| FileError {
+    apply_overrides(&mut s, overrides)?;
+    s.check().map_err(|(_, m)| command_line(m))?;
+    let level = scenario_level(&s, text, path)?;
+    let mix = s
+        .parts
+        .clone()
+        .or_else(|| rules::round_mix(s.round))
+        .unwrap_or_default();
+    Ok(Prepared {
+        scenario: s,
+        path: path.to_path_buf(),
+        text: text.to_string(),
+        overrides: overrides.clone(),
+        level: Arc::new(level),
+        mix,
+    })
+}
+
+/// A problem with the command line's overrides, as `FileError` says it.
+fn command_line(message: String) -> FileError {
+    FileError {
         path: "command line".into(),
         problems: vec![crate::io::Located {
             line: 1,
             col: 1,
-            message: m,
+            message,
         }],
-    };
+    }
+}
+
+/// The command line's overrides applied to `s`, each checked as the command line's.
+fn apply_overrides(s: &mut Scenario, overrides: &Overrides) -> Result<(), FileError> {
+    let cli = command_line;
     if let Some(seed) = overrides.seed {
         s.seed = seed;
     }
@@ -372,7 +396,13 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
             "detector: OpenCV is not built in (build with --features opencv)".into(),
         ));
     }
-    s.check().map_err(|(_, m)| cli(m))?;
+    Ok(())
+}
+
+/// The level the scenario plays on (its path relative to the scenario's folder), with the
+/// scenario's camera and odometry; a problem in it is said at the scenario's field that led there.
+fn scenario_level(s: &Scenario, text: &str, path: &Path) -> Result<LoadedLevel, FileError> {
+    let at = |field: &str| field_and_elements(text, field).map_or((1, 1), |(p, _)| p);
     let base = path.parent().unwrap_or(Path::new("."));
     let level_path = base.join(&s.level);
     let mut level = crate::level::load(&level_path).map_err(|mut e| {
@@ -405,17 +435,5 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
     if let Some(o) = &s.odometry {
         level.robot.odometry = o.clone();
     }
-    let mix = s
-        .parts
-        .clone()
-        .or_else(|| rules::round_mix(s.round))
-        .unwrap_or_default();
-    Ok(Prepared {
-        scenario: s,
-        path: path.to_path_buf(),
-        text: text.to_string(),
-        overrides: overrides.clone(),
-        level: Arc::new(level),
-        mix,
-    })
+    Ok(level)
 }

@@ -7,9 +7,7 @@ use super::{CliError, CliResult, write_file};
 use crate::competition::report::MatchReport;
 use crate::competition::scenario::{self, Overrides, Prepared};
 use crate::competition::{self, Options, Outcome, Record};
-use crate::level::LoadedLevel;
 use crate::ml::MlError;
-use crate::ml::model::Model;
 use crate::model_store::ModelStore;
 use std::sync::Arc;
 
@@ -207,27 +205,29 @@ fn run_sweep(a: MatchArgs) -> CliResult {
         );
     }
     let log = |s: &str| eprintln!("{s}");
-    // The default ML model is made (or read) once, before the matches share it.
-    let store = ModelStore::user();
-    let model = std::sync::OnceLock::<Arc<Model>>::new();
-    let default_model = |level: &LoadedLevel| -> Result<Arc<Model>, MlError> {
-        if let Some(m) = model.get() {
-            return Ok(m.clone());
+    // The default ML model is made (or read) once, before the matches share it: a pair needs it
+    // when one of its localizers does, and the sweep's columns are every pair's localizers.
+    let model = match pairs.first() {
+        Some((s, l)) if sweep.columns.iter().any(|c| c.needs_model()) => {
+            let prep = sweep.prepare(*s, l).map_err(CliError::input)?;
+            let m = ModelStore::user()
+                .default_ml2(&prep.level, &log)
+                .map_err(|e| CliError::failed(e.to_string()))?;
+            Some(Arc::new(m))
         }
-        let m = Arc::new(store.default_ml2(level, &log)?);
-        Ok(model.get_or_init(|| m).clone())
+        _ => None,
     };
-    if let Some((s, l)) = pairs.first() {
-        let prep = sweep.prepare(*s, l).map_err(CliError::input)?;
-        competition::localizer_specs(&prep, || default_model(&prep.level))
-            .map_err(|e| CliError::failed(e.to_string()))?;
-    }
+    let default_model = || {
+        model
+            .clone()
+            .ok_or_else(|| MlError::Data("no pair of the sweep needs an ML model".into()))
+    };
     let started = std::time::Instant::now();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let play_one =
         |(seed, loc): &(u64, String)| -> Result<crate::competition::sweep::Row, CliError> {
             let prep = sweep.prepare(*seed, loc).map_err(CliError::input)?;
-            let specs = competition::localizer_specs(&prep, || default_model(&prep.level))
+            let specs = competition::localizer_specs(&prep, default_model)
                 .map_err(|e| CliError::failed(e.to_string()))?;
             let outcome = competition::play(&prep, &specs, &Options::default(), |_| {});
             let row = sweep.row(*seed, loc, &outcome.report);

@@ -526,7 +526,9 @@ impl AttemptWatch {
     fn observe(&mut self, w: &World, trajectories: bool) {
         let clock = *w.resource::<Clock>();
         let truth = w.resource::<Physics>().robot_pose();
-        let estimates = w.resource::<Estimates>();
+        // The report's error sums and trajectories are the estimators'; the truth is what they
+        // are measured against.
+        let estimators = w.resource::<Estimates>().estimators();
         let frame = w
             .resource::<CameraSensor>()
             .latest
@@ -535,12 +537,7 @@ impl AttemptWatch {
         // The roster's names, from the first tick's estimates (once: a run of the truth alone
         // has no error sums, and its trajectory must not start over every tick).
         if std::mem::take(&mut self.first) {
-            self.sums = estimates
-                .0
-                .iter()
-                .filter(|e| e.id != LocalizerId::Truth)
-                .map(|e| ErrorSums::new(e.id))
-                .collect();
+            self.sums = estimators.iter().map(|e| ErrorSums::new(e.id)).collect();
             if trajectories {
                 self.traj = std::iter::once(LocalizerId::Truth)
                     .chain(self.sums.iter().map(|s| s.name))
@@ -548,11 +545,7 @@ impl AttemptWatch {
                     .collect();
             }
         }
-        for (sum, e) in self
-            .sums
-            .iter_mut()
-            .zip(estimates.0.iter().filter(|e| e.id != LocalizerId::Truth))
-        {
+        for (sum, e) in self.sums.iter_mut().zip(estimators.iter()) {
             if let Some(p) = e.estimate {
                 sum.add(pose_error(&p.pose, &truth));
                 if frame {
@@ -565,10 +558,7 @@ impl AttemptWatch {
         if trajectories {
             let t = clock.time();
             self.traj[0].1.push((t, truth));
-            for (tr, e) in self.traj[1..]
-                .iter_mut()
-                .zip(estimates.0.iter().filter(|e| e.id != LocalizerId::Truth))
-            {
+            for (tr, e) in self.traj[1..].iter_mut().zip(estimators.iter()) {
                 if let Some(p) = e.estimate {
                     tr.1.push((t, p.pose));
                 }

@@ -48,7 +48,8 @@ run_both() { # name, then the arguments; each binary's outputs go under $work/{o
     "$bin" "${args[@]}" > "$out/stdout" 2> "$out/stderr" || echo "exit $?" >> "$out/stdout"
     # Progress and timings are not outputs.
     : > "$out/stderr"
-    sed -i -E '/^simulated .* in .* s \(.*real time\)$/d; /^[0-9]+ matches in .* s/d' "$out/stdout"
+    sed -i -E '/^simulated .* in .* s \(.*real time\)$/d; /^[0-9]+ matches in .* s/d
+      /: tables written in [0-9.]+ s$/d' "$out/stdout"
     # Nor are the output folder's own names.
     sed -i "s#$out#OUT#g" "$out/stdout"
   done

@@ -702,9 +702,9 @@ fn a_run_with_takeovers_replays_byte_for_byte() {
     let prep = scenario::load(&path, &overrides).unwrap();
     let specs = common::localizer_specs(&prep);
     let (run, mut setup) = MatchRun::new(Arc::new(prep.clone()), specs, None, false);
-    let switch = TakeoverSwitch::new(false, prep.scenario.driver_id());
+    let switch = TakeoverSwitch::new(false, prep.driver);
     let takeover = TakeoverSetup {
-        autopilot: prep.scenario.autopilot_setup(),
+        autopilot: prep.autopilot_setup(),
         switch: switch.clone(),
         truth: false,
     };

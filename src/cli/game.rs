@@ -143,7 +143,49 @@ pub fn run_match(a: MatchArgs) -> CliResult {
 
 /// `rafsim match SCENARIO --seeds … [--localizer A,B] [--csv F] [--shard K/N | --merge …]`.
 fn run_sweep(a: MatchArgs) -> CliResult {
-    use crate::competition::sweep::{Sweep, parse_seeds, shard_of};
+    use crate::competition::sweep::shard_of;
+    let sweep = sweep_of(&a)?;
+    if !a.merge.is_empty() {
+        return merge_shards(&sweep, &a);
+    }
+    let shard = super::shard::resolve(a.shard.as_deref(), &|k| std::env::var(k).ok())?;
+    let pairs = shard_of(&sweep.pairs(), shard);
+    if shard.1 > 1 {
+        eprintln!(
+            "shard {}/{}: {} of {} pairs",
+            shard.0,
+            shard.1,
+            pairs.len(),
+            sweep.seeds.len() * sweep.localizers.len()
+        );
+    }
+    let model = sweep_model(&sweep, &pairs)?;
+    let started = std::time::Instant::now();
+    let rows = play_pairs(&sweep, &pairs, model)?;
+    print!("{}", sweep.table(&rows));
+    println!(
+        "{} matches in {:.1} s on {} threads",
+        rows.len(),
+        started.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
+    );
+    if let Some(out) = &a.csv {
+        write_file(out, sweep.csv(&rows).as_bytes())?;
+    }
+    let failed = rows.iter().filter(|r| !r.passed).count();
+    if failed > 0 {
+        return Err(CliError::failed(format!(
+            "expectations failed in {failed} of {} matches",
+            rows.len()
+        )));
+    }
+    Ok(())
+}
+
+/// The sweep the arguments ask for (one match's flags refused), over the scenario's own driver
+/// unless `--localizer` names others.
+fn sweep_of(a: &MatchArgs) -> Result<crate::competition::sweep::Sweep, CliError> {
+    use crate::competition::sweep::{Sweep, parse_seeds};
     for (given, flag) in [
         (a.report.is_some(), "--report"),
         (a.trajectories.is_some(), "--trajectories"),
@@ -173,41 +215,38 @@ fn run_sweep(a: MatchArgs) -> CliResult {
                 .driver,
         ],
     };
-    let sweep = Sweep::new(&a.scenario, base, seeds, localizers).map_err(CliError::input)?;
-    if !a.merge.is_empty() {
-        let mut shards = Vec::new();
-        for p in &a.merge {
-            let text = std::fs::read_to_string(p)
-                .map_err(|e| CliError::input(crate::io::FileError::io(p, &e)))?;
-            shards.push((p.display().to_string(), text));
-        }
-        let merged = sweep.merge(&shards).map_err(CliError::input)?;
-        if let Some(out) = &a.csv {
-            write_file(out, merged.as_bytes())?;
-            println!(
-                "{}: {} pairs from {} shards",
-                out.display(),
-                merged.lines().count() - 1,
-                shards.len()
-            );
-        }
-        return Ok(());
+    Sweep::new(&a.scenario, base, seeds, localizers).map_err(CliError::input)
+}
+
+/// `--merge`: the shards' CSVs joined into `--csv`.
+fn merge_shards(sweep: &crate::competition::sweep::Sweep, a: &MatchArgs) -> CliResult {
+    let mut shards = Vec::new();
+    for p in &a.merge {
+        let text = std::fs::read_to_string(p)
+            .map_err(|e| CliError::input(crate::io::FileError::io(p, &e)))?;
+        shards.push((p.display().to_string(), text));
     }
-    let shard = super::shard::resolve(a.shard.as_deref(), &|k| std::env::var(k).ok())?;
-    let pairs = shard_of(&sweep.pairs(), shard);
-    if shard.1 > 1 {
-        eprintln!(
-            "shard {}/{}: {} of {} pairs",
-            shard.0,
-            shard.1,
-            pairs.len(),
-            sweep.seeds.len() * sweep.localizers.len()
+    let merged = sweep.merge(&shards).map_err(CliError::input)?;
+    if let Some(out) = &a.csv {
+        write_file(out, merged.as_bytes())?;
+        println!(
+            "{}: {} pairs from {} shards",
+            out.display(),
+            merged.lines().count() - 1,
+            shards.len()
         );
     }
+    Ok(())
+}
+
+/// The default ML model, made (or read) once before the matches share it: a pair needs it
+/// when one of its localizers does, and the sweep's columns are every pair's localizers.
+fn sweep_model(
+    sweep: &crate::competition::sweep::Sweep,
+    pairs: &[(u64, String)],
+) -> Result<Option<Arc<crate::ml::model::Model>>, CliError> {
     let log = |s: &str| eprintln!("{s}");
-    // The default ML model is made (or read) once, before the matches share it: a pair needs it
-    // when one of its localizers does, and the sweep's columns are every pair's localizers.
-    let model = match pairs.first() {
+    Ok(match pairs.first() {
         Some((s, l)) if sweep.columns.iter().any(|c| c.needs_model()) => {
             let prep = sweep.prepare(*s, l).map_err(CliError::input)?;
             let m = ModelStore::user()
@@ -216,13 +255,20 @@ fn run_sweep(a: MatchArgs) -> CliResult {
             Some(Arc::new(m))
         }
         _ => None,
-    };
+    })
+}
+
+/// Every pair's match, one per core, in the pairs' order.
+fn play_pairs(
+    sweep: &crate::competition::sweep::Sweep,
+    pairs: &[(u64, String)],
+    model: Option<Arc<crate::ml::model::Model>>,
+) -> Result<Vec<crate::competition::sweep::Row>, CliError> {
     let default_model = || {
         model
             .clone()
-            .ok_or_else(|| MlError::Data("no pair of the sweep needs an ML model".into()))
+            .ok_or_else(|| MlError::NoModel("no pair of the sweep needs an ML model".into()))
     };
-    let started = std::time::Instant::now();
     let done = std::sync::atomic::AtomicUsize::new(0);
     let play_one =
         |(seed, loc): &(u64, String)| -> Result<crate::competition::sweep::Row, CliError> {
@@ -248,25 +294,7 @@ fn run_sweep(a: MatchArgs) -> CliResult {
     };
     #[cfg(target_arch = "wasm32")]
     let rows: Vec<_> = pairs.iter().map(play_one).collect();
-    let rows: Vec<crate::competition::sweep::Row> = rows.into_iter().collect::<Result<_, _>>()?;
-    print!("{}", sweep.table(&rows));
-    println!(
-        "{} matches in {:.1} s on {} threads",
-        rows.len(),
-        started.elapsed().as_secs_f64(),
-        rayon::current_num_threads()
-    );
-    if let Some(out) = &a.csv {
-        write_file(out, sweep.csv(&rows).as_bytes())?;
-    }
-    let failed = rows.iter().filter(|r| !r.passed).count();
-    if failed > 0 {
-        return Err(CliError::failed(format!(
-            "expectations failed in {failed} of {} matches",
-            rows.len()
-        )));
-    }
-    Ok(())
+    rows.into_iter().collect()
 }
 
 pub fn run_replay(a: ReplayArgs) -> CliResult {

@@ -99,14 +99,14 @@ pub fn localizer_specs(
     prep: &Prepared,
     model: impl FnOnce() -> Result<Arc<Model>, MlError>,
 ) -> Result<Vec<LocalizerSpec>, MlError> {
-    let ids = prep.scenario.localizers();
+    let ids = &prep.localizers;
     let model = if ids.iter().any(|l| l.needs_model()) {
         Some(model()?)
     } else {
         None
     };
-    ids.into_iter()
-        .map(|l| LocalizerSpec::of(l, model.as_ref()))
+    ids.iter()
+        .map(|&l| LocalizerSpec::of(l, model.as_ref()))
         .collect()
 }
 
@@ -150,7 +150,7 @@ pub fn attempt_setup(
     setup.vision = needs_camera.then_some(prep.overrides.detector.unwrap_or(Backend::Rust));
     setup.controller = match replay {
         Some(r) => ControllerSetup::Replay(Arc::new(r.commands.clone())),
-        None => ControllerSetup::Custom(Arc::new(s.autopilot_setup())),
+        None => ControllerSetup::Custom(Arc::new(prep.autopilot_setup())),
     };
     let hz = f64::from(setup.config.tick_hz);
     setup.max_ticks = Some(((time_limit + s.rules.start_delay + SLACK_S) * hz).ceil() as u64);
@@ -368,8 +368,8 @@ fn judge(
             round: s.round,
             mix: prep.mix.clone(),
             seed: s.seed,
-            driver: s.driver_id(),
-            localizers: s.localizers(),
+            driver: prep.driver,
+            localizers: prep.localizers.clone(),
             camera: prep.level.camera.name.clone(),
             camera_hz: s.camera_hz,
             noise_sigma: s.camera_noise.noise_sigma,
@@ -671,12 +671,16 @@ pub fn tum(poses: &[(f64, Pose2)]) -> String {
 /// Writes each trajectory as `{dir}/{name}.tum` ([`tum`]), the folder made first: what
 /// `rafsim match --trajectories` and the window's export write. Says which file failed.
 #[cfg(not(target_arch = "wasm32"))]
-pub fn write_tum(dir: &std::path::Path, trajectories: &[Trajectory]) -> Result<(), String> {
-    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+pub fn write_tum(
+    dir: &std::path::Path,
+    trajectories: &[Trajectory],
+) -> Result<(), crate::io::WriteError> {
+    use crate::io::WriteError;
+    std::fs::create_dir_all(dir).map_err(|e| WriteError::new(dir, e))?;
     for (name, poses) in trajectories {
         let path = dir.join(format!("{name}.tum"));
         crate::io::write_atomic(&path, tum(poses).as_bytes())
-            .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+            .map_err(|e| WriteError::file(&path, e))?;
     }
     Ok(())
 }

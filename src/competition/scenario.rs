@@ -176,35 +176,36 @@ pub struct Prepared {
     pub level: Arc<LoadedLevel>,
     /// The parts' types, in the order the referee lays them out before the draw.
     pub mix: Vec<PartKind>,
+    /// The localizer the autopilot steers on (the scenario's `driver`, checked).
+    pub driver: LocalizerId,
+    /// Every localizer of the run, the driver and those compared, each once, in the order of
+    /// [`LOCALIZERS`] (so the report's order does not depend on how the file lists them).
+    pub localizers: Vec<LocalizerId>,
 }
 
-impl Scenario {
+impl Prepared {
     /// The autopilot this scenario asks for: steering on its driver, with its tuning.
     pub fn autopilot_setup(&self) -> crate::competition::autopilot::AutopilotSetup {
         crate::competition::autopilot::AutopilotSetup {
-            localizer: self.driver_id(),
-            cruise: self.autopilot.cruise,
-            dock_speed: self.autopilot.dock_speed,
+            localizer: self.driver,
+            cruise: self.scenario.autopilot.cruise,
+            dock_speed: self.scenario.autopilot.dock_speed,
             ..Default::default()
         }
     }
+}
 
-    /// Every localizer of the run, the driver and those compared, each once, in the order of
-    /// [`LOCALIZERS`] (so the report's order does not depend on how the file lists them).
-    pub fn localizers(&self) -> Vec<LocalizerId> {
-        // A loaded scenario's names are all known (`check`); none is left out here.
-        let mut out: Vec<LocalizerId> = std::iter::once(&self.driver)
-            .chain(&self.compare)
-            .filter_map(|n| n.parse().ok())
-            .collect();
+impl Scenario {
+    /// Every localizer of the run ([`Prepared::localizers`]), or the first unknown name's field
+    /// and message.
+    fn localizers(&self) -> Result<Vec<LocalizerId>, (&'static str, String)> {
+        let mut out = std::iter::once(("driver", &self.driver))
+            .chain(self.compare.iter().map(|n| ("compare", n)))
+            .map(|(field, n)| scenario_localizer(n).map_err(|e| (field, e)))
+            .collect::<Result<Vec<_>, _>>()?;
         out.sort();
         out.dedup();
-        out
-    }
-
-    /// The localizer the autopilot steers on.
-    pub fn driver_id(&self) -> LocalizerId {
-        scenario_localizer(&self.driver).unwrap_or(LocalizerId::Truth)
+        Ok(out)
     }
 
     /// The first problem with the values, with the field it is in.
@@ -223,13 +224,7 @@ impl Scenario {
                 format!("parts: 1 to 4 (one per incoming slot), got {}", parts.len()),
             ));
         }
-        for (field, name) in std::iter::once(("driver", &self.driver))
-            .chain(self.compare.iter().map(|n| ("compare", n)))
-        {
-            if let Err(e) = scenario_localizer(name) {
-                return Err((field, e));
-            }
-        }
+        let localizers = self.localizers()?;
         if let Some(o) = &self.odometry {
             let probe = crate::robot::RobotConfig {
                 odometry: o.clone(),
@@ -247,7 +242,7 @@ impl Scenario {
         if self.camera_hz > 120 {
             return Err(("camera_hz", "camera_hz must be at most 120".into()));
         }
-        if self.camera_hz == 0 && self.localizers().iter().any(|l| l.uses_camera()) {
+        if self.camera_hz == 0 && localizers.iter().any(|l| l.uses_camera()) {
             return Err((
                 "camera_hz",
                 "the camera localizers need camera_hz above 0".into(),
@@ -283,7 +278,7 @@ impl Scenario {
             return Err(("expect", "max_run_time must be positive".into()));
         }
         for (name, e) in &self.expect.max_mean_position_error {
-            if !self.localizers().iter().any(|l| l.name() == name) {
+            if !localizers.iter().any(|l| l.name() == name) {
                 return Err((
                     "expect",
                     format!("max_mean_position_error names `{name}`, which does not run"),
@@ -314,6 +309,8 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
         .map_err(|(field, m)| FileError::invalid(path, at(field).0, at(field).1, m))?;
     apply_overrides(&mut s, overrides)?;
     s.check().map_err(|(_, m)| command_line(m))?;
+    let localizers = s.localizers().map_err(|(_, m)| command_line(m))?;
+    let driver = scenario_localizer(&s.driver).map_err(command_line)?;
     let level = scenario_level(&s, text, path)?;
     let mix = s
         .parts
@@ -327,6 +324,8 @@ pub fn prepare(text: &str, path: &Path, overrides: &Overrides) -> Result<Prepare
         overrides: overrides.clone(),
         level: Arc::new(level),
         mix,
+        driver,
+        localizers,
     })
 }
 

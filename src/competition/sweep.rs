@@ -89,7 +89,7 @@ impl Sweep {
         for l in &localizers {
             let prep = scenario::prepare(&text, path, &Self::overrides_of(&base, 0, l))?;
             // The truth has no error of its own: the report leaves it out.
-            for n in prep.scenario.localizers() {
+            for &n in &prep.localizers {
                 if n != LocalizerId::Truth && !columns.contains(&n) {
                     columns.push(n);
                 }

@@ -3,11 +3,14 @@
 
 use std::time::Duration;
 
+use super::GuiError;
+
 /// Whether an X server answers at `$DISPLAY` (winit would panic without one).
-pub fn display_available() -> Result<(), String> {
+pub fn display_available() -> Result<(), GuiError> {
+    let no = |why: String| GuiError::NoDisplay(why);
     let display = std::env::var("DISPLAY").unwrap_or_default();
     if display.is_empty() {
-        return Err("no display ($DISPLAY is not set)".into());
+        return Err(no("no display ($DISPLAY is not set)".into()));
     }
     #[cfg(unix)]
     {
@@ -17,7 +20,7 @@ pub fn display_available() -> Result<(), String> {
             .split('.')
             .next()
             .and_then(|n| n.parse().ok())
-            .ok_or_else(|| format!("$DISPLAY `{display}` is not a display name"))?;
+            .ok_or_else(|| no(format!("$DISPLAY `{display}` is not a display name")))?;
         let reachable = if host.is_empty() || host == "unix" {
             std::os::unix::net::UnixStream::connect(format!("/tmp/.X11-unix/X{n}")).is_ok()
         } else {
@@ -25,13 +28,13 @@ pub fn display_available() -> Result<(), String> {
                 &std::net::ToSocketAddrs::to_socket_addrs(&(host, 6000 + n))
                     .ok()
                     .and_then(|mut a| a.next())
-                    .ok_or_else(|| format!("$DISPLAY `{display}`: unknown host"))?,
+                    .ok_or_else(|| no(format!("$DISPLAY `{display}`: unknown host")))?,
                 Duration::from_secs(2),
             )
             .is_ok()
         };
         if !reachable {
-            return Err(format!("no X server answers at $DISPLAY `{display}`"));
+            return Err(no(format!("no X server answers at $DISPLAY `{display}`")));
         }
     }
     Ok(())

@@ -5,9 +5,11 @@ use bevy::prelude::*;
 
 use std::path::PathBuf;
 
+use super::error::GuiError;
 use super::panels;
 use super::script::report_json;
 use crate::competition;
+use crate::io::WriteError;
 use crate::localization::LocalizerId;
 use crate::sim::Clock;
 
@@ -24,14 +26,14 @@ fn exports(world: &mut World) {
     };
     let tick = world.get_resource::<Clock>().map_or(0, |c| c.tick);
     let dir = PathBuf::from("out");
-    let result: Result<String, String> = (|| {
-        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let result: Result<String, GuiError> = (|| {
+        std::fs::create_dir_all(&dir).map_err(|e| WriteError::new(&dir, e))?;
         match what {
             Export::Report => {
                 let json = report_json(world);
                 let path = dir.join(format!("report-{tick}.json"));
                 crate::io::write_atomic(&path, json.as_bytes())
-                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                    .map_err(|e| WriteError::new(&path, e))?;
                 Ok(path.display().to_string())
             }
             Export::Trajectories => {
@@ -75,7 +77,7 @@ fn exports(world: &mut World) {
                               mut panel: ResMut<PanelState>| {
                             panel.message = match save_png(&shot.image, &target) {
                                 Ok(()) => format!("wrote {}", target.display()),
-                                Err(e) => e,
+                                Err(e) => e.to_string(),
                             };
                         },
                     );
@@ -90,18 +92,17 @@ fn exports(world: &mut World) {
 }
 
 /// Encodes a captured screenshot as PNG (RGB) and writes it atomically.
-pub(super) fn save_png(image: &Image, path: &std::path::Path) -> Result<(), String> {
+pub(super) fn save_png(image: &Image, path: &std::path::Path) -> Result<(), GuiError> {
     let img = image
         .clone()
         .try_into_dynamic()
-        .map_err(|e| format!("screenshot: {e}"))?
+        .map_err(|e| GuiError::Screenshot(e.to_string()))?
         .to_rgb8();
     let mut bytes = Vec::new();
     img.write_to(
         &mut std::io::Cursor::new(&mut bytes),
         image::ImageFormat::Png,
     )
-    .map_err(|e| format!("screenshot: {e}"))?;
-    crate::io::write_atomic(path, &bytes)
-        .map_err(|e| format!("{}: cannot write: {e}", path.display()))
+    .map_err(|e| GuiError::Screenshot(e.to_string()))?;
+    crate::io::write_atomic(path, &bytes).map_err(|e| WriteError::file(path, e).into())
 }

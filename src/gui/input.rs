@@ -66,7 +66,7 @@ fn apply_ui(
                 panel.message = "settings applied: the run starts again".into();
                 ui.apply(controls::Action::Restart, 0);
             }
-            Err(e) => panel.message = e,
+            Err(e) => panel.message = e.to_string(),
         }
     }
     if ui.restart {

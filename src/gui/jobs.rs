@@ -14,6 +14,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 
 use bevy::prelude::*;
 
+use super::GuiError;
 use super::session::Session;
 use crate::field::Field;
 use crate::localization::Roster;
@@ -31,7 +32,7 @@ pub(super) fn plugin(app: &mut App) {
 }
 
 /// What a finished job gives: the model, its rows and training rows, or why it failed.
-type JobResult = Result<(Model, usize, usize), String>;
+type JobResult = Result<(Model, usize, usize), crate::ml::MlError>;
 
 /// Work on a thread of its own, with the share done (0 to 1) and its result when it is over:
 /// the jobs panel's training and the "what if" frames rendered again.
@@ -48,7 +49,7 @@ impl<T: Send + 'static> Background<T> {
     pub fn spawn(
         name: &str,
         work: impl FnOnce(&(dyn Fn(f32) + Sync)) -> T + Send + 'static,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, GuiError> {
         let progress = Arc::new(AtomicU32::new(0));
         let result = Arc::new(std::sync::Mutex::new(None));
         let (p, r) = (progress.clone(), result.clone());
@@ -60,7 +61,7 @@ impl<T: Send + 'static> Background<T> {
                     *slot = Some(out);
                 }
             })
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| GuiError::Thread(e.to_string()))?;
         Ok(Self { progress, result })
     }
 
@@ -69,8 +70,10 @@ impl<T: Send + 'static> Background<T> {
     pub fn spawn(
         _name: &str,
         _work: impl FnOnce(&(dyn Fn(f32) + Sync)) -> T + Send + 'static,
-    ) -> Result<Self, String> {
-        Err("background work needs threads: not in the browser build".into())
+    ) -> Result<Self, GuiError> {
+        Err(GuiError::NotInBrowser(
+            "background work needs threads: not in the browser build".into(),
+        ))
     }
 
     /// The share done.
@@ -203,7 +206,7 @@ fn start(jobs: &mut Jobs, level: Arc<crate::level::LoadedLevel>) {
         return;
     }
     let spawned = Background::spawn("rafsim-job", move |progress| {
-        crate::model_store::train_ml2(&level, &how, progress).map_err(|e| e.to_string())
+        crate::model_store::train_ml2(&level, &how, progress)
     });
     match spawned {
         Ok(job) => {

@@ -26,6 +26,7 @@ pub mod controls;
 mod dev_tools;
 #[cfg(not(target_arch = "wasm32"))]
 mod display;
+mod error;
 #[cfg(not(target_arch = "wasm32"))]
 mod exports;
 mod input;
@@ -51,6 +52,7 @@ use crate::competition::{MatchPlugin, Record};
 use controls::{UiState, ViewMode};
 #[cfg(not(target_arch = "wasm32"))]
 pub use display::display_available;
+pub use error::GuiError;
 use script::Script;
 pub use session::{Session, free_play_text};
 
@@ -118,7 +120,7 @@ pub fn play(opts: PlayOptions) -> Result<(), PlayError> {
     ui.localizer = session
         .steerable
         .iter()
-        .position(|n| *n == session.prep.scenario.driver_id())
+        .position(|n| *n == session.prep.driver)
         .unwrap_or(0);
     let outbox = Outbox::default();
     let mut app = App::new();

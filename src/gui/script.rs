@@ -92,7 +92,7 @@ fn script(world: &mut World) {
                 move |shot: On<bevy::render::view::screenshot::ScreenshotCaptured>,
                       mut script: ResMut<Script>| {
                     if let Err(e) = save_png(&shot.image, &path) {
-                        script.failure = Some(e);
+                        script.failure = Some(e.to_string());
                     }
                     script.shot = ShotState::Saved;
                 },

@@ -8,7 +8,7 @@ use bevy::prelude::*;
 
 use super::panels;
 
-use super::{PlayError, PlayOptions};
+use super::{GuiError, PlayError, PlayOptions};
 use crate::competition::scenario::{self, Overrides, Prepared};
 use crate::competition::takeover::{TakeoverSetup, TakeoverSwitch};
 use crate::competition::{self, MatchRun, Record};
@@ -78,8 +78,8 @@ impl Session {
                 .map(Arc::new)
         })
         .map_err(|e| PlayError::Failed(e.to_string()))?;
-        let steerable = prep.scenario.localizers();
-        let switch = TakeoverSwitch::new(opts.autopilot, prep.scenario.driver_id());
+        let steerable = prep.localizers.clone();
+        let switch = TakeoverSwitch::new(opts.autopilot, prep.driver);
         Ok(Self {
             text,
             path,
@@ -93,7 +93,7 @@ impl Session {
     }
 
     /// Plays round `round` from now on (the same scenario otherwise).
-    pub(super) fn set_round(&mut self, round: u8) -> Result<(), String> {
+    pub(super) fn set_round(&mut self, round: u8) -> Result<(), GuiError> {
         if self.replay.is_some() || self.prep.scenario.round == round {
             return Ok(());
         }
@@ -104,9 +104,8 @@ impl Session {
     }
 
     /// Plays with `overrides` from the next restart on, once the scenario accepts them.
-    pub(super) fn prepare(&mut self, overrides: Overrides) -> Result<(), String> {
-        let prep =
-            scenario::prepare(&self.text, &self.path, &overrides).map_err(|e| e.to_string())?;
+    pub(super) fn prepare(&mut self, overrides: Overrides) -> Result<(), GuiError> {
+        let prep = scenario::prepare(&self.text, &self.path, &overrides)?;
         self.overrides = overrides;
         self.prep = Arc::new(prep);
         Ok(())
@@ -125,9 +124,12 @@ impl Session {
 
     /// Plays with `settings` from the next restart on (the scenario checks them as it checks
     /// the command line's). The ML localizers keep their model.
-    pub(super) fn apply_settings(&mut self, settings: &panels::RunSettings) -> Result<(), String> {
+    pub(super) fn apply_settings(
+        &mut self,
+        settings: &panels::RunSettings,
+    ) -> Result<(), GuiError> {
         if self.replay.is_some() {
-            return Err("a replay plays as it was recorded".into());
+            return Err(GuiError::Replay);
         }
         self.prepare(Overrides {
             camera: (!settings.camera.is_empty()).then(|| settings.camera.clone()),
@@ -149,9 +151,8 @@ impl Session {
         if self.replay.is_some() {
             return (run, setup);
         }
-        let s = &self.prep.scenario;
         let takeover = TakeoverSetup {
-            autopilot: s.autopilot_setup(),
+            autopilot: self.prep.autopilot_setup(),
             switch: self.switch.clone(),
             truth: self.steerable.contains(&LocalizerId::Truth),
         };

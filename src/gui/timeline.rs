@@ -10,11 +10,12 @@ use std::sync::Arc;
 
 use bevy::prelude::*;
 
+use super::GuiError;
 use super::controls::UiState;
 use super::jobs::Background;
 use crate::RunSetup;
 use crate::field::Field;
-use crate::localization::{EkfTuning, LocalizerSpec, Roster};
+use crate::localization::{EkfTuning, LocalizerId, LocalizerSpec, Roster};
 use crate::ml::model::Model;
 use crate::sim::{CameraFrame, CameraSensor, Clock};
 use crate::telemetry::EstimateLog;
@@ -117,9 +118,11 @@ impl WhatIf {
     }
 
     /// The run's localizers with the settings asked for.
-    fn roster(&self, setup: &RunSetup) -> Result<Roster, String> {
+    fn roster(&self, setup: &RunSetup) -> Result<Roster, GuiError> {
         if !self.tuning.is_valid() {
-            return Err("the EKF's noise and gate must be finite and not negative".into());
+            return Err(GuiError::Tuning(
+                "the EKF's noise and gate must be finite and not negative",
+            ));
         }
         let specs: Vec<LocalizerSpec> = match self.model_path.trim() {
             "" => setup.localizers.clone(),
@@ -142,15 +145,16 @@ impl WhatIf {
 }
 
 #[cfg(not(target_arch = "wasm32"))]
-fn load_model(path: &str) -> Result<Arc<Model>, String> {
-    Model::load(std::path::Path::new(path), None)
-        .map(Arc::new)
-        .map_err(|e| format!("{path}: {e}"))
+fn load_model(path: &str) -> Result<Arc<Model>, GuiError> {
+    // The model's error names its file.
+    Ok(Arc::new(Model::load(std::path::Path::new(path), None)?))
 }
 
 #[cfg(target_arch = "wasm32")]
-fn load_model(path: &str) -> Result<Arc<Model>, String> {
-    Err(format!("{path}: no model files in the browser"))
+fn load_model(path: &str) -> Result<Arc<Model>, GuiError> {
+    Err(GuiError::NotInBrowser(format!(
+        "{path}: no model files in the browser"
+    )))
 }
 
 /// Renders the timeline's frame again when the tick it shows moves to another frame.
@@ -210,61 +214,11 @@ pub fn what_if(
     let (Some(live), Some(setup)) = (live, setup) else {
         return;
     };
-    if std::mem::take(&mut w.asked) {
-        let roster = w.roster(&setup);
-        w.clear();
-        w.generation = live.generation;
-        match roster {
-            // The roster is built again once the frames are done: built now, it checks the
-            // settings before the long job, not after.
-            Ok(_) if w.frames_again => {
-                match (field, camera, perception.as_ref().and_then(|p| p.vision())) {
-                    (Some(field), Some(camera), Some(vision)) => {
-                        start_frames_job(&mut w, &live, &field, &camera, vision);
-                    }
-                    _ => w.status = "this run has no camera frames to detect again".into(),
-                }
-            }
-            Ok(roster) => {
-                w.rerun = Some(Rerun::new(roster));
-                w.status = "running the localizers again...".into();
-            }
-            Err(e) => {
-                w.status = e;
-                return;
-            }
-        }
+    if std::mem::take(&mut w.asked) && !ask(&mut w, &live, &setup, field, camera, perception) {
+        return;
     }
-    // A restart or the next attempt (the history's next generation): a rerun over the live
-    // history starts over on the new run; one over frames rendered again, which are of the
-    // last run, ends.
-    if (w.rerun.is_some() || w.frames_job.is_some()) && w.generation != live.generation {
-        w.generation = live.generation;
-        if w.again.is_some() || w.frames_job.is_some() {
-            w.clear();
-            w.status = "a new run began: the what-if over the last one's frames ended".into();
-            return;
-        }
-        if let Ok(roster) = w.roster(&setup) {
-            w.rerun = Some(Rerun::new(roster));
-            w.errors.clear();
-        }
-    }
-    // Frames rendered and detected again: the rerun starts on them once they are done.
-    if let Some(job) = &w.frames_job {
-        let Some(h) = job.take() else {
-            w.status = format!(
-                "rendering and detecting every frame again: {:.0} %",
-                100.0 * w.frames_progress().unwrap_or(0.0)
-            );
-            return;
-        };
-        w.frames_job = None;
-        w.again = Some(Arc::new(h));
-        match w.roster(&setup) {
-            Ok(roster) => w.rerun = Some(Rerun::new(roster)),
-            Err(e) => w.status = e,
-        }
+    if !follow_new_run(&mut w, &live, &setup) || !frames_done(&mut w, &setup) {
+        return;
     }
     let again = w.again.clone();
     let history: &History = again.as_deref().unwrap_or(&live);
@@ -280,21 +234,8 @@ pub fn what_if(
         return;
     }
     let Some(rerun) = &w.rerun else { return };
-    let ours = mean_errors(&rerun.log, history);
-    let names = rerun.log.names.clone();
-    let theirs = log.map(|l| (mean_errors(&l, history), l.names.clone()));
-    w.errors = names
-        .iter()
-        .zip(ours)
-        .map(|(n, e)| {
-            let run = theirs.as_ref().and_then(|(errs, ns)| {
-                ns.iter()
-                    .position(|m| m == n)
-                    .and_then(|i| errs.get(i).copied().flatten())
-            });
-            (*n, run, e)
-        })
-        .collect();
+    let errors = errors_beside_the_runs(&rerun.log, log.as_deref(), history);
+    w.errors = errors;
     w.errors_at = tick;
     w.status = if done && again.is_some() {
         format!(
@@ -306,6 +247,105 @@ pub fn what_if(
     } else {
         format!("what if: {:.0} %", 100.0 * progress)
     };
+}
+
+/// The what-if asked for: checks its settings and starts it (over frames rendered again, or
+/// over the run's own); false when it cannot start.
+fn ask(
+    w: &mut WhatIf,
+    live: &History,
+    setup: &RunSetup,
+    field: Option<Res<Field>>,
+    camera: Option<Res<CameraSensor>>,
+    perception: Option<Res<crate::vision::perception::Perception>>,
+) -> bool {
+    let roster = w.roster(setup);
+    w.clear();
+    w.generation = live.generation;
+    match roster {
+        // The roster is built again once the frames are done: built now, it checks the
+        // settings before the long job, not after.
+        Ok(_) if w.frames_again => {
+            match (field, camera, perception.as_ref().and_then(|p| p.vision())) {
+                (Some(field), Some(camera), Some(vision)) => {
+                    start_frames_job(w, live, &field, &camera, vision);
+                }
+                _ => w.status = "this run has no camera frames to detect again".into(),
+            }
+        }
+        Ok(roster) => {
+            w.rerun = Some(Rerun::new(roster));
+            w.status = "running the localizers again...".into();
+        }
+        Err(e) => {
+            w.status = e.to_string();
+            return false;
+        }
+    }
+    true
+}
+
+/// A restart or the next attempt (the history's next generation): a rerun over the live
+/// history starts over on the new run; one over frames rendered again, which are of the
+/// last run, ends (false).
+fn follow_new_run(w: &mut WhatIf, live: &History, setup: &RunSetup) -> bool {
+    if (w.rerun.is_some() || w.frames_job.is_some()) && w.generation != live.generation {
+        w.generation = live.generation;
+        if w.again.is_some() || w.frames_job.is_some() {
+            w.clear();
+            w.status = "a new run began: the what-if over the last one's frames ended".into();
+            return false;
+        }
+        if let Ok(roster) = w.roster(setup) {
+            w.rerun = Some(Rerun::new(roster));
+            w.errors.clear();
+        }
+    }
+    true
+}
+
+/// Frames rendered and detected again: the rerun starts on them once they are done (false
+/// while they are not).
+fn frames_done(w: &mut WhatIf, setup: &RunSetup) -> bool {
+    if let Some(job) = &w.frames_job {
+        let Some(h) = job.take() else {
+            w.status = format!(
+                "rendering and detecting every frame again: {:.0} %",
+                100.0 * w.frames_progress().unwrap_or(0.0)
+            );
+            return false;
+        };
+        w.frames_job = None;
+        w.again = Some(Arc::new(h));
+        match w.roster(setup) {
+            Ok(roster) => w.rerun = Some(Rerun::new(roster)),
+            Err(e) => w.status = e.to_string(),
+        }
+    }
+    true
+}
+
+/// Each of the rerun's localizers: the run's mean error and the what-if's.
+fn errors_beside_the_runs(
+    ours: &EstimateLog,
+    theirs: Option<&EstimateLog>,
+    history: &History,
+) -> Vec<(LocalizerId, Option<f64>, Option<f64>)> {
+    let names = ours.names.clone();
+    let ours = mean_errors(ours, history);
+    let theirs = theirs.map(|l| (mean_errors(l, history), l.names.clone()));
+    names
+        .iter()
+        .zip(ours)
+        .map(|(n, e)| {
+            let run = theirs.as_ref().and_then(|(errs, ns)| {
+                ns.iter()
+                    .position(|m| m == n)
+                    .and_then(|i| errs.get(i).copied().flatten())
+            });
+            (*n, run, e)
+        })
+        .collect()
 }
 
 /// Renders and detects every frame of the run so far again, with the settings asked for, on a
@@ -338,5 +378,52 @@ fn start_frames_job(
             w.status = "rendering and detecting every frame again...".into();
         }
         Err(e) => w.status = format!("could not start: {e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The what-if's model file, when it cannot be read: said once with its path (the model's
+    /// error names the file; the panel said the path twice before the error was typed), and
+    /// mended by training one.
+    #[test]
+    fn a_model_file_that_cannot_be_read_is_said_with_its_path_once() {
+        let dir = crate::io::TempDir::new().unwrap();
+        let path = dir.path().join("none.model");
+        let e = load_model(path.to_str().unwrap()).unwrap_err();
+        let said = e.to_string();
+        assert!(
+            said.starts_with(&format!("{}: cannot read: ", path.display())),
+            "{said}"
+        );
+        assert_eq!(said.matches("none.model").count(), 1, "{said}");
+        assert!(
+            matches!(e, GuiError::Ml(ref m) if m.mended_by_making_again()),
+            "{e:?}"
+        );
+    }
+
+    /// Settings the EKF cannot take are refused before a rerun starts.
+    #[test]
+    fn tuning_out_of_range_is_refused() {
+        let mut w = WhatIf::default();
+        w.tuning.gate = f64::NAN;
+        let level = std::sync::Arc::new(
+            crate::level::load(std::path::Path::new(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/levels/robotatfactory4.ron"
+            )))
+            .unwrap(),
+        );
+        let Err(e) = w.roster(&RunSetup::new(level)) else {
+            panic!("a NaN gate was taken");
+        };
+        assert!(matches!(e, GuiError::Tuning(_)), "{e:?}");
+        assert_eq!(
+            e.to_string(),
+            "the EKF's noise and gate must be finite and not negative"
+        );
     }
 }

@@ -14,6 +14,18 @@ struct Scanner<'a> {
 }
 
 impl<'a> Scanner<'a> {
+    /// Past the character here: a whole string, or one character, keeping `depth` (the
+    /// brackets open) up to date.
+    fn step_over(&mut self, depth: &mut usize) {
+        match self.s[self.i] {
+            b'"' => return self.skip_string(),
+            b'(' | b'[' | b'{' => *depth += 1,
+            b')' | b']' | b'}' => *depth = depth.saturating_sub(1),
+            _ => {}
+        }
+        self.bump();
+    }
+
     fn bump(&mut self) {
         if self.s[self.i] == b'\n' {
             self.line += 1;
@@ -80,15 +92,6 @@ pub fn field_and_elements(src: &str, field: &str) -> Option<(Pos, Vec<Pos>)> {
         }
         let c = sc.s[sc.i];
         match c {
-            b'"' => sc.skip_string(),
-            b'(' | b'[' | b'{' => {
-                depth += 1;
-                sc.bump();
-            }
-            b')' | b']' | b'}' => {
-                depth = depth.saturating_sub(1);
-                sc.bump();
-            }
             c if c.is_ascii_alphabetic() || c == b'_' => {
                 let start = (sc.line, sc.col);
                 let from = sc.i;
@@ -106,7 +109,7 @@ pub fn field_and_elements(src: &str, field: &str) -> Option<(Pos, Vec<Pos>)> {
                     }
                 }
             }
-            _ => sc.bump(),
+            _ => sc.step_over(&mut depth),
         }
     }
     None
@@ -143,18 +146,7 @@ fn elements(sc: &mut Scanner) -> Vec<Pos> {
                 _ => {}
             }
         }
-        match c {
-            b'"' => sc.skip_string(),
-            b'(' | b'[' | b'{' => {
-                depth += 1;
-                sc.bump();
-            }
-            b')' | b']' | b'}' => {
-                depth = depth.saturating_sub(1);
-                sc.bump();
-            }
-            _ => sc.bump(),
-        }
+        sc.step_over(&mut depth);
     }
     out
 }

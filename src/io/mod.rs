@@ -6,6 +6,35 @@ pub mod locate;
 use std::io::Write;
 use std::path::Path;
 
+/// An output that could not be made: its path, what failed and the system's reason.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {what}{source}", path.display())]
+pub struct WriteError {
+    pub path: std::path::PathBuf,
+    what: &'static str,
+    pub source: std::io::Error,
+}
+
+impl WriteError {
+    /// `path` (a folder to make, a file) failed with `source`.
+    pub fn new(path: &Path, source: std::io::Error) -> Self {
+        Self {
+            path: path.into(),
+            what: "",
+            source,
+        }
+    }
+
+    /// The file `path` could not be written: said as such.
+    pub fn file(path: &Path, source: std::io::Error) -> Self {
+        Self {
+            path: path.into(),
+            what: "cannot write: ",
+            source,
+        }
+    }
+}
+
 /// FNV-1a, 64 bit, of `bytes`: a hash that is the same on every platform and release (std's is
 /// not), for the checksums and content hashes written into files.
 pub fn fnv1a(bytes: impl IntoIterator<Item = u8>) -> u64 {

@@ -98,33 +98,8 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
             .y_label_area_size(50)
             .build_cartesian_2d(-w / 2.0..w / 2.0, -h / 2.0..h / 2.0)
             .map_err(err)?;
-        field
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x [m]")
-            .y_desc("y [m]")
-            .draw()
-            .map_err(err)?;
-        field
-            .draw_series(level.solids.iter().map(|s| {
-                Rectangle::new(
-                    [(s.min.0, s.min.1), (s.max.0, s.max.1)],
-                    RGBColor(225, 225, 225).filled(),
-                )
-            }))
-            .map_err(err)?;
-        field
-            .draw_series(level.floor_markers.iter().map(|m| {
-                let r = m.size / 2.0;
-                Rectangle::new(
-                    [
-                        (m.centre.0 - r, m.centre.1 - r),
-                        (m.centre.0 + r, m.centre.1 + r),
-                    ],
-                    RGBColor(90, 90, 90).filled(),
-                )
-            }))
-            .map_err(err)?;
+        field_axes(&mut field)?;
+        draw_field(&mut field, level)?;
         let mut errors = ChartBuilder::on(&right)
             .caption(
                 "position error against time (log scale)",
@@ -147,26 +122,7 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
         for k in order {
             let name = log.names[k];
             let c = colour_of(name, k);
-            let path: Vec<(f64, f64)> = log
-                .records
-                .iter()
-                .filter_map(|r| r.estimates[k].map(|e| (e.pose.x, e.pose.y)))
-                .collect();
-            // (t, position error) at every tick where both it and the truth have an estimate.
-            let errs: Vec<(f64, f64)> = log
-                .records
-                .iter()
-                .filter_map(|r| {
-                    let e = position_error(&r.estimates[k]?.pose, &r.estimates[t]?.pose);
-                    Some((r.time, e))
-                })
-                .collect();
-            let label = if k == t {
-                name.to_string()
-            } else {
-                let mean = errs.iter().map(|p| p.1).sum::<f64>() / errs.len().max(1) as f64;
-                format!("{name}: mean {:.1} mm", mean * 1e3)
-            };
+            let (path, errs, label) = series_of(log, k, t);
             if dotted(name) {
                 field
                     .draw_series(
@@ -211,4 +167,80 @@ pub fn trajectories(level: &Level, log: &EstimateLog, title: &str) -> Result<Vec
         legend(&mut field, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
+}
+
+/// The axes of a chart of the field seen from above: x and y in metres, no grid.
+pub(crate) fn field_axes(chart: &mut Chart<'_>) -> Result<(), String> {
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x [m]")
+        .y_desc("y [m]")
+        .draw()
+        .map_err(err)
+}
+
+/// A chart of f64 against f64, as the field's and the error plots are.
+pub(crate) type Chart<'a> = ChartContext<
+    'a,
+    BitMapBackend<'a>,
+    plotters::coord::cartesian::Cartesian2d<
+        plotters::coord::types::RangedCoordf64,
+        plotters::coord::types::RangedCoordf64,
+    >,
+>;
+
+/// The field under the paths: its solids and floor markers.
+fn draw_field(field: &mut Chart<'_>, level: &Level) -> Result<(), String> {
+    field
+        .draw_series(level.solids.iter().map(|s| {
+            Rectangle::new(
+                [(s.min.0, s.min.1), (s.max.0, s.max.1)],
+                RGBColor(225, 225, 225).filled(),
+            )
+        }))
+        .map_err(err)?;
+    field
+        .draw_series(level.floor_markers.iter().map(|m| {
+            let r = m.size / 2.0;
+            Rectangle::new(
+                [
+                    (m.centre.0 - r, m.centre.1 - r),
+                    (m.centre.0 + r, m.centre.1 + r),
+                ],
+                RGBColor(90, 90, 90).filled(),
+            )
+        }))
+        .map_err(err)?;
+    Ok(())
+}
+
+/// A localizer's path, errors against time and label.
+type Series = (Vec<(f64, f64)>, Vec<(f64, f64)>, String);
+
+/// Localizer `k`'s path, its position error against the truth (log `t`) at every tick where
+/// both have an estimate, and its legend label (with the mean error).
+fn series_of(log: &EstimateLog, k: usize, t: usize) -> Series {
+    let name = log.names[k];
+    let path: Vec<(f64, f64)> = log
+        .records
+        .iter()
+        .filter_map(|r| r.estimates[k].map(|e| (e.pose.x, e.pose.y)))
+        .collect();
+    // (t, position error) at every tick where both it and the truth have an estimate.
+    let errs: Vec<(f64, f64)> = log
+        .records
+        .iter()
+        .filter_map(|r| {
+            let e = position_error(&r.estimates[k]?.pose, &r.estimates[t]?.pose);
+            Some((r.time, e))
+        })
+        .collect();
+    let label = if k == t {
+        name.to_string()
+    } else {
+        let mean = errs.iter().map(|p| p.1).sum::<f64>() / errs.len().max(1) as f64;
+        format!("{name}: mean {:.1} mm", mean * 1e3)
+    };
+    (path, errs, label)
 }

@@ -37,7 +37,7 @@ impl LocalizerSpec {
         let model = || {
             model
                 .cloned()
-                .ok_or_else(|| MlError::Data(format!("the localizer `{id}` needs a model")))
+                .ok_or_else(|| MlError::NoModel(format!("the localizer `{id}` needs a model")))
         };
         Ok(match id {
             LocalizerId::Truth => Self::Truth,

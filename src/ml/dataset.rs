@@ -351,7 +351,7 @@ pub fn generate_resumable(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(Dataset, u64), MlError> {
     let work = &out.join(".partial");
-    let io = |e: std::io::Error| MlError::from(format!("{}: {e}", work.display()));
+    let io = |e: std::io::Error| MlError::io(work, &e, &e);
     let mine = shard_poses(level, spec);
     let stamp = format!(
         "{}\n",
@@ -401,8 +401,7 @@ pub fn generate_resumable(
     }
     progress(mine.len() as u64);
     let ds = finish(level, spec, mine.len(), images);
-    ds.save(out)
-        .map_err(|e| MlError::from(format!("{}: {e}", out.display())))?;
+    ds.save(out).map_err(|e| MlError::io(out, &e, &e))?;
     std::fs::remove_dir_all(work).map_err(io)?;
     Ok((ds, resumed))
 }
@@ -505,38 +504,37 @@ impl Dataset {
     /// Reads a dataset folder, with located errors.
     pub fn load(dir: &Path) -> Result<Dataset, MlError> {
         let meta_path = dir.join("meta.json");
-        let meta_text = std::fs::read_to_string(&meta_path)
-            .map_err(|e| format!("{}: {e}", meta_path.display()))?;
+        let meta_text =
+            std::fs::read_to_string(&meta_path).map_err(|e| MlError::io(&meta_path, &e, &e))?;
         let meta: Meta = serde_json::from_str(&meta_text)
-            .map_err(|e| format!("{}: {e}", meta_path.display()))?;
+            .map_err(|e| MlError::Corrupt(format!("{}: {e}", meta_path.display())))?;
         let obs_path = dir.join("observations.csv");
-        let text = std::fs::read_to_string(&obs_path)
-            .map_err(|e| format!("{}: {e}", obs_path.display()))?;
+        let text =
+            std::fs::read_to_string(&obs_path).map_err(|e| MlError::io(&obs_path, &e, &e))?;
         if let Some(want) = &meta.observations_fnv
             && *want != fnv_hex(&text)
         {
-            return Err(format!(
+            return Err(MlError::Stale(format!(
                 "{}: not the observations {} was written with (another run's, or cut short): \
                  generate the dataset again",
                 obs_path.display(),
                 meta_path.display()
-            )
-            .into());
+            )));
         }
         let mut lines = text.lines();
         if lines.next() != Some(OBS_HEADER) {
-            return Err(format!(
+            return Err(MlError::Corrupt(format!(
                 "{}:1: expected the header `{OBS_HEADER}`",
                 obs_path.display()
-            )
-            .into());
+            )));
         }
         let mut by_image: BTreeMap<u64, Image> = BTreeMap::new();
         for (n, line) in lines.enumerate() {
-            let bad = |what: &str| format!("{}:{}: {what}", obs_path.display(), n + 2);
+            let bad =
+                |what: &str| MlError::Corrupt(format!("{}:{}: {what}", obs_path.display(), n + 2));
             let f: Vec<&str> = line.split(',').collect();
             if f.len() != 11 {
-                return Err(bad(&format!("expected 11 fields, found {}", f.len())).into());
+                return Err(bad(&format!("expected 11 fields, found {}", f.len())));
             }
             let num = |i: usize| {
                 f[i].parse::<f64>()
@@ -574,7 +572,7 @@ impl Dataset {
         }
         let rows: u64 = by_image.values().map(|i| i.markers.len() as u64).sum();
         if rows != meta.observations || by_image.len() as u64 != meta.images {
-            return Err(format!(
+            return Err(MlError::Stale(format!(
                 "{}: {rows} observations of {} images, but {} says {} of {}: generate the \
                  dataset again",
                 obs_path.display(),
@@ -582,8 +580,7 @@ impl Dataset {
                 meta_path.display(),
                 meta.observations,
                 meta.images
-            )
-            .into());
+            )));
         }
         Ok(Dataset {
             meta,
@@ -593,7 +590,11 @@ impl Dataset {
 
     /// Joins shards of one dataset: the same files as an unsharded run.
     pub fn merge(parts: Vec<Dataset>) -> Result<Dataset, MlError> {
-        let first = parts.first().ok_or("nothing to merge")?.meta.clone();
+        let first = parts
+            .first()
+            .ok_or_else(|| MlError::Shape("nothing to merge".into()))?
+            .meta
+            .clone();
         let mut images = Vec::new();
         let mut meta = first.clone();
         meta.shards.clear();
@@ -606,7 +607,10 @@ impl Dataset {
                 || p.meta.grid_m != first.grid_m
                 || p.meta.headings != first.headings
             {
-                return Err("shards come from different datasets (kind, level, seed, grid or headings differ)".into());
+                return Err(MlError::Stale(
+                    "shards come from different datasets (kind, level, seed, grid or headings differ)"
+                        .into(),
+                ));
             }
             meta.shards.extend(p.meta.shards);
             meta.poses += p.meta.poses;
@@ -623,7 +627,10 @@ impl Dataset {
                 .enumerate()
                 .any(|(i, s)| s.0 != i as u32 + 1 || s.1 != n)
         {
-            return Err(format!("shards {:?} do not make one whole dataset", meta.shards).into());
+            return Err(MlError::Stale(format!(
+                "shards {:?} do not make one whole dataset",
+                meta.shards
+            )));
         }
         meta.shards = vec![(1, 1)];
         meta.images = images.len() as u64;

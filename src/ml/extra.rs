@@ -83,11 +83,10 @@ impl Standard {
 
     fn check(&self, n_features: usize) -> Result<(), MlError> {
         if self.mean.len() != n_features || self.scale.len() != n_features {
-            return Err(format!(
+            return Err(MlError::Corrupt(format!(
                 "standardisation of {} features for a model of {n_features}",
                 self.mean.len()
-            )
-            .into());
+            )));
         }
         let finite = self.mean.iter().chain(&self.scale).all(|v| v.is_finite())
             && self.scale.iter().all(|&s| s > 0.0)
@@ -97,18 +96,20 @@ impl Standard {
         if finite {
             Ok(())
         } else {
-            Err("a standardisation with a zero, negative or non-finite value".into())
+            Err(MlError::Corrupt(
+                "a standardisation with a zero, negative or non-finite value".into(),
+            ))
         }
     }
 }
 
 fn matrix(x: &[f64], d: usize) -> Result<DenseMatrix<f64>, MlError> {
     DenseMatrix::new(x.len() / d.max(1), d, x.to_vec(), false)
-        .map_err(|e| MlError::Data(format!("smartcore: {e}")))
+        .map_err(|e| MlError::Smartcore(format!("smartcore: {e}")))
 }
 
 fn failed(what: &str, e: impl std::fmt::Display) -> MlError {
-    MlError::Data(format!("smartcore's {what}: {e}"))
+    MlError::Smartcore(format!("smartcore's {what}: {e}"))
 }
 
 /// A linear model on standardised features: ridge or lasso.
@@ -184,14 +185,15 @@ impl Linear {
     pub fn check(&self, n_features: usize) -> Result<(), MlError> {
         self.standard.check(n_features)?;
         if self.coef.len() != n_features {
-            return Err(
-                format!("{} coefficients for {n_features} features", self.coef.len()).into(),
-            );
+            return Err(MlError::Corrupt(format!(
+                "{} coefficients for {n_features} features",
+                self.coef.len()
+            )));
         }
         if !(self.intercept.is_finite() && self.coef.iter().all(|c| c.is_finite())) {
-            return Err(
+            return Err(MlError::Corrupt(
                 "a linear model with non-finite coefficients (the fit did not converge)".into(),
-            );
+            ));
         }
         Ok(())
     }
@@ -257,7 +259,7 @@ impl Branches {
             serde_json::from_value(json).map_err(|e| failed("decision tree's form", e))?;
         let nodes = tree
             .tree_regressor
-            .ok_or("smartcore's decision tree: not fitted")?
+            .ok_or_else(|| MlError::Smartcore("smartcore's decision tree: not fitted".into()))?
             .nodes;
         let b = Self::from_smartcore(&nodes)?;
         b.check(d)?;
@@ -271,11 +273,13 @@ impl Branches {
         let mut k = 0;
         while k < order.len() {
             if order.len() > nodes.len() {
-                return Err("smartcore's decision tree: a node is reached twice".into());
+                return Err(MlError::Smartcore(
+                    "smartcore's decision tree: a node is reached twice".into(),
+                ));
             }
-            let n = nodes
-                .get(order[k])
-                .ok_or("smartcore's decision tree: a child out of range")?;
+            let n = nodes.get(order[k]).ok_or_else(|| {
+                MlError::Smartcore("smartcore's decision tree: a child out of range".into())
+            })?;
             out.push(match (n.true_child, n.false_child) {
                 (Some(yes), Some(no)) => {
                     let at = order.len() as u32;
@@ -323,30 +327,28 @@ impl Branches {
     /// every walk ends at a leaf), finite leaves.
     pub fn check(&self, n_features: usize) -> Result<(), MlError> {
         if self.nodes.is_empty() {
-            return Err("a tree without nodes".into());
+            return Err(MlError::Corrupt("a tree without nodes".into()));
         }
         for (k, n) in self.nodes.iter().enumerate() {
             match *n {
                 Branch::Leaf(v) if !v.is_finite() => {
-                    return Err(format!("tree node {k}: a leaf of {v}").into());
+                    return Err(MlError::Corrupt(format!("tree node {k}: a leaf of {v}")));
                 }
                 Branch::Leaf(_) => {}
                 Branch::Split {
                     feature, yes, no, ..
                 } => {
                     if feature as usize >= n_features {
-                        return Err(format!(
+                        return Err(MlError::Corrupt(format!(
                             "tree node {k} splits on feature {feature} of {n_features}"
-                        )
-                        .into());
+                        )));
                     }
                     for c in [yes, no] {
                         if c as usize <= k || c as usize >= self.nodes.len() {
-                            return Err(format!(
+                            return Err(MlError::Corrupt(format!(
                                 "tree node {k} has child {c} (of {} nodes; children must follow their parent)",
                                 self.nodes.len()
-                            )
-                            .into());
+                            )));
                         }
                     }
                 }
@@ -390,20 +392,18 @@ impl Kernel {
         use smartcore::svm::svr::{SVR, SVRParameters};
         let n = y.len();
         if n > SVR_MAX_ROWS {
-            return Err(format!(
+            return Err(MlError::Shape(format!(
                 "SVR trains in time quadratic in the rows and takes at most {SVR_MAX_ROWS}; \
                  these are {n}: train it on a smaller dataset"
-            )
-            .into());
+            )));
         }
         // smartcore 0.7's SMO copies each training row with the row count as its length
         // (`Vec::from_iterator(row, n)`), cutting rows wider than there are rows.
         if n <= d {
-            return Err(format!(
+            return Err(MlError::Shape(format!(
                 "smartcore's SVR needs more rows than features ({n} rows of {d}): it cuts each \
                  row to the row count"
-            )
-            .into());
+            )));
         }
         let standard = Standard::fit(x, d, y);
         let z = standard.rows(x);
@@ -420,9 +420,11 @@ impl Kernel {
         let (instances, w) = sc
             .instances
             .zip(sc.w)
-            .ok_or("smartcore's SVR: not fitted")?;
+            .ok_or_else(|| MlError::Smartcore("smartcore's SVR: not fitted".into()))?;
         if instances.iter().any(|s| s.len() != d) {
-            return Err("smartcore's SVR: a support vector of another width".into());
+            return Err(MlError::Smartcore(
+                "smartcore's SVR: a support vector of another width".into(),
+            ));
         }
         let k = Self {
             standard,
@@ -462,12 +464,11 @@ impl Kernel {
     pub fn check(&self, n_features: usize) -> Result<(), MlError> {
         self.standard.check(n_features)?;
         if self.support.len() != self.weight.len() * n_features {
-            return Err(format!(
+            return Err(MlError::Corrupt(format!(
                 "{} support-vector values for {} weights of {n_features} features",
                 self.support.len(),
                 self.weight.len()
-            )
-            .into());
+            )));
         }
         let finite = self.gamma.is_finite()
             && self.gamma > 0.0
@@ -480,7 +481,9 @@ impl Kernel {
         if finite {
             Ok(())
         } else {
-            Err("an SVR with a non-finite or non-positive value".into())
+            Err(MlError::Corrupt(
+                "an SVR with a non-finite or non-positive value".into(),
+            ))
         }
     }
 }

@@ -27,6 +27,7 @@
 //! Every tree's random stream is seeded by (seed, target, tree): the same forest whatever the
 //! thread count or scheduling.
 
+use super::MlError;
 use rand::seq::SliceRandom;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -159,9 +160,9 @@ impl Tree {
 
     /// Whether this tree is safe to walk on rows of `n_features`: at least one node, every
     /// internal node's feature in range and its children after it (so every walk ends at a leaf).
-    pub fn check(&self, n_features: usize) -> Result<(), String> {
+    pub fn check(&self, n_features: usize) -> Result<(), MlError> {
         if self.nodes.is_empty() {
-            return Err("a tree without nodes".into());
+            return Err(MlError::Corrupt("a tree without nodes".into()));
         }
         for (k, n) in self.nodes.iter().enumerate() {
             if n.feature == LEAF {
@@ -169,17 +170,17 @@ impl Tree {
             }
             let left = n.left as usize;
             if n.feature as usize >= n_features {
-                return Err(format!(
+                return Err(MlError::Corrupt(format!(
                     "tree node {k} splits on feature {} of {n_features}",
                     n.feature
-                ));
+                )));
             }
             if left <= k || left + 1 >= self.nodes.len() {
-                return Err(format!(
+                return Err(MlError::Corrupt(format!(
                     "tree node {k} has children {left} and {} (of {} nodes; they must follow it)",
                     left + 1,
                     self.nodes.len()
-                ));
+                )));
             }
         }
         Ok(())
@@ -253,13 +254,13 @@ impl Forest {
     }
 
     /// Whether this forest is safe to use on rows of `n_features` ([`Tree::check`]).
-    pub fn check(&self, n_features: usize) -> Result<(), String> {
+    pub fn check(&self, n_features: usize) -> Result<(), MlError> {
         if self.n_features != n_features || self.trees.is_empty() {
-            return Err(format!(
+            return Err(MlError::Corrupt(format!(
                 "a forest of {} trees on {} features (the model takes {n_features})",
                 self.trees.len(),
                 self.n_features
-            ));
+            )));
         }
         self.trees.iter().try_for_each(|t| t.check(n_features))
     }
@@ -403,6 +404,7 @@ fn offer(
 }
 
 impl<'a> Builder<'a> {
+    /// Grows one tree on the rows of `data` with bootstrap counts `w` (targets `y`).
     fn grow(
         data: &'a TrainData,
         y: &'a [f64],
@@ -411,6 +413,26 @@ impl<'a> Builder<'a> {
         rng: &'a mut ChaCha8Rng,
         s: &'a mut Scratch,
     ) -> Tree {
+        let root = Self::in_bag(data, y, w, s);
+        let mut b = Builder {
+            y,
+            p,
+            rng,
+            s,
+            nodes: Vec::new(),
+        };
+        b.nodes.push(Node {
+            feature: LEAF,
+            left: 0,
+            t: 0.0,
+        });
+        b.split_all(root);
+        Tree { nodes: b.nodes }
+    }
+
+    /// Fills the scratch with the in-bag rows and column entries of `w`; returns the root node,
+    /// waiting to be split.
+    fn in_bag(data: &TrainData, y: &[f64], w: &[u32], s: &mut Scratch) -> Pending {
         s.cw.clear();
         s.cw.extend(
             w.iter()
@@ -444,19 +466,7 @@ impl<'a> Builder<'a> {
         s.tmp_idx.resize(end, 0);
         s.tmp_list.resize(s.lists.len(), Entry { row: 0, v: 0.0 });
         s.left.resize(data.n, false);
-        let mut b = Builder {
-            y,
-            p,
-            rng,
-            s,
-            nodes: Vec::new(),
-        };
-        b.nodes.push(Node {
-            feature: LEAF,
-            left: 0,
-            t: 0.0,
-        });
-        let mut stack = vec![Pending {
+        Pending {
             node: 0,
             start: 0,
             end,
@@ -464,31 +474,36 @@ impl<'a> Builder<'a> {
             w: tw,
             wy: twy,
             features,
-        }];
+        }
+    }
+
+    /// Splits `root` and its descendants depth first, left before right, until each is a leaf.
+    fn split_all(&mut self, root: Pending) {
+        let mut stack = vec![root];
         while let Some(mut n) = stack.pop() {
             let leaf = Node {
                 feature: LEAF,
                 left: 0,
                 t: (n.wy / n.w.max(1.0)) as f32,
             };
-            b.nodes[n.node] = leaf;
+            self.nodes[n.node] = leaf;
             if n.end - n.start < 2
-                || b.p.max_depth.is_some_and(|m| n.depth >= m)
-                || b.pure(n.start, n.end)
+                || self.p.max_depth.is_some_and(|m| n.depth >= m)
+                || self.pure(n.start, n.end)
             {
                 continue;
             }
-            let Some(s) = b.best_split(&mut n) else {
+            let Some(s) = self.best_split(&mut n) else {
                 continue;
             };
-            let (mid, lw, lwy, right) = b.partition(&mut n, &s);
-            let left = b.nodes.len();
-            b.nodes[n.node] = Node {
+            let (mid, lw, lwy, right) = self.partition(&mut n, &s);
+            let left = self.nodes.len();
+            self.nodes[n.node] = Node {
                 feature: s.feature,
                 left: left as u32,
                 t: s.threshold,
             };
-            b.nodes.extend([leaf, leaf]);
+            self.nodes.extend([leaf, leaf]);
             stack.push(Pending {
                 node: left + 1,
                 start: mid,
@@ -508,7 +523,6 @@ impl<'a> Builder<'a> {
                 features: n.features,
             });
         }
-        Tree { nodes: b.nodes }
     }
 
     fn pure(&self, start: usize, end: usize) -> bool {
@@ -661,16 +675,32 @@ mod tests {
             nodes: vec![node(1, 1), leaf, leaf],
         };
         assert!(good.check(2).is_ok());
-        assert!(good.check(1).unwrap_err().contains("feature 1 of 1"));
+        assert!(
+            good.check(1)
+                .unwrap_err()
+                .to_string()
+                .contains("feature 1 of 1")
+        );
         // A child pointing back up the tree would walk forever.
         let cycle = Tree {
             nodes: vec![node(0, 1), node(0, 0), leaf],
         };
-        assert!(cycle.check(2).unwrap_err().contains("must follow it"));
+        assert!(
+            cycle
+                .check(2)
+                .unwrap_err()
+                .to_string()
+                .contains("must follow it")
+        );
         let out = Tree {
             nodes: vec![node(0, 5), leaf, leaf],
         };
-        assert!(out.check(2).unwrap_err().contains("children 5 and 6"));
+        assert!(
+            out.check(2)
+                .unwrap_err()
+                .to_string()
+                .contains("children 5 and 6")
+        );
         assert!(Tree { nodes: vec![] }.check(2).is_err());
     }
 

@@ -97,16 +97,27 @@ impl Knn {
         let d = d.max(1);
         let n = x.len() / d;
         if let Some(y) = ys.iter().find(|y| y.len() != n) {
-            return Err(format!("{} target values for {n} rows", y.len()).into());
+            return Err(MlError::Shape(format!(
+                "{} target values for {n} rows",
+                y.len()
+            )));
         }
         if x.len() != n * d {
-            return Err(format!("{} values for {n} rows of {d} features", x.len()).into());
+            return Err(MlError::Shape(format!(
+                "{} values for {n} rows of {d} features",
+                x.len()
+            )));
         }
         if n == 0 || k == 0 {
-            return Err(format!("k = {k} neighbours of {n} training rows").into());
+            return Err(MlError::Shape(format!(
+                "k = {k} neighbours of {n} training rows"
+            )));
         }
         if n > u32::MAX as usize {
-            return Err(format!("{n} training rows: at most {}", u32::MAX).into());
+            return Err(MlError::Shape(format!(
+                "{n} training rows: at most {}",
+                u32::MAX
+            )));
         }
         let mut counts = vec![0usize; d];
         for r in x.chunks(d) {
@@ -200,9 +211,9 @@ impl Knn {
     /// Whether this model is safe to use on rows of `n_features`: its sparse columns cover its
     /// rows and values, every stored row index is a training row, and every target has a value
     /// per training row.
-    pub fn check(&self, n_features: usize) -> Result<(), String> {
+    pub fn check(&self, n_features: usize) -> Result<(), MlError> {
         let n = self.norms.len();
-        let bad = |what: &str| Err(format!("bad KNN model: {what}"));
+        let bad = |what: &str| Err(MlError::Corrupt(format!("bad KNN model: {what}")));
         if self.n_features != n_features {
             return bad(&format!(
                 "{} features (the model takes {n_features})",
@@ -383,16 +394,21 @@ mod tests {
         let x = [1.0, 0.0, 0.0, 2.0, 3.0, 0.0];
         let good = Knn::fit(&x, 2, &[vec![1.0, 2.0, 3.0]], 2).unwrap();
         assert!(good.check(2).is_ok());
-        assert!(good.check(3).unwrap_err().contains("features"));
+        assert!(good.check(3).unwrap_err().to_string().contains("features"));
         let mut bad = good.clone();
         bad.rows[0] = 7;
-        assert!(bad.check(2).unwrap_err().contains("row it does not have"));
+        assert!(
+            bad.check(2)
+                .unwrap_err()
+                .to_string()
+                .contains("row it does not have")
+        );
         let mut bad = good.clone();
         bad.col_ptr[1] = 99;
-        assert!(bad.check(2).unwrap_err().contains("columns"));
+        assert!(bad.check(2).unwrap_err().to_string().contains("columns"));
         let mut bad = good.clone();
         bad.ys[0].pop();
-        assert!(bad.check(2).unwrap_err().contains("targets"));
+        assert!(bad.check(2).unwrap_err().to_string().contains("targets"));
         let mut bad = good;
         bad.k = 0;
         assert!(bad.check(2).is_err());

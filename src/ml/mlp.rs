@@ -291,6 +291,102 @@ impl Adam {
     }
 }
 
+/// A network's first parameters, Glorot-uniform as scikit-learn draws them (the first layer's
+/// weights, its biases, the output weights, the output bias), laid out at `at`.
+fn initial_params(rng: &mut ChaCha8Rng, d: usize, at: Offsets) -> Vec<f64> {
+    let h = HIDDEN;
+    let Offsets { o_b1, o_w2, o_b2 } = at;
+    // Parameters in one vector: the first layer's weights by input (wt[j·h + k] is input j
+    // to unit k, so a non-zero input adds one contiguous row), its biases, the output
+    // weights, the output bias.
+    let w1 = glorot(rng, d, h, h * d);
+    let np = o_b2 + 1;
+    let mut p = vec![0.0; np];
+    for k in 0..h {
+        for j in 0..d {
+            p[j * h + k] = w1[k * d + j];
+        }
+    }
+    p[o_b1..o_w2].copy_from_slice(&glorot(rng, d, h, h));
+    p[o_w2..o_b2].copy_from_slice(&glorot(rng, h, 1, h));
+    p[o_b2] = glorot(rng, h, 1, 1)[0];
+    p
+}
+
+/// One network's training state: its data, its parameters `p`, Adam's moments and step count,
+/// and the buffers of a mini-batch.
+struct Training<'a> {
+    sp: &'a Sparse,
+    /// The standardised targets.
+    ys: &'a [f64],
+    /// μ/σ per input.
+    shift: &'a [f64],
+    at: Offsets,
+    p: Vec<f64>,
+    m1: Vec<f64>,
+    m2: Vec<f64>,
+    t: i32,
+    bias: Vec<f64>,
+    halves: [Half; 2],
+}
+
+impl Training<'_> {
+    /// Trains on one mini-batch `chunk` (gradient, then an Adam step); returns its loss.
+    fn batch(&mut self, chunk: &[usize]) -> f64 {
+        let h = HIDDEN;
+        let (lr, b1, b2, eps, alpha): (f64, f64, f64, f64, f64) = (1e-3, 0.9, 0.999, 1e-8, 1e-4);
+        let at = self.at;
+        let Offsets { o_b1, o_w2, .. } = at;
+        let (sp, ys, shift) = (self.sp, self.ys, self.shift);
+        let p = &mut self.p;
+        let bias = &mut self.bias;
+        // The effective bias b − W·(μ/σ).
+        bias.copy_from_slice(&p[o_b1..o_w2]);
+        for (j, s) in shift.iter().enumerate() {
+            if *s != 0.0 {
+                axpy(bias, -s, &p[j * h..(j + 1) * h]);
+            }
+        }
+        // Each half of the batch into its own gradient, on both cores when the other
+        // is free (the sum is the same whichever thread ran which half).
+        let (first, second) = chunk.split_at(chunk.len() / 2);
+        let [ha, hb] = &mut self.halves;
+        let (pr, br) = (&p[..], &bias[..]);
+        rayon::join(
+            || ha.backprop(sp, ys, first, pr, br, at),
+            || hb.backprop(sp, ys, second, pr, br, at),
+        );
+        let loss = ha.loss + hb.loss;
+        let g = &mut ha.g;
+        for (a, b) in g.iter_mut().zip(&hb.g) {
+            *a += b;
+        }
+        // The centring's share of the first layer's gradient: −(μ/σ)·Σ δ.
+        let (gw, gb) = g.split_at_mut(o_b1);
+        for (j, s) in shift.iter().enumerate() {
+            if *s != 0.0 {
+                axpy(&mut gw[j * h..(j + 1) * h], -s, &gb[..h]);
+            }
+        }
+        // Adam, with L2 on the weights (not the biases), as scikit-learn; element-wise,
+        // so in two halves on both cores.
+        self.t += 1;
+        let adam = Adam {
+            lr,
+            b1,
+            b2,
+            eps,
+            alpha,
+            m: chunk.len() as f64,
+            c1: 1.0 - b1.powi(self.t),
+            c2: 1.0 - b2.powi(self.t),
+            at,
+        };
+        adam.step_all(p, g, &mut self.m1, &mut self.m2);
+        loss
+    }
+}
+
 impl Mlp {
     /// Trains on rows of `x` (n × d, row-major) and targets `y`.
     pub fn fit(x: &[f64], d: usize, y: &[f64], seed: u64) -> Self {
@@ -336,85 +432,38 @@ impl Mlp {
         let shift: Vec<f64> = (0..d).map(|j| x_mean[j] / x_std[j]).collect();
 
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        // Parameters in one vector: the first layer's weights by input (wt[j·h + k] is input j
-        // to unit k, so a non-zero input adds one contiguous row), its biases, the output
-        // weights, the output bias.
-        let w1 = glorot(&mut rng, d, h, h * d);
         let (o_b1, o_w2, o_b2) = (d * h, d * h + h, d * h + 2 * h);
+        let at = Offsets { o_b1, o_w2, o_b2 };
+        let p = initial_params(&mut rng, d, at);
         let np = o_b2 + 1;
-        let mut p = vec![0.0; np];
-        for k in 0..h {
-            for j in 0..d {
-                p[j * h + k] = w1[k * d + j];
-            }
-        }
-        p[o_b1..o_w2].copy_from_slice(&glorot(&mut rng, d, h, h));
-        p[o_w2..o_b2].copy_from_slice(&glorot(&mut rng, h, 1, h));
-        p[o_b2] = glorot(&mut rng, h, 1, 1)[0];
-
-        let (mut m1, mut m2) = (vec![0.0; np], vec![0.0; np]);
-        let mut t = 0;
-        let (lr, b1, b2, eps, alpha): (f64, f64, f64, f64, f64) = (1e-3, 0.9, 0.999, 1e-8, 1e-4);
+        let mut tr = Training {
+            sp,
+            ys: &ys,
+            shift: &shift,
+            at,
+            p,
+            m1: vec![0.0; np],
+            m2: vec![0.0; np],
+            t: 0,
+            bias: vec![0.0; h],
+            halves: [Half::new(np), Half::new(np)],
+        };
         let batch = n.clamp(1, 200);
         let mut order: Vec<usize> = (0..n).collect();
         let mut stop = EarlyStop::default();
         let mut trained = 0;
-        let mut bias = vec![0.0; h];
-        let mut halves = [Half::new(np), Half::new(np)];
-        let at = Offsets { o_b1, o_w2, o_b2 };
         for _epoch in 0..epochs {
             trained += 1;
             order.shuffle(&mut rng);
             let mut epoch_loss = 0.0;
             for chunk in order.chunks(batch) {
-                // The effective bias b − W·(μ/σ).
-                bias.copy_from_slice(&p[o_b1..o_w2]);
-                for (j, s) in shift.iter().enumerate() {
-                    if *s != 0.0 {
-                        axpy(&mut bias, -s, &p[j * h..(j + 1) * h]);
-                    }
-                }
-                // Each half of the batch into its own gradient, on both cores when the other
-                // is free (the sum is the same whichever thread ran which half).
-                let (first, second) = chunk.split_at(chunk.len() / 2);
-                let [ha, hb] = &mut halves;
-                let (pr, br) = (&p[..], &bias[..]);
-                rayon::join(
-                    || ha.backprop(sp, &ys, first, pr, br, at),
-                    || hb.backprop(sp, &ys, second, pr, br, at),
-                );
-                epoch_loss += ha.loss + hb.loss;
-                let g = &mut ha.g;
-                for (a, b) in g.iter_mut().zip(&hb.g) {
-                    *a += b;
-                }
-                // The centring's share of the first layer's gradient: −(μ/σ)·Σ δ.
-                let (gw, gb) = g.split_at_mut(o_b1);
-                for (j, s) in shift.iter().enumerate() {
-                    if *s != 0.0 {
-                        axpy(&mut gw[j * h..(j + 1) * h], -s, &gb[..h]);
-                    }
-                }
-                // Adam, with L2 on the weights (not the biases), as scikit-learn; element-wise,
-                // so in two halves on both cores.
-                t += 1;
-                let adam = Adam {
-                    lr,
-                    b1,
-                    b2,
-                    eps,
-                    alpha,
-                    m: chunk.len() as f64,
-                    c1: 1.0 - b1.powi(t),
-                    c2: 1.0 - b2.powi(t),
-                    at,
-                };
-                adam.step_all(&mut p, g, &mut m1, &mut m2);
+                epoch_loss += tr.batch(chunk);
             }
             if stop.after(epoch_loss / n as f64) {
                 break;
             }
         }
+        let p = tr.p;
         let mut w1 = vec![0.0; h * d];
         for k in 0..h {
             for j in 0..d {
@@ -447,7 +496,7 @@ impl Mlp {
             || self.b1.len() != h
             || self.w2.len() != h
         {
-            return Err(format!(
+            return Err(MlError::Corrupt(format!(
                 "bad MLP: {d} inputs × {h} hidden units with {} / {} / {} / {} / {} values \
                  (the model takes {n_in} features)",
                 self.x_mean.len(),
@@ -455,8 +504,7 @@ impl Mlp {
                 self.w1.len(),
                 self.b1.len(),
                 self.w2.len()
-            )
-            .into());
+            )));
         }
         Ok(())
     }
@@ -516,6 +564,43 @@ mod tests {
                 t: 0,
             }
         }
+
+        /// One Adam step of every parameter of `net`, from the gradient `grad` of a batch of `m`.
+        fn update(&mut self, net: &mut Mlp, grad: &[f64], m: f64) {
+            let (hidden, d, n_params) = (net.hidden, net.n_in, grad.len());
+            let (lr, b1, b2, eps, alpha): (f64, f64, f64, f64, f64) =
+                (1e-3, 0.9, 0.999, 1e-8, 1e-4);
+            let adam = self;
+            adam.t += 1;
+            let (c1, c2) = (1.0 - b1.powi(adam.t), 1.0 - b2.powi(adam.t));
+            let mut i = 0;
+            let mut update = |p: &mut f64, g: f64, decay: bool| {
+                let g = g / m + if decay { alpha * *p / m } else { 0.0 };
+                adam.m[i] = b1 * adam.m[i] + (1.0 - b1) * g;
+                adam.v[i] = b2 * adam.v[i] + (1.0 - b2) * g * g;
+                *p -= lr * (adam.m[i] / c1) / ((adam.v[i] / c2).sqrt() + eps);
+                i += 1;
+            };
+            for (p, g) in net.w1.iter_mut().zip(&grad[..hidden * d]) {
+                update(p, *g, true);
+            }
+            for (p, g) in net
+                .b1
+                .iter_mut()
+                .zip(&grad[hidden * d..hidden * d + hidden])
+            {
+                update(p, *g, false);
+            }
+            for (p, g) in net
+                .w2
+                .iter_mut()
+                .zip(&grad[hidden * d + hidden..hidden * d + 2 * hidden])
+            {
+                update(p, *g, true);
+            }
+            let gb = grad[n_params - 1];
+            update(&mut net.b2, gb, false);
+        }
     }
 
     /// The dense network as first written (standardised inputs, row-major weights): the
@@ -546,7 +631,6 @@ mod tests {
         };
         let n_params = hidden * d + hidden + hidden + 1;
         let mut adam = Adam::new(n_params);
-        let (lr, b1, b2, eps, alpha): (f64, f64, f64, f64, f64) = (1e-3, 0.9, 0.999, 1e-8, 1e-4);
         let batch = n.clamp(1, 200);
         let mut order: Vec<usize> = (0..n).collect();
         let mut stop = EarlyStop::default();
@@ -583,36 +667,7 @@ mod tests {
                         }
                     }
                 }
-                let m = chunk.len() as f64;
-                adam.t += 1;
-                let (c1, c2) = (1.0 - b1.powi(adam.t), 1.0 - b2.powi(adam.t));
-                let mut i = 0;
-                let mut update = |p: &mut f64, g: f64, decay: bool| {
-                    let g = g / m + if decay { alpha * *p / m } else { 0.0 };
-                    adam.m[i] = b1 * adam.m[i] + (1.0 - b1) * g;
-                    adam.v[i] = b2 * adam.v[i] + (1.0 - b2) * g * g;
-                    *p -= lr * (adam.m[i] / c1) / ((adam.v[i] / c2).sqrt() + eps);
-                    i += 1;
-                };
-                for (p, g) in net.w1.iter_mut().zip(&grad[..hidden * d]) {
-                    update(p, *g, true);
-                }
-                for (p, g) in net
-                    .b1
-                    .iter_mut()
-                    .zip(&grad[hidden * d..hidden * d + hidden])
-                {
-                    update(p, *g, false);
-                }
-                for (p, g) in net
-                    .w2
-                    .iter_mut()
-                    .zip(&grad[hidden * d + hidden..hidden * d + 2 * hidden])
-                {
-                    update(p, *g, true);
-                }
-                let gb = grad[n_params - 1];
-                update(&mut net.b2, gb, false);
+                adam.update(&mut net, &grad, chunk.len() as f64);
             }
             if stop.after(epoch_loss / n as f64) {
                 break;

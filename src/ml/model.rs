@@ -196,7 +196,7 @@ fn blanked(line: &str, sum: &str) -> Option<String> {
 /// At least one row, and a whole number of rows of features.
 fn check_rows(rows: &Rows) -> Result<(), MlError> {
     if rows.is_empty() {
-        return Err("no training rows".into());
+        return Err(MlError::Shape("no training rows".into()));
     }
     let n = rows.len();
     if rows.width == 0
@@ -204,15 +204,14 @@ fn check_rows(rows: &Rows) -> Result<(), MlError> {
         || rows.y.len() != n
         || rows.theta_deg.len() != n
     {
-        return Err(format!(
+        return Err(MlError::Shape(format!(
             "{} feature values and {}/{}/{} targets do not make {n} rows of {} features",
             rows.features.len(),
             rows.x.len(),
             rows.y.len(),
             rows.theta_deg.len(),
             rows.width
-        )
-        .into());
+        )));
     }
     Ok(())
 }
@@ -465,11 +464,10 @@ impl Model {
     pub fn predict(&self, features: &[f64]) -> Result<Vec<(f64, f64, f64)>, MlError> {
         let d = self.header.n_features;
         if !features.len().is_multiple_of(d) {
-            return Err(format!(
+            return Err(MlError::Shape(format!(
                 "features come in rows of {d}, got {} values",
                 features.len()
-            )
-            .into());
+            )));
         }
         let cols: Vec<Vec<f64>> = self
             .targets
@@ -485,12 +483,11 @@ impl Model {
             }
             || cols.iter().any(|c| c.len() != n)
         {
-            return Err(format!(
+            return Err(MlError::Corrupt(format!(
                 "the model gave {} columns of {:?} predictions for {n} rows",
                 cols.len(),
                 cols.iter().map(Vec::len).collect::<Vec<_>>()
-            )
-            .into());
+            )));
         }
         Ok((0..n)
             .map(|i| {
@@ -507,7 +504,11 @@ impl Model {
     pub fn measure_residuals(&mut self, rows: &Rows) -> Result<[f64; 3], MlError> {
         let pred = self.predict(&rows.features)?;
         if pred.len() != rows.len() {
-            return Err(format!("{} predictions for {} rows", pred.len(), rows.len()).into());
+            return Err(MlError::Corrupt(format!(
+                "{} predictions for {} rows",
+                pred.len(),
+                rows.len()
+            )));
         }
         let n = pred.len().max(1) as f64;
         let mut sq = [0.0; 3];
@@ -524,10 +525,7 @@ impl Model {
 
     /// Writes the model file atomically.
     pub fn save(&self, path: &Path) -> Result<(), MlError> {
-        let write_error = |message: String| MlError::Write {
-            path: path.display().to_string(),
-            message,
-        };
+        let write_error = |e: String| MlError::write(path, e);
         let payload =
             postcard::to_allocvec(&self.targets).map_err(|e| write_error(e.to_string()))?;
         let mut header = self.header.clone();
@@ -549,60 +547,64 @@ impl Model {
 
     /// Reads a model file; with `expect_hash`, refuses a model of another marker set.
     pub fn load(path: &Path, expect_hash: Option<u64>) -> Result<Model, MlError> {
-        let bytes = std::fs::read(path)
-            .map_err(|e| MlError::Data(format!("cannot read: {e}")).in_file(path))?;
+        let bytes =
+            std::fs::read(path).map_err(|e| MlError::io(path, &e, format!("cannot read: {e}")))?;
         Self::from_bytes(&bytes, expect_hash).map_err(|e| e.in_file(path))
     }
 
     pub fn from_bytes(bytes: &[u8], expect_hash: Option<u64>) -> Result<Model, MlError> {
-        let rest = bytes.strip_prefix(MAGIC).ok_or("not a rafsim model file")?;
+        let corrupt = |m: String| MlError::Corrupt(m);
+        let rest = bytes
+            .strip_prefix(MAGIC)
+            .ok_or_else(|| corrupt("not a rafsim model file".into()))?;
         let nl = rest
             .iter()
             .position(|&b| b == b'\n')
-            .ok_or("truncated: the header line is incomplete")?;
-        let line = std::str::from_utf8(&rest[..nl]).map_err(|e| format!("bad header: {e}"))?;
-        let header: Header = serde_json::from_str(line).map_err(|e| format!("bad header: {e}"))?;
+            .ok_or_else(|| corrupt("truncated: the header line is incomplete".into()))?;
+        let line =
+            std::str::from_utf8(&rest[..nl]).map_err(|e| corrupt(format!("bad header: {e}")))?;
+        let header: Header =
+            serde_json::from_str(line).map_err(|e| corrupt(format!("bad header: {e}")))?;
         if header.format != FORMAT {
-            return Err(format!(
-                "model format {} is not supported (this build reads {FORMAT})",
-                header.format
-            )
-            .into());
+            return Err(MlError::Format {
+                found: header.format,
+                supported: FORMAT,
+            });
         }
         let payload = &rest[nl + 1..];
         if (payload.len() as u64) < header.payload_len {
-            return Err(format!(
+            return Err(corrupt(format!(
                 "truncated: {} of {} bytes of model data",
                 payload.len(),
                 header.payload_len
-            )
-            .into());
+            )));
         }
         let sum = blanked(line, &header.checksum)
             .map(|l| format!("{:016x}", checksum(l.as_bytes(), payload)));
         if (payload.len() as u64) != header.payload_len || sum.as_ref() != Some(&header.checksum) {
-            return Err(
+            return Err(corrupt(
                 "corrupted: the model file (header or data) does not match its checksum".into(),
-            );
+            ));
         }
         if let Some(h) = expect_hash
             && format!("{h:016x}") != header.marker_set_hash
         {
-            return Err(format!(
-                "trained for marker set {}, but this level's is {h:016x}: retrain on this level",
-                header.marker_set_hash
-            )
-            .into());
+            return Err(MlError::MarkerSet {
+                model: header.marker_set_hash,
+                level: h,
+            });
         }
         let targets: Vec<Regressor> =
-            postcard::from_bytes(payload).map_err(|e| format!("bad model data: {e}"))?;
+            postcard::from_bytes(payload).map_err(|e| corrupt(format!("bad model data: {e}")))?;
         if header.n_features == 0 {
-            return Err("a model of 0 features".into());
+            return Err(corrupt("a model of 0 features".into()));
         }
         let expected = if header.theta == Theta::Deg { 3 } else { 4 };
         let found: usize = targets.iter().map(Regressor::outputs).sum();
         if found != expected {
-            return Err(format!("expected {expected} targets, found {found}").into());
+            return Err(corrupt(format!(
+                "expected {expected} targets, found {found}"
+            )));
         }
         for r in &targets {
             r.check(header.n_features)?;
@@ -696,6 +698,62 @@ mod tests {
                 .collect();
             assert_eq!(got, alone, "{kind:?}");
         }
+    }
+
+    /// What a caller (the model store) acts on: a missing file, another level's model, another
+    /// format, a damaged or cut file are mended by training again; a bad call is not.
+    #[test]
+    fn each_unusable_model_says_what_mends_it() {
+        let dir = crate::io::TempDir::new().unwrap();
+        let path = dir.path().join("m.model");
+        let missing = Model::load(&path, None).unwrap_err();
+        assert!(
+            matches!(&missing, MlError::Io { kind, .. } if *kind == std::io::ErrorKind::NotFound),
+            "{missing:?}"
+        );
+        assert!(missing.mended_by_making_again());
+        assert!(
+            missing
+                .to_string()
+                .starts_with(&format!("{}: cannot read: ", path.display()))
+        );
+        let (m, rows) = tiny();
+        m.save(&path).unwrap();
+        let other = Model::load(&path, Some(0xabc)).unwrap_err();
+        assert!(
+            matches!(other.cause(), MlError::MarkerSet { level: 0xabc, .. }),
+            "{other:?}"
+        );
+        assert!(other.mended_by_making_again());
+        assert!(
+            other
+                .to_string()
+                .ends_with("is 0000000000000abc: retrain on this level")
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        let cut = Model::from_bytes(&bytes[..bytes.len() - 3], None).unwrap_err();
+        assert!(
+            matches!(cut, MlError::Corrupt(ref m) if m.starts_with("truncated: ")),
+            "{cut:?}"
+        );
+        let text = String::from_utf8_lossy(&bytes).into_owned();
+        let old = text.replacen(&format!("\"format\":{FORMAT}"), "\"format\":1", 1);
+        let old = Model::from_bytes(old.as_bytes(), None).unwrap_err();
+        assert_eq!(
+            old,
+            MlError::Format {
+                found: 1,
+                supported: FORMAT
+            }
+        );
+        assert!(old.mended_by_making_again());
+        let call = m.predict(&rows.features[..5]).unwrap_err();
+        assert!(matches!(call, MlError::Shape(_)) && !call.mended_by_making_again());
+        // A folder where the file should be: not mended by training, said as such.
+        let folder = dir.path().join("a-folder.model");
+        std::fs::create_dir(&folder).unwrap();
+        let e = Model::load(&folder, None).unwrap_err();
+        assert!(!e.mended_by_making_again(), "{e:?}");
     }
 
     #[test]

@@ -92,7 +92,7 @@ impl Predict for Mean {
         if self.0.is_finite() {
             Ok(())
         } else {
-            Err(format!("a mean of {}", self.0).into())
+            Err(MlError::Corrupt(format!("a mean of {}", self.0)))
         }
     }
 }
@@ -120,7 +120,7 @@ impl Predict for Forest {
         vec![Forest::predict(self, x)]
     }
     fn check(&self, n_features: usize) -> Result<(), MlError> {
-        Ok(Forest::check(self, n_features)?)
+        Forest::check(self, n_features)
     }
 }
 
@@ -185,7 +185,10 @@ impl Predict for Boosted {
     }
     fn check(&self, n_features: usize) -> Result<(), MlError> {
         if !(self.init.is_finite() && self.rate.is_finite()) {
-            return Err(format!("boosting from {} at rate {}", self.init, self.rate).into());
+            return Err(MlError::Corrupt(format!(
+                "boosting from {} at rate {}",
+                self.init, self.rate
+            )));
         }
         self.trees.iter().try_for_each(|t| t.check(n_features))?;
         Ok(())
@@ -214,7 +217,7 @@ impl Predict for Knn {
         self.n_targets()
     }
     fn check(&self, n_features: usize) -> Result<(), MlError> {
-        Ok(Knn::check(self, n_features)?)
+        Knn::check(self, n_features)
     }
 }
 

@@ -72,13 +72,21 @@ impl ModelStore {
     /// has none yet (a progress bar on the terminal; `log` tells the user what happens).
     pub fn default_ml2(&self, level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlError> {
         let path = self.dir.join(default_key(level));
-        if let Ok(m) = Model::load(&path, Some(level.marker_set_hash())) {
-            return Ok(m);
+        match Model::load(&path, Some(level.marker_set_hash())) {
+            Ok(m) => return Ok(m),
+            Err(MlError::Io {
+                kind: std::io::ErrorKind::NotFound,
+                ..
+            }) => log(&format!(
+                "training the default ML model (first use; cached as {})",
+                path.display()
+            )),
+            // Another format, another level's markers, a damaged file: train it again.
+            Err(e) if e.mended_by_making_again() => {
+                log(&format!("{e}: training the default ML model again"))
+            }
+            Err(e) => return Err(e),
         }
-        log(&format!(
-            "training the default ML model (first use; cached as {})",
-            path.display()
-        ));
         let bar = indicatif::ProgressBar::new(1000);
         bar.set_style(
             indicatif::ProgressStyle::with_template(
@@ -99,7 +107,7 @@ impl ModelStore {
             sigma[1] * 1e3,
             sigma[2].to_degrees()
         ));
-        std::fs::create_dir_all(&self.dir).map_err(|e| format!("{}: {e}", self.dir.display()))?;
+        std::fs::create_dir_all(&self.dir).map_err(|e| MlError::io(&self.dir, &e, &e))?;
         m.save(&path)?;
         log(&format!(
             "default ML model: trained on {train} of {rows} rows in {:.1} s ({:.1} s with its dataset)",
@@ -141,5 +149,31 @@ mod tests {
             ModelStore::user_from(&none).dir(),
             Path::new(".rafsim-cache")
         );
+    }
+
+    /// A cached model the store cannot read for a reason training does not mend (here a folder
+    /// in its place) is said, not trained over: the store would train for minutes and then fail
+    /// to write it.
+    #[test]
+    fn an_unreadable_cache_entry_is_said_not_trained_over() {
+        let level = crate::level::load(Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/levels/robotatfactory4.ron"
+        )))
+        .unwrap();
+        let dir = crate::io::TempDir::new().unwrap();
+        let store = ModelStore::at(dir.path());
+        let entry = dir.path().join(default_key(&level));
+        std::fs::create_dir_all(&entry).unwrap();
+        let said = std::cell::RefCell::new(Vec::new());
+        let e = store
+            .default_ml2(&level, &|m| said.borrow_mut().push(m.to_string()))
+            .unwrap_err();
+        assert!(
+            matches!(&e, MlError::Io { path, .. } if path == &entry.display().to_string()),
+            "{e:?}"
+        );
+        assert!(e.to_string().contains(": cannot read: "), "{e}");
+        assert!(said.borrow().is_empty(), "{:?}", said.borrow());
     }
 }

@@ -322,26 +322,15 @@ mod tests {
     fn wheels_respect_speed_and_acceleration_limits() {
         let cfg = RobotConfig::default();
         let mut w = WheelState::default();
-        w.step(
-            DriveCommand {
-                left: 5.0,
-                right: -5.0,
-                magnet: false,
-            },
-            &cfg,
-            0.01,
-        );
+        let full = DriveCommand {
+            left: 5.0,
+            right: -5.0,
+            magnet: false,
+        };
+        w.step(full, &cfg, 0.01);
         assert!((w.left - 0.03).abs() < 1e-12 && (w.right + 0.03).abs() < 1e-12);
         for _ in 0..100 {
-            w.step(
-                DriveCommand {
-                    left: 5.0,
-                    right: -5.0,
-                    magnet: false,
-                },
-                &cfg,
-                0.01,
-            );
+            w.step(full, &cfg, 0.01);
         }
         assert_eq!((w.left, w.right), (1.0, -1.0));
         w.step(

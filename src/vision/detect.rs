@@ -1086,18 +1086,9 @@ mod tests {
         }
     }
 
-    /// Issue #26: a 12 MP photograph of six markers 230–400 px across, seen in perspective,
-    /// print corners rounded, under Gaussian blur of σ 2–5 px and under motion blur, on white
-    /// paper, through a wide lens, and on sheets with a margin of paper on a darker table: every
-    /// marker found, every corner within 1 px of the truth (where its edges meet). Where the
-    /// sheet's margin (0.3 cells, 10 px) is narrower than the blur's reach (σ 5, or the motion
-    /// blur), the corner is still the marker's (not the sheet's, 20–30 px out) but up to 3 px off:
-    /// the profile across the edge never reaches the paper's white, so its half-way level lies
-    /// low.
-    #[test]
-    fn twelve_megapixel_photos_with_blur_get_corners_within_a_pixel() {
-        let d = crate::aruco::dict_5x5_100();
-        let (w, h) = (4000u32, 3000u32);
+    /// The six markers of the 12 MP photographs: each one's id and its four corners in the
+    /// image (turned, the far side narrowed as on a tilted sheet).
+    fn twelve_megapixel_layout() -> Vec<(u32, [DVec2; 4])> {
         // (id, centre, side px, turn °, perspective squeeze of the far side)
         let layout = [
             (3, (700.0, 650.0), 230.0, 8.0, 0.92),
@@ -1107,7 +1098,7 @@ mod tests {
             (57, (2000.0, 2300.0), 260.0, 63.0, 0.8),
             (88, (3250.0, 2250.0), 330.0, 15.0, 0.9),
         ];
-        let markers: Vec<(u32, [DVec2; 4])> = layout
+        layout
             .iter()
             .map(|&(id, (cx, cy), side, turn, squeeze)| {
                 let (s, c) = f64::to_radians(turn).sin_cos();
@@ -1124,7 +1115,22 @@ mod tests {
                     local.map(|(x, y)| DVec2::new(cx + c * x - s * y, cy + s * x + c * y)),
                 )
             })
-            .collect();
+            .collect()
+    }
+
+    /// Issue #26: a 12 MP photograph of six markers 230–400 px across, seen in perspective,
+    /// print corners rounded, under Gaussian blur of σ 2–5 px and under motion blur, on white
+    /// paper, through a wide lens, and on sheets with a margin of paper on a darker table: every
+    /// marker found, every corner within 1 px of the truth (where its edges meet). Where the
+    /// sheet's margin (0.3 cells, 10 px) is narrower than the blur's reach (σ 5, or the motion
+    /// blur), the corner is still the marker's (not the sheet's, 20–30 px out) but up to 3 px off:
+    /// the profile across the edge never reaches the paper's white, so its half-way level lies
+    /// low.
+    #[test]
+    fn twelve_megapixel_photos_with_blur_get_corners_within_a_pixel() {
+        let d = crate::aruco::dict_5x5_100();
+        let (w, h) = (4000u32, 3000u32);
+        let markers = twelve_megapixel_layout();
         let homographies: Vec<(u32, glam::DMat3)> =
             markers.iter().map(|(id, q)| (*id, to_quad(*q))).collect();
         // A phone's wide lens (f 3,200 px): the markers' edges bow by up to ~2 px.

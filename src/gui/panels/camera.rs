@@ -35,19 +35,7 @@ pub(super) fn camera_panel(
             ""
         }
     ));
-    ui.horizontal(|ui| {
-        let mut axes = !panel.no_axes;
-        if ui.checkbox(&mut axes, "axes").changed() {
-            panel.no_axes = !axes;
-        }
-        ui.checkbox(&mut panel.rejected, "rejected")
-            .on_hover_text("the candidates the detector could not read as a marker (red)");
-        if eye.is_some() {
-            ui.checkbox(&mut panel.gpu_eye, "GPU view").on_hover_text(
-                "the robot's eye drawn by the GPU, under the frame the detector reads",
-            );
-        }
-    });
+    toggles(ui, panel, eye.is_some());
     let Some(tex) = texture else { return };
     let (w, h) = (frame.frame.width as f32, frame.frame.height as f32);
     let width = ui.available_width().min(640.0);
@@ -69,67 +57,16 @@ pub(super) fn camera_panel(
         .filter(|o| o.tick == frame.tick)
         .cloned();
     if panel.rejected {
-        if panel.rejected_of.as_ref().map(|r| r.0) != Some(frame.tick) {
-            let quads = v
-                .perception
-                .as_ref()
-                .and_then(|p| p.vision())
-                .map(|vision| vision.rejected(&crate::vision::frame_image(&frame.frame)))
-                .unwrap_or_default();
-            panel.rejected_of = Some((frame.tick, quads));
-        }
-        if let Some((_, quads)) = &panel.rejected_of {
-            for q in quads {
-                let pts: Vec<Pos2> = q.iter().map(|c| to_screen([c.x, c.y])).collect();
-                painter.add(egui::Shape::closed_line(
-                    pts,
-                    Stroke::new(1.5, Color32::from_rgb(255, 60, 40)),
-                ));
-            }
-        }
+        draw_rejected(&painter, &to_screen, v, panel, &frame);
     }
     if let Some(o) = &obs {
-        for m in &o.observations {
-            let pts: Vec<Pos2> = m.corners.iter().map(|c| to_screen(*c)).collect();
-            let colour = if m.ambiguous {
-                Color32::YELLOW
-            } else {
-                Color32::from_rgb(40, 230, 60)
-            };
-            for i in 0..4 {
-                painter.line_segment([pts[i], pts[(i + 1) % 4]], Stroke::new(2.0, colour));
-            }
-            painter.circle_filled(pts[0], 3.0, Color32::RED);
-            let c = pts.iter().fold(egui::Vec2::ZERO, |a, p| a + p.to_vec2()) / 4.0;
-            painter.text(
-                c.to_pos2(),
-                egui::Align2::CENTER_CENTER,
-                m.id.to_string(),
-                egui::FontId::proportional(14.0),
-                Color32::from_rgb(255, 80, 200),
-            );
-            if let (Some(cam), Some(sizes), false) = (&cam, &sizes, panel.no_axes) {
-                let r = matrix_from_rodrigues(DVec3::from(m.rvec));
-                let t = DVec3::from(m.tvec);
-                let Some(side) = sizes.get(m.id) else {
-                    continue;
-                };
-                let half = side / 2.0;
-                let o = cam.project(t);
-                for (axis, col) in [
-                    (DVec3::X, Color32::RED),
-                    (DVec3::Y, Color32::GREEN),
-                    (DVec3::Z, Color32::from_rgb(60, 120, 255)),
-                ] {
-                    if let (Some(a), Some(b)) = (o, cam.project(t + r * (axis * half))) {
-                        painter.line_segment(
-                            [to_screen([a.x, a.y]), to_screen([b.x, b.y])],
-                            Stroke::new(2.0, col),
-                        );
-                    }
-                }
-            }
-        }
+        let no_axes = panel.no_axes;
+        draw_detections(
+            &painter,
+            &to_screen,
+            o,
+            cam.as_ref().zip(sizes.as_ref()).filter(|_| !no_axes),
+        );
     }
     if let (Some((id, size)), true) = (eye, panel.gpu_eye) {
         let h = width * size.y as f32 / size.x.max(1) as f32;
@@ -145,6 +82,102 @@ pub(super) fn camera_panel(
         }
         None => {
             ui.label("no detector in this run");
+        }
+    }
+}
+
+/// The overlay's switches: axes, rejected candidates, the GPU view (when there is one).
+fn toggles(ui: &mut egui::Ui, panel: &mut PanelState, eye: bool) {
+    ui.horizontal(|ui| {
+        let mut axes = !panel.no_axes;
+        if ui.checkbox(&mut axes, "axes").changed() {
+            panel.no_axes = !axes;
+        }
+        ui.checkbox(&mut panel.rejected, "rejected")
+            .on_hover_text("the candidates the detector could not read as a marker (red)");
+        if eye {
+            ui.checkbox(&mut panel.gpu_eye, "GPU view").on_hover_text(
+                "the robot's eye drawn by the GPU, under the frame the detector reads",
+            );
+        }
+    });
+}
+
+/// The candidates the detector could not read (red), found once per frame.
+fn draw_rejected(
+    painter: &egui::Painter,
+    to_screen: &dyn Fn([f64; 2]) -> Pos2,
+    v: &RunView,
+    panel: &mut PanelState,
+    frame: &CameraFrame,
+) {
+    if panel.rejected_of.as_ref().map(|r| r.0) != Some(frame.tick) {
+        let quads = v
+            .perception
+            .as_ref()
+            .and_then(|p| p.vision())
+            .map(|vision| vision.rejected(&crate::vision::frame_image(&frame.frame)))
+            .unwrap_or_default();
+        panel.rejected_of = Some((frame.tick, quads));
+    }
+    if let Some((_, quads)) = &panel.rejected_of {
+        for q in quads {
+            let pts: Vec<Pos2> = q.iter().map(|c| to_screen([c.x, c.y])).collect();
+            painter.add(egui::Shape::closed_line(
+                pts,
+                Stroke::new(1.5, Color32::from_rgb(255, 60, 40)),
+            ));
+        }
+    }
+}
+
+/// Each detected marker: its outline (yellow when its pose is ambiguous), first corner, id and,
+/// with the camera and the marker sizes, its axes.
+fn draw_detections(
+    painter: &egui::Painter,
+    to_screen: &dyn Fn([f64; 2]) -> Pos2,
+    o: &FrameObservations,
+    axes: Option<(&crate::camera::CameraConfig, &crate::vision::MarkerSizes)>,
+) {
+    for m in &o.observations {
+        let pts: Vec<Pos2> = m.corners.iter().map(|c| to_screen(*c)).collect();
+        let colour = if m.ambiguous {
+            Color32::YELLOW
+        } else {
+            Color32::from_rgb(40, 230, 60)
+        };
+        for i in 0..4 {
+            painter.line_segment([pts[i], pts[(i + 1) % 4]], Stroke::new(2.0, colour));
+        }
+        painter.circle_filled(pts[0], 3.0, Color32::RED);
+        let c = pts.iter().fold(egui::Vec2::ZERO, |a, p| a + p.to_vec2()) / 4.0;
+        painter.text(
+            c.to_pos2(),
+            egui::Align2::CENTER_CENTER,
+            m.id.to_string(),
+            egui::FontId::proportional(14.0),
+            Color32::from_rgb(255, 80, 200),
+        );
+        if let Some((cam, sizes)) = axes {
+            let r = matrix_from_rodrigues(DVec3::from(m.rvec));
+            let t = DVec3::from(m.tvec);
+            let Some(side) = sizes.get(m.id) else {
+                continue;
+            };
+            let half = side / 2.0;
+            let o = cam.project(t);
+            for (axis, col) in [
+                (DVec3::X, Color32::RED),
+                (DVec3::Y, Color32::GREEN),
+                (DVec3::Z, Color32::from_rgb(60, 120, 255)),
+            ] {
+                if let (Some(a), Some(b)) = (o, cam.project(t + r * (axis * half))) {
+                    painter.line_segment(
+                        [to_screen([a.x, a.y]), to_screen([b.x, b.y])],
+                        Stroke::new(2.0, col),
+                    );
+                }
+            }
         }
     }
 }

@@ -34,6 +34,35 @@ pub(super) fn hud(
             ""
         }
     ));
+    clocks(ui, v, state, s, clock, referee);
+    if let Some(o) = v.run.as_ref().and_then(|r| r.outcome()) {
+        ui.colored_label(
+            Color32::LIGHT_GREEN,
+            format!(
+                "match over: {} / {} in {:.2} s (attempt {} counts)",
+                o.report.score,
+                o.report.max_score,
+                o.report.total_time,
+                o.report.best_attempt + 1
+            ),
+        );
+    } else if let Some(end) = v.status.as_ref().and_then(|s| s.ended) {
+        ui.label(format!("attempt ended: {end:?}"));
+    }
+    match_controls(ui, state, s.round, actions);
+    driving(ui, v, state, session, actions);
+    factory_board(ui, v, referee);
+}
+
+/// The run clock, the slot's time left, the simulated time and the score.
+fn clocks(
+    ui: &mut egui::Ui,
+    v: &RunView,
+    state: &UiState,
+    s: &crate::competition::scenario::Scenario,
+    clock: &crate::sim::Clock,
+    referee: &crate::competition::referee::Referee,
+) {
     let run_clock = match referee.clock_start {
         Some(_) => format!("{:.1} s", referee.run_time(clock.tick)),
         None => "not started (first move or factory answer starts it)".into(),
@@ -69,27 +98,17 @@ pub(super) fn hud(
         );
         ui.end_row();
     });
-    if let Some(o) = v.run.as_ref().and_then(|r| r.outcome()) {
-        ui.colored_label(
-            Color32::LIGHT_GREEN,
-            format!(
-                "match over: {} / {} in {:.2} s (attempt {} counts)",
-                o.report.score,
-                o.report.max_score,
-                o.report.total_time,
-                o.report.best_attempt + 1
-            ),
-        );
-    } else if let Some(end) = v.status.as_ref().and_then(|s| s.ended) {
-        ui.label(format!("attempt ended: {end:?}"));
-    }
+}
+
+/// Restart, the round buttons, pause, step and the speed.
+fn match_controls(ui: &mut egui::Ui, state: &UiState, round: u8, actions: &mut Vec<Action>) {
     ui.horizontal(|ui| {
         if ui.button("Restart (R)").clicked() {
             actions.push(Action::Restart);
         }
         for r in 1..=3u8 {
             if ui
-                .selectable_label(s.round == r, format!("Round {r}"))
+                .selectable_label(round == r, format!("Round {r}"))
                 .clicked()
             {
                 actions.push(Action::Round(r));
@@ -111,6 +130,16 @@ pub(super) fn hud(
             actions.push(Action::Faster);
         }
     });
+}
+
+/// Who drives (the autopilot's switch and its localizer) and the magnet.
+fn driving(
+    ui: &mut egui::Ui,
+    v: &RunView,
+    state: &UiState,
+    session: &Session,
+    actions: &mut Vec<Action>,
+) {
     ui.separator();
     let driving = v
         .driver
@@ -135,6 +164,10 @@ pub(super) fn hud(
             }
         ));
     }
+}
+
+/// The factory server's board, where each part is, and the scoring events.
+fn factory_board(ui: &mut egui::Ui, v: &RunView, referee: &crate::competition::referee::Referee) {
     ui.separator();
     ui.label("factory server");
     egui::Grid::new("factory").num_columns(2).show(ui, |ui| {

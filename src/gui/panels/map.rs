@@ -8,6 +8,7 @@ use crate::gui::controls::UiState;
 use crate::gui::timeline::WhatIf;
 use crate::localization::LocalizerId;
 use crate::math::Pose2;
+use crate::telemetry::EstimateLog;
 
 use super::state::*;
 
@@ -30,6 +31,40 @@ pub(super) fn map_panel(
     let k = (rect.width() / fw as f32).min(rect.height() / fh as f32);
     let centre = rect.center();
     let to = |p: DVec2| Pos2::new(centre.x + p.x as f32 * k, centre.y - p.y as f32 * k);
+    floor_plan(&painter, &to, level);
+    if let Some(referee) = &v.referee {
+        parts_at(&painter, &to, k, v, state, referee);
+    }
+    let until = v.shown_tick(state).unwrap_or(0);
+    // Trails to the tick shown: the truth and every shown estimate, every 5th tick.
+    if let Some(t) = &v.telemetry {
+        let pts: Vec<Pos2> = t
+            .records
+            .iter()
+            .take_while(|r| r.tick <= until)
+            .step_by(5)
+            .map(|r| to(r.truth.position()))
+            .collect();
+        painter.add(egui::Shape::line(pts, Stroke::new(1.5, Color32::BLACK)));
+    }
+    for (log, dashed) in [(v.log.as_deref(), false), (what_if.log(), true)] {
+        if let Some(log) = log {
+            estimate_trails(&painter, &to, k, log, until, panel, dashed);
+        }
+    }
+    if let (Some(history), Some(physics)) = (&v.history, &v.physics) {
+        arrow(
+            &painter,
+            &to,
+            &truth_shown(state.scrub, history, physics),
+            Color32::BLACK,
+        );
+    }
+}
+
+/// The floor, the solids (walls, dividers, machines) and the slots' outlines.
+fn floor_plan(painter: &egui::Painter, to: &dyn Fn(DVec2) -> Pos2, level: &crate::level::Level) {
+    let (fw, fh) = level.floor.size;
     painter.rect_filled(
         egui::Rect::from_two_pos(
             to(DVec2::new(-fw / 2.0, -fh / 2.0)),
@@ -58,79 +93,76 @@ pub(super) fn map_panel(
             egui::StrokeKind::Middle,
         );
     }
-    // The parts: where they stood at the tick shown.
-    if let Some(referee) = &v.referee {
-        let centres: Vec<DVec2> = match (state.scrub, &v.replayed, &v.physics) {
-            (Some(_), Some(r), _) => r.parts.iter().map(|p| p.centre.truncate()).collect(),
-            (None, _, Some(physics)) => physics
-                .part_poses()
-                .iter()
-                .map(|p| p.centre.truncate())
-                .collect(),
-            _ => Vec::new(),
-        };
-        for (p, c) in referee.parts.iter().zip(centres) {
-            painter.rect_filled(
-                egui::Rect::from_center_size(to(c), egui::vec2(0.05 * k, 0.05 * k)),
-                1.0,
-                part_egui(p.kind),
-            );
-        }
+}
+
+/// The parts where they stood at the tick shown (the timeline's, or now).
+fn parts_at(
+    painter: &egui::Painter,
+    to: &dyn Fn(DVec2) -> Pos2,
+    k: f32,
+    v: &RunView,
+    state: &UiState,
+    referee: &crate::competition::referee::Referee,
+) {
+    let centres: Vec<DVec2> = match (state.scrub, &v.replayed, &v.physics) {
+        (Some(_), Some(r), _) => r.parts.iter().map(|p| p.centre.truncate()).collect(),
+        (None, _, Some(physics)) => physics
+            .part_poses()
+            .iter()
+            .map(|p| p.centre.truncate())
+            .collect(),
+        _ => Vec::new(),
+    };
+    for (p, c) in referee.parts.iter().zip(centres) {
+        painter.rect_filled(
+            egui::Rect::from_center_size(to(c), egui::vec2(0.05 * k, 0.05 * k)),
+            1.0,
+            part_egui(p.kind),
+        );
     }
-    let until = v.shown_tick(state).unwrap_or(0);
-    // Trails to the tick shown: the truth and every shown estimate, every 5th tick.
-    if let Some(t) = &v.telemetry {
-        let pts: Vec<Pos2> = t
+}
+
+/// One log's trails to `until` (every 5th tick; dashed for the what-if's), with each estimate's
+/// arrow and, on the live log, its covariance ellipse.
+fn estimate_trails(
+    painter: &egui::Painter,
+    to: &dyn Fn(DVec2) -> Pos2,
+    k: f32,
+    log: &EstimateLog,
+    until: u64,
+    panel: &PanelState,
+    dashed: bool,
+) {
+    let at = estimates_at(log, until);
+    for (i, &name) in log.names.iter().enumerate() {
+        if name == LocalizerId::Truth || !panel.shown(name) {
+            continue;
+        }
+        let colour = egui_colour(colour_of(i, name));
+        let pts: Vec<Pos2> = log
             .records
             .iter()
             .take_while(|r| r.tick <= until)
             .step_by(5)
-            .map(|r| to(r.truth.position()))
+            .filter_map(|r| r.estimates.get(i).copied().flatten())
+            .map(|e| to(e.pose.position()))
             .collect();
-        painter.add(egui::Shape::line(pts, Stroke::new(1.5, Color32::BLACK)));
-    }
-    let logs = [(v.log.as_deref(), false), (what_if.log(), true)];
-    for (log, dashed) in logs {
-        let Some(log) = log else { continue };
-        let at = estimates_at(log, until);
-        for (i, &name) in log.names.iter().enumerate() {
-            if name == LocalizerId::Truth || !panel.shown(name) {
-                continue;
-            }
-            let colour = egui_colour(colour_of(i, name));
-            let pts: Vec<Pos2> = log
-                .records
-                .iter()
-                .take_while(|r| r.tick <= until)
-                .step_by(5)
-                .filter_map(|r| r.estimates.get(i).copied().flatten())
-                .map(|e| to(e.pose.position()))
-                .collect();
-            if dashed {
-                painter.extend(egui::Shape::dashed_line(
-                    &pts,
-                    Stroke::new(1.5, colour),
-                    6.0,
-                    4.0,
-                ));
-            } else {
-                painter.add(egui::Shape::line(pts, Stroke::new(1.0, colour)));
-            }
-            if let Some(Some(e)) = at.and_then(|r| r.estimates.get(i).copied()) {
-                if !dashed {
-                    ellipse(&painter, &to, &e.pose, e.covariance, k, colour);
-                }
-                arrow(&painter, &to, &e.pose, colour);
-            }
+        if dashed {
+            painter.extend(egui::Shape::dashed_line(
+                &pts,
+                Stroke::new(1.5, colour),
+                6.0,
+                4.0,
+            ));
+        } else {
+            painter.add(egui::Shape::line(pts, Stroke::new(1.0, colour)));
         }
-    }
-    if let (Some(history), Some(physics)) = (&v.history, &v.physics) {
-        arrow(
-            &painter,
-            &to,
-            &truth_shown(state.scrub, history, physics),
-            Color32::BLACK,
-        );
+        if let Some(Some(e)) = at.and_then(|r| r.estimates.get(i).copied()) {
+            if !dashed {
+                ellipse(painter, &to, &e.pose, e.covariance, k, colour);
+            }
+            arrow(painter, &to, &e.pose, colour);
+        }
     }
 }
 

@@ -84,20 +84,7 @@ pub fn ui_system(
                 ui.separator();
                 settings::settings(ui, &view, &mut ui_state, &session, &mut panel, &mut actions);
                 ui.separator();
-                ui.horizontal(|ui| {
-                    if ui.button("Export report").clicked() {
-                        panel.export = Some(Export::Report);
-                    }
-                    if ui.button("TUM").clicked() {
-                        panel.export = Some(Export::Trajectories);
-                    }
-                    if ui.button("Screenshot").clicked() {
-                        panel.export = Some(Export::Screenshot);
-                    }
-                });
-                if !panel.message.is_empty() {
-                    ui.label(&panel.message);
-                }
+                export_buttons(ui, &mut panel);
             });
         });
     egui::Panel::right("sensors")
@@ -120,19 +107,7 @@ pub fn ui_system(
         });
     let rect = root.available_rect_before_wrap();
     if ui_state.help {
-        egui::Window::new("Keys")
-            .collapsible(false)
-            .show(&ctx, |ui| {
-                ui.label(
-                    "W/S or the up/down arrows: forward/back; A/D or left/right: turn; Shift: slow",
-                );
-                for (_, _, text) in controls::KEYS {
-                    if !text.is_empty() {
-                        ui.label(*text);
-                    }
-                }
-                ui.label("Mouse (orbit view): left drag orbits, right drag pans, wheel zooms");
-            });
+        keys_window(&ctx);
     }
     for a in actions {
         ui_state.apply(a, localizers);
@@ -146,4 +121,39 @@ pub fn ui_system(
         );
     }
     Ok(())
+}
+
+/// The export buttons (report, TUM trajectories, screenshot) and what the last export said.
+fn export_buttons(ui: &mut egui::Ui, panel: &mut PanelState) {
+    ui.horizontal(|ui| {
+        if ui.button("Export report").clicked() {
+            panel.export = Some(Export::Report);
+        }
+        if ui.button("TUM").clicked() {
+            panel.export = Some(Export::Trajectories);
+        }
+        if ui.button("Screenshot").clicked() {
+            panel.export = Some(Export::Screenshot);
+        }
+    });
+    if !panel.message.is_empty() {
+        ui.label(&panel.message);
+    }
+}
+
+/// The keys window (H).
+fn keys_window(ctx: &egui::Context) {
+    egui::Window::new("Keys")
+        .collapsible(false)
+        .show(ctx, |ui| {
+            ui.label(
+                "W/S or the up/down arrows: forward/back; A/D or left/right: turn; Shift: slow",
+            );
+            for (_, _, text) in controls::KEYS {
+                if !text.is_empty() {
+                    ui.label(*text);
+                }
+            }
+            ui.label("Mouse (orbit view): left drag orbits, right drag pans, wheel zooms");
+        });
 }

@@ -5,7 +5,7 @@
 
 use plotters::prelude::*;
 
-use crate::lab::plot::{err, legend, png};
+use crate::lab::plot::{err, field_axes, legend, png};
 
 /// One floor-marker view of D: where the robot truly was, how the camera saw the marker, and the
 /// position errors (m) of the analytic pose as detected, with flips resolved, and of the RF.
@@ -131,13 +131,7 @@ pub(super) fn field(maps: &[FieldMap], size: (f64, f64), what: &str) -> Result<V
                 .y_label_area_size(40)
                 .build_cartesian_2d(-w / 2.0..w / 2.0, -h / 2.0..h / 2.0)
                 .map_err(err)?;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("x [m]")
-                .y_desc("y [m]")
-                .draw()
-                .map_err(err)?;
+            field_axes(&mut chart)?;
             chart
                 .draw_series(
                     sum.iter()

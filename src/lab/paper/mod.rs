@@ -32,11 +32,18 @@ pub enum PaperError {
     /// An output that could not be written.
     #[error("{0}")]
     Write(String),
+    /// A figure that could not be drawn.
+    #[error("figure {name}: {message}")]
+    Figure { name: String, message: String },
 }
 
-impl From<String> for PaperError {
-    fn from(message: String) -> Self {
-        Self::Input(message)
+impl PaperError {
+    /// The figure `name` failed with `e`.
+    pub fn figure(name: &str, e: impl std::fmt::Display) -> Self {
+        Self::Figure {
+            name: name.into(),
+            message: e.to_string(),
+        }
     }
 }
 
@@ -258,7 +265,7 @@ fn dataset(
             || m.marker_set_hash != format!("{hash:016x}")
             || m.poses != want
         {
-            return Err(format!(
+            return Err(PaperError::Input(format!(
                 "{}: a dataset {kind:?} of another spec or level ({} poses of step {} m, {} \
                  headings, seed {}; this run wants {want} of step {} m, {} headings, seed {}): \
                  move it away or pass another --data",
@@ -270,8 +277,7 @@ fn dataset(
                 spec.step(),
                 spec.headings,
                 spec.seed
-            )
-            .into());
+            )));
         }
         log(&format!(
             "dataset {kind:?}: read {} images from {}",

@@ -73,15 +73,21 @@ pub(super) fn table2_files(cols: &[(String, Vec<f64>)], kept: &[String]) -> (Str
 
 /// The columns of a Table 2 CSV written by [`table2_files`]: ours only, by name.
 pub(super) fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, PaperError> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let bad = |place: String, what: String| {
+        PaperError::Input(format!("{}{place}: {what}", path.display()))
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(String::new(), e.to_string()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines
         .next()
-        .ok_or_else(|| format!("{}: empty", path.display()))?
+        .ok_or_else(|| bad(String::new(), "empty".into()))?
         .split(',')
         .collect();
     if header.first() != Some(&"metric") {
-        return Err(format!("{}:1: a Table 2 CSV starts with \"metric\"", path.display()).into());
+        return Err(bad(
+            ":1".into(),
+            "a Table 2 CSV starts with \"metric\"".into(),
+        ));
     }
     let mut cols: Vec<(String, Vec<f64>)> = Vec::new();
     let mut at = Vec::new();
@@ -90,27 +96,25 @@ pub(super) fn read_table2_csv(path: &Path) -> Result<Vec<(String, Vec<f64>)>, Pa
             cols.push((h.to_string(), Vec::new()));
             at.push(i);
         } else if !h.ends_with(" (paper)") {
-            return Err(format!("{}:1: unknown column {h:?}", path.display()).into());
+            return Err(bad(":1".into(), format!("unknown column {h:?}")));
         }
     }
     for (r, want) in PAPER_T2.iter().map(|r| r.0).enumerate() {
-        let line_no = r + 2;
+        let at_line = format!(":{}", r + 2);
         let line = lines
             .next()
-            .ok_or_else(|| format!("{}:{line_no}: missing row {want:?}", path.display()))?;
+            .ok_or_else(|| bad(at_line.clone(), format!("missing row {want:?}")))?;
         let cells: Vec<&str> = line.split(',').collect();
         if cells.first() != Some(&want) || cells.len() != header.len() {
-            return Err(format!(
-                "{}:{line_no}: expected row {want:?} with {} cells",
-                path.display(),
-                header.len()
-            )
-            .into());
+            return Err(bad(
+                at_line,
+                format!("expected row {want:?} with {} cells", header.len()),
+            ));
         }
         for ((name, values), &i) in cols.iter_mut().zip(&at) {
-            let v = cells[i].parse::<f64>().map_err(|e| {
-                format!("{}:{line_no}: {name}: {:?}: {e}", path.display(), cells[i])
-            })?;
+            let v = cells[i]
+                .parse::<f64>()
+                .map_err(|e| bad(at_line.clone(), format!("{name}: {:?}: {e}", cells[i])))?;
             values.push(v);
         }
     }
@@ -175,7 +179,7 @@ pub(super) fn section(run: &Run, a: &Dataset, report: &mut Report) -> Part {
     report.files.push(("table2.md".into(), md));
     if let Some(rf) = cfg.models.iter().position(|k| *k == ModelKind::Rf) {
         let png = field_figure(run, a, &report.table2[rf])
-            .map_err(|e| format!("figure field_error_a.png: {e}"))?;
+            .map_err(|e| PaperError::figure("field_error_a.png", e))?;
         report.images.push(("field_error_a.png".into(), png));
     }
     Ok(())

@@ -2,7 +2,7 @@
 //! field's centre), beside the paper's.
 
 use super::table2::{PAPER_T2, row_value, table2};
-use super::{Part, Report, Run, Scale, table};
+use super::{PaperError, Part, Report, Run, Scale, table};
 use crate::ml::dataset::Kind;
 use crate::ml::model::ModelKind;
 
@@ -72,7 +72,7 @@ pub(super) fn section(run: &Run, report: &mut Report) -> Part {
         .map(|(s, c)| (*s, c[0], c[1], c[2]))
         .collect();
     let png = super::figures::grid_step(&ours, &paper)
-        .map_err(|e| format!("figure grid_step.png: {e}"))?;
+        .map_err(|e| PaperError::figure("grid_step.png", e))?;
     report.images.push(("grid_step.png".into(), png));
     report.files.push(("table3.csv".into(), csv));
     report.files.push(("table3.md".into(), md + note));

@@ -343,13 +343,12 @@ fn command_line(message: String) -> FileError {
 
 /// The command line's overrides applied to `s`, each checked as the command line's.
 fn apply_overrides(s: &mut Scenario, overrides: &Overrides) -> Result<(), FileError> {
-    let cli = command_line;
     if let Some(seed) = overrides.seed {
         s.seed = seed;
     }
     if let Some(r) = overrides.round {
         if rules::round_mix(r).is_none() {
-            return Err(cli(format!("--round must be 1, 2 or 3, got {r}")));
+            return Err(command_line(format!("--round must be 1, 2 or 3, got {r}")));
         }
         if r != s.round {
             s.parts = None; // the round's own mix
@@ -358,7 +357,7 @@ fn apply_overrides(s: &mut Scenario, overrides: &Overrides) -> Result<(), FileEr
     }
     if let Some(l) = &overrides.localizer {
         if scenario_localizer(l).is_err() {
-            return Err(cli(format!(
+            return Err(command_line(format!(
                 "--localizer: unknown `{l}` (known: {})",
                 LOCALIZERS.map(LocalizerId::name).join(", ")
             )));
@@ -371,13 +370,15 @@ fn apply_overrides(s: &mut Scenario, overrides: &Overrides) -> Result<(), FileEr
     }
     if let Some(t) = overrides.time_limit {
         if !(t.is_finite() && t > 0.0 && t <= 3600.0) {
-            return Err(cli(format!("--time-limit must be in (0, 3600] s, got {t}")));
+            return Err(command_line(format!(
+                "--time-limit must be in (0, 3600] s, got {t}"
+            )));
         }
         s.rules.time_limit = t;
     }
     if let Some(cam) = &overrides.camera {
         if CameraConfig::preset(cam).is_none() {
-            return Err(cli(format!(
+            return Err(command_line(format!(
                 "camera: unknown preset `{cam}` (known: {})",
                 CameraConfig::PRESETS.join(", ")
             )));
@@ -391,7 +392,7 @@ fn apply_overrides(s: &mut Scenario, overrides: &Overrides) -> Result<(), FileEr
         s.odometry = Some(o.clone());
     }
     if overrides.detector == Some(crate::vision::Backend::Opencv) && !cfg!(feature = "opencv") {
-        return Err(cli(
+        return Err(command_line(
             "detector: OpenCV is not built in (build with --features opencv)".into(),
         ));
     }

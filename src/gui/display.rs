@@ -7,10 +7,11 @@ use super::GuiError;
 
 /// Whether an X server answers at `$DISPLAY` (winit would panic without one).
 pub fn display_available() -> Result<(), GuiError> {
-    let no = |why: String| GuiError::NoDisplay(why);
     let display = std::env::var("DISPLAY").unwrap_or_default();
     if display.is_empty() {
-        return Err(no("no display ($DISPLAY is not set)".into()));
+        return Err(GuiError::NoDisplay(
+            "no display ($DISPLAY is not set)".into(),
+        ));
     }
     #[cfg(unix)]
     {
@@ -20,7 +21,9 @@ pub fn display_available() -> Result<(), GuiError> {
             .split('.')
             .next()
             .and_then(|n| n.parse().ok())
-            .ok_or_else(|| no(format!("$DISPLAY `{display}` is not a display name")))?;
+            .ok_or_else(|| {
+                GuiError::NoDisplay(format!("$DISPLAY `{display}` is not a display name"))
+            })?;
         let reachable = if host.is_empty() || host == "unix" {
             std::os::unix::net::UnixStream::connect(format!("/tmp/.X11-unix/X{n}")).is_ok()
         } else {
@@ -28,13 +31,17 @@ pub fn display_available() -> Result<(), GuiError> {
                 &std::net::ToSocketAddrs::to_socket_addrs(&(host, 6000 + n))
                     .ok()
                     .and_then(|mut a| a.next())
-                    .ok_or_else(|| no(format!("$DISPLAY `{display}`: unknown host")))?,
+                    .ok_or_else(|| {
+                        GuiError::NoDisplay(format!("$DISPLAY `{display}`: unknown host"))
+                    })?,
                 Duration::from_secs(2),
             )
             .is_ok()
         };
         if !reachable {
-            return Err(no(format!("no X server answers at $DISPLAY `{display}`")));
+            return Err(GuiError::NoDisplay(format!(
+                "no X server answers at $DISPLAY `{display}`"
+            )));
         }
     }
     Ok(())

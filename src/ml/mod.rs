@@ -22,8 +22,8 @@ pub enum MlError {
     /// Rows, targets or parameters that do not fit together: the caller's data or call.
     #[error("{0}")]
     Shape(String),
-    /// A model whose contents cannot be used (damaged, cut short, or not written by rafsim):
-    /// train it again.
+    /// A model or dataset whose contents cannot be used (damaged, cut short, or not written by
+    /// rafsim): make it again.
     #[error("{0}")]
     Corrupt(String),
     /// A model file of a format this build does not read: train it again.

@@ -553,18 +553,17 @@ impl Model {
     }
 
     pub fn from_bytes(bytes: &[u8], expect_hash: Option<u64>) -> Result<Model, MlError> {
-        let corrupt = |m: String| MlError::Corrupt(m);
         let rest = bytes
             .strip_prefix(MAGIC)
-            .ok_or_else(|| corrupt("not a rafsim model file".into()))?;
+            .ok_or_else(|| MlError::Corrupt("not a rafsim model file".into()))?;
         let nl = rest
             .iter()
             .position(|&b| b == b'\n')
-            .ok_or_else(|| corrupt("truncated: the header line is incomplete".into()))?;
-        let line =
-            std::str::from_utf8(&rest[..nl]).map_err(|e| corrupt(format!("bad header: {e}")))?;
+            .ok_or_else(|| MlError::Corrupt("truncated: the header line is incomplete".into()))?;
+        let line = std::str::from_utf8(&rest[..nl])
+            .map_err(|e| MlError::Corrupt(format!("bad header: {e}")))?;
         let header: Header =
-            serde_json::from_str(line).map_err(|e| corrupt(format!("bad header: {e}")))?;
+            serde_json::from_str(line).map_err(|e| MlError::Corrupt(format!("bad header: {e}")))?;
         if header.format != FORMAT {
             return Err(MlError::Format {
                 found: header.format,
@@ -573,7 +572,7 @@ impl Model {
         }
         let payload = &rest[nl + 1..];
         if (payload.len() as u64) < header.payload_len {
-            return Err(corrupt(format!(
+            return Err(MlError::Corrupt(format!(
                 "truncated: {} of {} bytes of model data",
                 payload.len(),
                 header.payload_len
@@ -582,7 +581,7 @@ impl Model {
         let sum = blanked(line, &header.checksum)
             .map(|l| format!("{:016x}", checksum(l.as_bytes(), payload)));
         if (payload.len() as u64) != header.payload_len || sum.as_ref() != Some(&header.checksum) {
-            return Err(corrupt(
+            return Err(MlError::Corrupt(
                 "corrupted: the model file (header or data) does not match its checksum".into(),
             ));
         }
@@ -594,15 +593,15 @@ impl Model {
                 level: h,
             });
         }
-        let targets: Vec<Regressor> =
-            postcard::from_bytes(payload).map_err(|e| corrupt(format!("bad model data: {e}")))?;
+        let targets: Vec<Regressor> = postcard::from_bytes(payload)
+            .map_err(|e| MlError::Corrupt(format!("bad model data: {e}")))?;
         if header.n_features == 0 {
-            return Err(corrupt("a model of 0 features".into()));
+            return Err(MlError::Corrupt("a model of 0 features".into()));
         }
         let expected = if header.theta == Theta::Deg { 3 } else { 4 };
         let found: usize = targets.iter().map(Regressor::outputs).sum();
         if found != expected {
-            return Err(corrupt(format!(
+            return Err(MlError::Corrupt(format!(
                 "expected {expected} targets, found {found}"
             )));
         }

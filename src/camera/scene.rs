@@ -164,7 +164,7 @@ pub struct Scene {
 }
 
 /// A part (or any moving box) to draw this frame.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PartBox {
     pub centre: DVec3,
     pub rotation: DMat3,

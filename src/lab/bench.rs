@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use crate::camera::render::{Frame, ReferenceRenderer, RenderOptions, Renderer};
+use crate::camera::render::{Frame, Rasteriser, ReferenceRenderer, RenderOptions, Renderer};
 use crate::camera::scene::PartBox;
 use crate::level::LoadedLevel;
 use crate::math::Pose2;
@@ -127,6 +127,39 @@ pub struct RenderSetReport {
     pub digest: u64,
     /// Whether every frame equals the reference's, byte for byte.
     pub same_as_reference: bool,
+    /// The analytic-coverage rasteriser ([`Rasteriser`]) on the same views, one thread, and how
+    /// its frames differ from [`Renderer`]'s; `None` for a distorted camera.
+    pub raster: Option<(Stats, FrameDiff)>,
+}
+
+/// How two renderers' frames differ, pixel by pixel.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FrameDiff {
+    pub pixels: u64,
+    /// Pixels whose grey levels differ at all, and by more than 8.
+    pub differ: u64,
+    pub over_8: u64,
+    pub sum_abs: u64,
+    pub max_abs: u8,
+    /// Frames the rasteriser left to the ray caster (boxes sunk into each other).
+    pub refused: u64,
+}
+
+impl FrameDiff {
+    pub fn add(&mut self, a: &Frame, b: &Frame) {
+        for (&x, &y) in a.pixels.iter().zip(&b.pixels) {
+            let d = x.abs_diff(y);
+            self.pixels += 1;
+            self.differ += u64::from(d > 0);
+            self.over_8 += u64::from(d > 8);
+            self.sum_abs += u64::from(d);
+            self.max_abs = self.max_abs.max(d);
+        }
+    }
+
+    pub fn mean_abs(&self) -> f64 {
+        self.sum_abs as f64 / self.pixels.max(1) as f64
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -166,6 +199,7 @@ fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> Render
     let scene = crate::field::render_scene(level);
     let mut renderer = Renderer::new(&level.camera);
     let mut reference = ReferenceRenderer::new(&level.camera);
+    let mut raster = Rasteriser::new(&level.camera);
     let full_opts = RenderOptions::default();
     let single_opts = RenderOptions {
         antialias: false,
@@ -174,6 +208,7 @@ fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> Render
     let mut out = Vec::new();
     for set in sets {
         let (mut full, mut single, mut refr) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut rast, mut diff) = (Vec::new(), FrameDiff::default());
         let mut frames = Vec::with_capacity(set.views.len());
         let mut same = true;
         // Warm-up: caches and page faults out of the way.
@@ -193,6 +228,17 @@ fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> Render
                 let t = Instant::now();
                 std::hint::black_box(renderer.render(&scene, parts, p, &single_opts));
                 single.push(t.elapsed().as_secs_f64() * 1e3);
+                if let Some(raster) = raster.as_mut() {
+                    let t = Instant::now();
+                    let g = std::hint::black_box(raster.render(&scene, parts, p, &full_opts));
+                    rast.push(t.elapsed().as_secs_f64() * 1e3);
+                    if k == 0 {
+                        match g {
+                            Some(g) => diff.add(&f, &g),
+                            None => diff.refused += 1,
+                        }
+                    }
+                }
                 if k == 0 {
                     same &= f == r;
                     frames.push(f);
@@ -207,6 +253,7 @@ fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> Render
             single: stats(single),
             digest: digest(&frames),
             same_as_reference: same,
+            raster: raster.is_some().then(|| (stats(rast), diff)),
             threaded: Stats {
                 median: f64::NAN,
                 p90: f64::NAN,
@@ -255,6 +302,23 @@ impl std::fmt::Display for RenderReport {
                 },
                 s.digest
             )?;
+            if let Some((st, d)) = &s.raster {
+                writeln!(
+                    f,
+                    "  {:<44} {:>9.3} {:>9.3}",
+                    "rafsim: analytic coverage (rasteriser)", st.median, st.p90
+                )?;
+                writeln!(
+                    f,
+                    "  ratio rasteriser / sim's  {:.3}x   against the sim's frames: mean |diff| {:.4} grey levels, max {}, {:.3} % of pixels differ ({:.4} % by more than 8); {} views left to the ray caster",
+                    st.median / s.full.median,
+                    d.mean_abs(),
+                    d.max_abs,
+                    100.0 * d.differ as f64 / d.pixels.max(1) as f64,
+                    100.0 * d.over_8 as f64 / d.pixels.max(1) as f64,
+                    d.refused,
+                )?;
+            }
         }
         Ok(())
     }
@@ -419,6 +483,15 @@ fn score_table(
     Ok((out, scores))
 }
 
+/// The scenario as `bench match` runs it: every localizer on, the driver as the file says.
+fn every_localizer(
+    prep: &crate::competition::scenario::Prepared,
+) -> crate::competition::scenario::Prepared {
+    let mut all = prep.clone();
+    all.localizers = crate::competition::scenario::LOCALIZERS.to_vec();
+    all
+}
+
 /// `rafsim bench match`: the scenario's first attempt, driven as the scenario says, with every
 /// localizer (truth, odometry, analytic EKF, ML approach 2, ML approach 2 fused) on, for `secs`
 /// simulated seconds; beside it the same run with the camera off (baseline); phase by phase.
@@ -429,11 +502,7 @@ pub fn match_speed(
     log: &dyn Fn(&str),
 ) -> Result<String, crate::ml::MlError> {
     use crate::competition::{attempt_setup, localizer_specs};
-    let mut all = prep.clone();
-    all.scenario.compare = crate::competition::scenario::LOCALIZERS
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let all = every_localizer(prep);
     let specs = localizer_specs(&all, || models.default_ml2(&all.level, log).map(Arc::new))?;
     let mut out = String::new();
     let threads = rayon::current_num_threads();
@@ -553,4 +622,25 @@ pub fn soak(
         out += &format!("  RSS from run 2 to run {runs}: {:+.1} MiB\n", b - a);
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::competition::scenario::{LOCALIZERS, Overrides, load};
+
+    /// `bench match` runs every localizer, whatever the scenario compares (it had run only the
+    /// scenario's own three once the localizers were parsed into `Prepared`).
+    #[test]
+    fn bench_match_runs_every_localizer() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let prep = load(
+            &root.join("levels/scenarios/round3_analytic.ron"),
+            &Overrides::default(),
+        )
+        .unwrap();
+        assert!(prep.localizers.len() < LOCALIZERS.len(), "the case is moot");
+        let all = super::every_localizer(&prep);
+        assert_eq!(all.localizers, LOCALIZERS.to_vec());
+        assert_eq!(all.driver, prep.driver);
+    }
 }

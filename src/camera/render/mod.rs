@@ -17,7 +17,9 @@ use serde::{Deserialize, Serialize};
 
 mod blocks;
 mod geometry;
+mod raster;
 mod reference;
+pub use raster::Rasteriser;
 pub use reference::ReferenceRenderer;
 
 use super::CameraConfig;

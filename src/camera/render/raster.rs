@@ -1,0 +1,779 @@
+//! The camera's frame as a 2D arrangement of projected polygons, rasterised with exact
+//! (analytic) area coverage instead of casting rays (issue 26: the step that reaches the game's
+//! speed).
+//!
+//! Every region of one value in this scene is a flat convex polygon: a box face and, on it, its
+//! decals' paper square, black square and runs of white cells; on the floor, each marker's black
+//! square and white runs, the printed outlines' strips, the sheet and the surround out to the
+//! hall's radius. They are drawn front to back (a box's decals before its face, boxes in depth
+//! order, the floor after every box, the hall into whatever is left), each into the pixels it
+//! covers by the exact area it covers there, taken out of what the polygons in front left over
+//! ("remaining coverage"). That is exact wherever a pixel holds at most two regions, or several
+//! that all meet the front ones whole (a marker cell's edge, a box's silhouette, a thin outline);
+//! only at a junction of three regions, where a back polygon's share lies partly behind a front
+//! one, is the split between the back ones approximate — a few pixels a frame, by a fraction of
+//! the contrast.
+//!
+//! Coverage per row is the signed-area accumulation of font rasterisers (font-rs, ab_glyph's
+//! rasteriser: each edge adds the area it bounds to the cells it crosses, a running sum along the
+//! row gives the coverage), run only over the cells the polygon's edges touch on that row; the
+//! pixels between its two chains are filled at once. Written here rather than taken from
+//! `ab_glyph_rasterizer` because that crate rasterises one shape into its own full-size buffer
+//! (a pass over every pixel of its bounds per polygon, and no front-to-back composition); the
+//! tests check the coverage against exact areas.
+//!
+//! Pinhole cameras only: a lens's distortion bends straight edges, so a distorted camera keeps
+//! the ray caster ([`Rasteriser::new`] says `None`).
+
+use glam::{DMat3, DVec2, DVec3};
+
+use super::geometry::face_shade;
+use super::{Frame, HALL_LEVEL, HALL_RADIUS, RenderOptions, finish};
+use crate::camera::CameraConfig;
+use crate::camera::scene::{
+    Decal, INK_ALBEDO, MARKER_CELLS, PAPER_ALBEDO, PartBox, QUIET_HALF, Scene, SceneBox,
+};
+
+/// Nearest distance in front of the camera a polygon is kept at (m).
+const NEAR: f64 = 1e-4;
+/// Cells left of the image in the accumulation rows (the guard the polygons are clipped to
+/// lies within them).
+const PAD: usize = 3;
+/// Coverage this close to 1 counts as whole (the running sum's rounding).
+const WHOLE: f32 = 1.0 - 1e-5;
+
+/// A renderer for one pinhole camera: its intrinsics and scratch buffers, reused across frames.
+pub struct Rasteriser {
+    camera: CameraConfig,
+    w: usize,
+    h: usize,
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    /// Per pixel: the value gathered so far, and the coverage still free.
+    acc: Vec<f32>,
+    rem: Vec<f32>,
+    /// Signed-area accumulation cells, `w + 2 PAD` a row.
+    cells: Vec<f32>,
+    /// Per row, the cells touched by the polygon being drawn: its downward and upward edges'
+    /// (first, last), empty as (MAX, MIN).
+    zones: Vec<[i32; 4]>,
+}
+
+/// One polygon of the frame, in the world, with its value.
+struct Poly {
+    pts: Vec<DVec3>,
+    value: f32,
+}
+
+impl Rasteriser {
+    /// `None` for a camera with lens distortion.
+    pub fn new(camera: &CameraConfig) -> Option<Self> {
+        if camera.has_distortion() {
+            return None;
+        }
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        Some(Self {
+            camera: camera.clone(),
+            w,
+            h,
+            fx: camera.fx,
+            fy: camera.fy,
+            cx: camera.cx,
+            cy: camera.cy,
+            acc: vec![0.0; w * h],
+            rem: vec![1.0; w * h],
+            cells: vec![0.0; (w + 2 * PAD) * h],
+            zones: vec![[i32::MAX, i32::MIN, i32::MAX, i32::MIN]; h],
+        })
+    }
+
+    /// Renders the view of a robot standing at `robot`, with `parts` where they are now (see
+    /// [`Self::render_from`]).
+    pub fn render(
+        &mut self,
+        scene: &Scene,
+        parts: &[PartBox],
+        robot: &crate::math::Pose2,
+        opts: &RenderOptions,
+    ) -> Option<Frame> {
+        let (r_wc, c) = self.camera.world_pose(robot);
+        self.render_from(scene, parts, &r_wc, c, opts)
+    }
+
+    /// Renders from an explicit camera pose (R_world_cam, centre), as
+    /// [`super::Renderer::render_from`] does; `None` where no drawing order of the boxes is
+    /// right (two sunk into each other before the camera: the ray caster draws those).
+    pub fn render_from(
+        &mut self,
+        scene: &Scene,
+        parts: &[PartBox],
+        r_wc: &DMat3,
+        c: DVec3,
+        opts: &RenderOptions,
+    ) -> Option<Frame> {
+        let part_boxes = Scene::part_boxes(parts);
+        let boxes: Vec<&SceneBox> = scene.boxes.iter().chain(part_boxes.iter()).collect();
+        let r_cw = r_wc.transpose();
+        let order = depth_order(&boxes, &r_cw, c)?;
+        self.acc.fill(0.0);
+        self.rem.fill(1.0);
+        let mut poly = Poly {
+            pts: Vec::with_capacity(16),
+            value: 0.0,
+        };
+        let mut scratch = Scratch::default();
+        for bi in order {
+            let b = boxes[bi];
+            for face in 0..6 {
+                let n = b.face_normal(face).as_dvec3();
+                let a = face / 2;
+                let centre = b.centre.as_dvec3() + n * f64::from(b.half[a]);
+                if n.dot(c - centre) <= 0.0 {
+                    continue;
+                }
+                let shade = face_shade(b.face_normal(face));
+                let (ua, va) = ((a + 1) % 3, (a + 2) % 3);
+                let fu = b.axes.col(ua).as_dvec3();
+                let fv = b.axes.col(va).as_dvec3();
+                let (hu, hv) = (f64::from(b.half[ua]), f64::from(b.half[va]));
+                let below = b.centre.z - b.half.dot(b.axes.row(2).abs()) < 0.0;
+                for d in &b.face_decals[face] {
+                    decal_polys(d, centre, n, QUIET_HALF, |pts, albedo| {
+                        let local: Vec<DVec2> = pts
+                            .iter()
+                            .map(|p| DVec2::new((*p - centre).dot(fu), (*p - centre).dot(fv)))
+                            .collect();
+                        let clipped = clip_rect(&local, -hu, hu, -hv, hv, &mut scratch.a2);
+                        poly.pts.clear();
+                        poly.pts
+                            .extend(clipped.iter().map(|q| centre + fu * q.x + fv * q.y));
+                        poly.value = albedo * shade;
+                        self.draw(&mut poly, below, &r_cw, c, &mut scratch);
+                    });
+                }
+                poly.pts.clear();
+                for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                    poly.pts.push(centre + fu * (su * hu) + fv * (sv * hv));
+                }
+                poly.value = b.albedo * shade;
+                self.draw(&mut poly, below, &r_cw, c, &mut scratch);
+            }
+        }
+        // The floor: its print, the sheet, the surround.
+        if c.z > 0.0 {
+            let n = DVec3::Z;
+            for d in &scene.floor_decals {
+                let centre = DVec3::new(f64::from(d.centre.x), f64::from(d.centre.y), 0.0);
+                decal_polys(d, centre, n, 3.5, |pts, albedo| {
+                    poly.pts.clear();
+                    poly.pts.extend_from_slice(pts);
+                    poly.value = albedo;
+                    self.draw(&mut poly, false, &r_cw, c, &mut scratch);
+                });
+            }
+            for o in &scene.outlines {
+                let (oc, out, inn) = (o.centre.as_dvec2(), o.outer.as_dvec2(), o.inner.as_dvec2());
+                let strips = [
+                    (-out.x, out.x, inn.y, out.y),
+                    (-out.x, out.x, -out.y, -inn.y),
+                    (-out.x, -inn.x, -inn.y, inn.y),
+                    (inn.x, out.x, -inn.y, inn.y),
+                ];
+                for (x0, x1, y0, y1) in strips {
+                    rect(&mut poly, oc + DVec2::new(x0, y0), oc + DVec2::new(x1, y1));
+                    poly.value = INK_ALBEDO;
+                    self.draw(&mut poly, false, &r_cw, c, &mut scratch);
+                }
+            }
+            let half = scene.floor_half.as_dvec2();
+            rect(&mut poly, -half, half);
+            poly.value = scene.floor_albedo;
+            self.draw(&mut poly, false, &r_cw, c, &mut scratch);
+            let r = f64::from(HALL_RADIUS);
+            rect(&mut poly, DVec2::splat(-r), DVec2::splat(r));
+            poly.value = scene.surround_albedo;
+            self.draw(&mut poly, false, &r_cw, c, &mut scratch);
+        }
+        let mut out: Vec<f32> = self
+            .acc
+            .iter()
+            .zip(&self.rem)
+            .map(|(&a, &r)| a + HALL_LEVEL * r)
+            .collect();
+        Some(finish(&mut out, self.w, self.h, opts))
+    }
+
+    /// Clips `poly` (to the floor's upper side when `clip_floor`, to the near plane, to the
+    /// image's guard), projects it and draws it into what is left of each pixel.
+    fn draw(&mut self, poly: &mut Poly, clip_floor: bool, r_cw: &DMat3, c: DVec3, s: &mut Scratch) {
+        if clip_floor {
+            clip_plane(&mut poly.pts, |p| p.z, &mut s.a3);
+        }
+        s.cam.clear();
+        s.cam.extend(poly.pts.iter().map(|p| *r_cw * (*p - c)));
+        clip_plane(&mut s.cam, |p| p.z - NEAR, &mut s.a3);
+        if s.cam.len() < 3 {
+            return;
+        }
+        s.screen.clear();
+        s.screen.extend(
+            s.cam
+                .iter()
+                .map(|p| DVec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy)),
+        );
+        self.fill_screen(&s.screen, poly.value, &mut s.a2);
+    }
+
+    /// Draws the polygon `pts` (pixel coordinates: pixel (u, v)'s centre at (u, v)), clipped to
+    /// a guard around the image, into what is left of each pixel.
+    fn fill_screen(&mut self, pts: &[DVec2], value: f32, scratch: &mut Vec<DVec2>) {
+        let off = DVec2::new(PAD as f64 + 0.5, 0.5);
+        let (x_lo, x_hi) = (-1.5, self.w as f64 + 0.5);
+        let (y_lo, y_hi) = (-0.5, self.h as f64 - 0.5);
+        let pts = clip_rect(pts, x_lo, x_hi, y_lo, y_hi, scratch);
+        if pts.len() < 3 {
+            return;
+        }
+        let pts: Vec<[f32; 2]> = pts
+            .iter()
+            .map(|p| [(p.x + off.x) as f32, (p.y + off.y) as f32])
+            .collect();
+        self.fill(&pts, value);
+    }
+
+    /// Accumulates the polygon `pts` (cell coordinates: x + PAD + ½, y + ½) and composites its
+    /// coverage, row by row, into the pixels' remaining coverage.
+    fn fill(&mut self, pts: &[[f32; 2]], value: f32) {
+        let stride = self.w + 2 * PAD;
+        let (mut y_lo, mut y_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for p in pts {
+            y_lo = y_lo.min(p[1]);
+            y_hi = y_hi.max(p[1]);
+        }
+        let r0 = (y_lo.floor().max(0.0) as usize).min(self.h);
+        let r1 = (y_hi.ceil().max(0.0) as usize).min(self.h);
+        if r0 >= r1 {
+            return;
+        }
+        for z in &mut self.zones[r0..r1] {
+            *z = [i32::MAX, i32::MIN, i32::MAX, i32::MIN];
+        }
+        for k in 0..pts.len() {
+            let (p, q) = (pts[k], pts[(k + 1) % pts.len()]);
+            line(&mut self.cells, &mut self.zones, stride, self.h, p, q);
+        }
+        for v in r0..r1 {
+            let z = self.zones[v];
+            let row = &mut self.cells[v * stride..(v + 1) * stride];
+            let px = v * self.w;
+            let acc = &mut self.acc[px..px + self.w];
+            let rem = &mut self.rem[px..px + self.w];
+            composite_row(row, acc, rem, z, value);
+        }
+    }
+}
+
+/// Scratch vectors of one frame's clipping.
+#[derive(Default)]
+struct Scratch {
+    cam: Vec<DVec3>,
+    screen: Vec<DVec2>,
+    a2: Vec<DVec2>,
+    a3: Vec<DVec3>,
+}
+
+/// The rectangle [lo, hi] of the floor (z = 0) into `poly`.
+fn rect(poly: &mut Poly, lo: DVec2, hi: DVec2) {
+    poly.pts.clear();
+    for (x, y) in [(lo.x, lo.y), (hi.x, lo.y), (hi.x, hi.y), (lo.x, hi.y)] {
+        poly.pts.push(DVec3::new(x, y, 0.0));
+    }
+}
+
+/// A decal's polygons, front to back, each with its albedo: the runs of white cells of each
+/// row, the black square, and (`outer` > 3.5: a wall marker's paper) the square of paper around
+/// it. `centre` and `n` put the decal on its surface's plane.
+fn decal_polys(
+    d: &Decal,
+    centre: DVec3,
+    n: DVec3,
+    outer: f32,
+    mut emit: impl FnMut(&[DVec3], f32),
+) {
+    let cell = 1.0 / f64::from(d.inv_cell);
+    let (ax, ay) = (d.ax.as_dvec3() * cell, d.ay.as_dvec3() * cell);
+    let centre = {
+        let c = d.centre.as_dvec3();
+        c - n * n.dot(c - centre)
+    };
+    let quad = |u0: f64, u1: f64, v0: f64, v1: f64| {
+        [
+            centre + ax * u0 + ay * v0,
+            centre + ax * u1 + ay * v0,
+            centre + ax * u1 + ay * v1,
+            centre + ax * u0 + ay * v1,
+        ]
+    };
+    for r in 1..6u32 {
+        let mut c = 1u32;
+        while c < 6 {
+            if (d.cells >> (r * 7 + c)) & 1 == 0 {
+                c += 1;
+                continue;
+            }
+            let start = c;
+            while c < 6 && (d.cells >> (r * 7 + c)) & 1 == 1 {
+                c += 1;
+            }
+            let (u0, u1) = (f64::from(start) - 3.5, f64::from(c) - 3.5);
+            let (v0, v1) = (2.5 - f64::from(r), 3.5 - f64::from(r));
+            emit(&quad(u0, u1, v0, v1), PAPER_ALBEDO);
+        }
+    }
+    let half = MARKER_CELLS as f64 / 2.0;
+    emit(&quad(-half, half, -half, half), INK_ALBEDO);
+    if outer > 3.5 {
+        let q = f64::from(outer);
+        emit(&quad(-q, q, -q, q), PAPER_ALBEDO);
+    }
+}
+
+/// The boxes, nearest first where their projections may overlap: of two boxes that a plane
+/// normal to one of their axes separates (to within a few millimetres: touching boxes), the one
+/// on the camera's side; Kahn's order over those pairs, ties broken by centre distance. `None`
+/// where no order is right: two boxes that overlap on screen sunk into each other, or a cycle.
+fn depth_order(boxes: &[&SceneBox], r_cw: &DMat3, c: DVec3) -> Option<Vec<usize>> {
+    let n = boxes.len();
+    let dist: Vec<f64> = boxes
+        .iter()
+        .map(|b| (b.centre.as_dvec3() - c).length())
+        .collect();
+    let corners: Vec<[DVec3; 8]> = boxes
+        .iter()
+        .map(|b| b.corners().map(|p| p.as_dvec3()))
+        .collect();
+    // Each box's outline on screen: the hull of the part of it before the near plane, in
+    // normalised coordinates (empty: out of sight). Only boxes whose outlines overlap need an
+    // order: separating planes between boxes that do not overlap on screen can order them in
+    // a cycle.
+    let hulls: Vec<Vec<DVec2>> = corners
+        .iter()
+        .map(|cs| {
+            let cam = cs.map(|p| *r_cw * (p - c));
+            let mut pts = Vec::with_capacity(12);
+            let mut add = |q: DVec3| pts.push(DVec2::new(q.x / q.z, q.y / q.z));
+            for (i, p) in cam.iter().enumerate() {
+                if p.z >= NEAR {
+                    add(*p);
+                }
+                for bit in [1usize, 2, 4] {
+                    let q = cam[i | bit];
+                    if i & bit == 0 && (p.z >= NEAR) != (q.z >= NEAR) {
+                        add(p.lerp(q, (NEAR - p.z) / (q.z - p.z)));
+                    }
+                }
+            }
+            hull(pts)
+        })
+        .collect();
+    let mut before = vec![Vec::new(); n];
+    let mut indeg = vec![0usize; n];
+    for i in 0..n {
+        for j in i + 1..n {
+            if apart(&hulls[i], &hulls[j]) {
+                continue;
+            }
+            // No plane between them: sunk into each other, which no order of the two draws.
+            let i_front = in_front(boxes[i], boxes[j], &corners[i], &corners[j], c)?;
+            let (f, b) = if i_front { (i, j) } else { (j, i) };
+            before[f].push(b);
+            indeg[b] += 1;
+        }
+    }
+    let mut done = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    for _ in 0..n {
+        // The nearest box nothing unplaced is in front of; none in a cycle.
+        let k = (0..n)
+            .filter(|&k| !done[k] && indeg[k] == 0)
+            .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))?;
+        done[k] = true;
+        order.push(k);
+        for &b in &before[k] {
+            indeg[b] -= 1;
+        }
+    }
+    Some(order)
+}
+
+/// The convex hull of `pts`, counter-clockwise (Andrew's monotone chain).
+fn hull(mut pts: Vec<DVec2>) -> Vec<DVec2> {
+    pts.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    let cross = |o: DVec2, a: DVec2, b: DVec2| (a - o).perp_dot(b - o);
+    let mut out: Vec<DVec2> = Vec::with_capacity(pts.len() + 1);
+    for pass in 0..2 {
+        let start = out.len();
+        for &p in pts.iter() {
+            while out.len() >= start + 2 && cross(out[out.len() - 2], out[out.len() - 1], p) <= 0.0
+            {
+                out.pop();
+            }
+            out.push(p);
+        }
+        out.pop();
+        if pass == 0 {
+            pts.reverse();
+        }
+    }
+    out
+}
+
+/// Whether two convex polygons are apart: their extents along some edge's normal do not
+/// overlap (touching counts as apart: either order then draws them right).
+fn apart(a: &[DVec2], b: &[DVec2]) -> bool {
+    let range = |p: &[DVec2], n: DVec2| {
+        p.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                let d = n.dot(*v);
+                (lo.min(d), hi.max(d))
+            })
+    };
+    let separates = |p: &[DVec2], q: &[DVec2]| {
+        (0..p.len()).any(|k| {
+            let n = (p[(k + 1) % p.len()] - p[k]).perp();
+            let ((p0, p1), (q0, q1)) = (range(p, n), range(q, n));
+            q1 <= p0 || q0 >= p1
+        })
+    };
+    a.len() < 3 || b.len() < 3 || separates(a, b) || separates(b, a)
+}
+
+/// Whether `a` is in front of `b` seen from `c`, where a plane normal to one of their axes
+/// separates them (to within a few millimetres of contact); `None` when none does, or when
+/// they cannot overlap on screen.
+fn in_front(
+    a: &SceneBox,
+    b: &SceneBox,
+    ca: &[DVec3; 8],
+    cb: &[DVec3; 8],
+    c: DVec3,
+) -> Option<bool> {
+    const SLACK: f64 = 3e-3;
+    let span = |pts: &[DVec3; 8], n: DVec3| {
+        pts.iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                let d = p.dot(n);
+                (lo.min(d), hi.max(d))
+            })
+    };
+    let mut best: Option<(f64, bool)> = None;
+    for m in [&a.axes, &b.axes] {
+        for k in 0..3 {
+            let n = m.col(k).as_dvec3();
+            let (a0, a1) = span(ca, n);
+            let (b0, b1) = span(cb, n);
+            let cn = c.dot(n);
+            // The gap between the two along n (negative: they overlap by that much).
+            let (gap, a_low) = if a1 - b0 < b1 - a0 {
+                (b0 - a1, true)
+            } else {
+                (a0 - b1, false)
+            };
+            if gap < -SLACK || best.is_some_and(|(g, _)| g >= gap) {
+                continue;
+            }
+            let mid = if a_low {
+                (a1 + b0) / 2.0
+            } else {
+                (b1 + a0) / 2.0
+            };
+            // a lies below the plane when a_low; the camera on a's side sees a first.
+            let a_front = (cn < mid) == a_low;
+            best = Some((gap, a_front));
+        }
+    }
+    best.map(|(_, f)| f)
+}
+
+/// Sutherland–Hodgman against the half-space `side(p) ≥ 0`, in place.
+fn clip_plane(pts: &mut Vec<DVec3>, side: impl Fn(DVec3) -> f64, out: &mut Vec<DVec3>) {
+    if pts.iter().all(|&p| side(p) >= 0.0) {
+        return;
+    }
+    out.clear();
+    for k in 0..pts.len() {
+        let (p, q) = (pts[k], pts[(k + 1) % pts.len()]);
+        let (sp, sq) = (side(p), side(q));
+        if sp >= 0.0 {
+            out.push(p);
+        }
+        if (sp >= 0.0) != (sq >= 0.0) {
+            out.push(p + (q - p) * (sp / (sp - sq)));
+        }
+    }
+    std::mem::swap(pts, out);
+}
+
+/// `pts` clipped to the rectangle [x0, x1] × [y0, y1] (`out` holds the result).
+fn clip_rect<'a>(
+    pts: &[DVec2],
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    out: &'a mut Vec<DVec2>,
+) -> &'a [DVec2] {
+    out.clear();
+    out.extend_from_slice(pts);
+    let inside = pts
+        .iter()
+        .all(|p| p.x >= x0 && p.x <= x1 && p.y >= y0 && p.y <= y1);
+    if inside {
+        return out;
+    }
+    let mut tmp = Vec::with_capacity(pts.len() + 4);
+    let planes: [(DVec2, f64); 4] = [
+        (DVec2::X, -x0),
+        (-DVec2::X, x1),
+        (DVec2::Y, -y0),
+        (-DVec2::Y, y1),
+    ];
+    for (n, d) in planes {
+        tmp.clear();
+        let side = |p: DVec2| p.dot(n) + d;
+        for k in 0..out.len() {
+            let (p, q) = (out[k], out[(k + 1) % out.len()]);
+            let (sp, sq) = (side(p), side(q));
+            if sp >= 0.0 {
+                tmp.push(p);
+            }
+            if (sp >= 0.0) != (sq >= 0.0) {
+                tmp.push(p + (q - p) * (sp / (sp - sq)));
+            }
+        }
+        std::mem::swap(out, &mut tmp);
+        if out.is_empty() {
+            break;
+        }
+    }
+    out
+}
+
+/// Adds the signed area the edge p → q bounds to the cells it crosses, row by row (font-rs's
+/// `draw_line`), and widens each row's zone of touched cells for the edge's direction.
+fn line(
+    cells: &mut [f32],
+    zones: &mut [[i32; 4]],
+    stride: usize,
+    h: usize,
+    p: [f32; 2],
+    q: [f32; 2],
+) {
+    if p[1] == q[1] {
+        return;
+    }
+    let (dir, p, q, zi) = if p[1] < q[1] {
+        (1.0f32, p, q, 0)
+    } else {
+        (-1.0f32, q, p, 2)
+    };
+    let dxdy = (q[0] - p[0]) / (q[1] - p[1]);
+    let mut x = p[0];
+    let y0 = p[1].max(0.0) as usize;
+    let y1 = (q[1].ceil().max(0.0) as usize).min(h);
+    for (y, z) in zones.iter_mut().enumerate().take(y1).skip(y0) {
+        let start = y * stride;
+        let dy = ((y + 1) as f32).min(q[1]) - (y as f32).max(p[1]);
+        let xnext = x + dxdy * dy;
+        let d = dy * dir;
+        let (x0, x1) = if x < xnext { (x, xnext) } else { (xnext, x) };
+        let x0f = x0.floor();
+        let x0i = x0f as usize;
+        let x1c = x1.ceil();
+        let x1i = x1c as usize;
+        let last = if x1i <= x0i + 1 {
+            let xmf = 0.5 * (x + xnext) - x0f;
+            cells[start + x0i] += d - d * xmf;
+            cells[start + x0i + 1] += d * xmf;
+            x0i + 1
+        } else {
+            let s = (x1 - x0).recip();
+            let x0frac = x0 - x0f;
+            let a0 = 0.5 * s * (1.0 - x0frac) * (1.0 - x0frac);
+            let x1frac = x1 - x1c + 1.0;
+            let am = 0.5 * s * x1frac * x1frac;
+            cells[start + x0i] += d * a0;
+            if x1i == x0i + 2 {
+                cells[start + x0i + 1] += d * (1.0 - a0 - am);
+            } else {
+                let a1 = s * (1.5 - x0frac);
+                cells[start + x0i + 1] += d * (a1 - a0);
+                for xi in x0i + 2..x1i - 1 {
+                    cells[start + xi] += d * s;
+                }
+                let a2 = a1 + (x1i - x0i - 3) as f32 * s;
+                cells[start + x1i - 1] += d * (1.0 - a2 - am);
+            }
+            cells[start + x1i] += d * am;
+            x1i
+        };
+        z[zi] = z[zi].min(x0i as i32);
+        z[zi + 1] = z[zi + 1].max(last as i32);
+        x = xnext;
+    }
+}
+
+/// One row of a polygon: the running sum over its touched cells (clearing them) gives each
+/// pixel's coverage; between its two zones the coverage stays what the first left it.
+fn composite_row(row: &mut [f32], acc: &mut [f32], rem: &mut [f32], z: [i32; 4], value: f32) {
+    let (mut a, mut b) = ((z[0], z[1]), (z[2], z[3]));
+    if a.0 > a.1 && b.0 > b.1 {
+        return;
+    }
+    if b.0 < a.0 {
+        std::mem::swap(&mut a, &mut b);
+    }
+    let w = acc.len() as i32;
+    let put = |acc: &mut [f32], rem: &mut [f32], i: i32, cov: f32| {
+        let u = i - PAD as i32;
+        if (0..w).contains(&u) && cov > 0.0 {
+            let u = u as usize;
+            let take = cov.min(rem[u]);
+            acc[u] += value * take;
+            rem[u] -= take;
+        }
+    };
+    let mut s = 0.0f32;
+    for i in a.0..=a.1 {
+        s += row[i as usize];
+        row[i as usize] = 0.0;
+        put(acc, rem, i, s.abs().min(1.0));
+    }
+    if b.0 > b.1 {
+        return;
+    }
+    let cov = s.abs().min(1.0);
+    let (g0, g1) = ((a.1 + 1 - PAD as i32).max(0), (b.0 - PAD as i32).min(w));
+    if g0 < g1 && cov > 0.0 {
+        let (acc, rem) = (
+            &mut acc[g0 as usize..g1 as usize],
+            &mut rem[g0 as usize..g1 as usize],
+        );
+        if cov >= WHOLE {
+            for (a, r) in acc.iter_mut().zip(rem.iter_mut()) {
+                *a += value * *r;
+                *r = 0.0;
+            }
+        } else {
+            for (a, r) in acc.iter_mut().zip(rem.iter_mut()) {
+                let take = cov.min(*r);
+                *a += value * take;
+                *r -= take;
+            }
+        }
+    }
+    for i in (a.1 + 1).max(b.0)..=b.1 {
+        s += row[i as usize];
+        row[i as usize] = 0.0;
+        put(acc, rem, i, s.abs().min(1.0));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Coverage of a polygon drawn alone on an empty frame (remaining coverage all 1).
+    fn coverage(w: usize, h: usize, pts: &[[f32; 2]]) -> Vec<f32> {
+        let cam = CameraConfig {
+            width: w as u32,
+            height: h as u32,
+            ..CameraConfig::simtwo()
+        };
+        let mut r = Rasteriser::new(&cam).unwrap();
+        let pts: Vec<DVec2> = pts
+            .iter()
+            .map(|p| DVec2::new(p[0].into(), p[1].into()))
+            .collect();
+        r.fill_screen(&pts, 1.0, &mut Vec::new());
+        assert!(r.cells.iter().all(|&c| c == 0.0), "cells left behind");
+        r.acc
+    }
+
+    /// Area of `pts` ∩ the pixel square centred on (u, v), by clipping.
+    fn exact(pts: &[[f32; 2]], u: usize, v: usize) -> f64 {
+        let p: Vec<DVec2> = pts
+            .iter()
+            .map(|p| DVec2::new(p[0].into(), p[1].into()))
+            .collect();
+        let (x, y) = (u as f64, v as f64);
+        let mut out = Vec::new();
+        let q = clip_rect(&p, x - 0.5, x + 0.5, y - 0.5, y + 0.5, &mut out);
+        let mut a = 0.0;
+        for k in 0..q.len() {
+            let (a0, a1) = (q[k], q[(k + 1) % q.len()]);
+            a += a0.x * a1.y - a1.x * a0.y;
+        }
+        (a / 2.0).abs()
+    }
+
+    /// Every pixel's coverage is the exact area of the polygon in it: triangles, thin slivers,
+    /// polygons thinner than a row, either winding, reaching out of the frame.
+    #[test]
+    fn coverage_is_the_exact_area_in_each_pixel() {
+        let (w, h) = (40, 30);
+        let cases: Vec<Vec<[f32; 2]>> = vec![
+            vec![[3.2, 2.7], [30.9, 5.1], [12.3, 25.6]],
+            vec![[12.3, 25.6], [30.9, 5.1], [3.2, 2.7]],
+            vec![[5.0, 10.1], [35.0, 10.3], [35.0, 10.6], [5.0, 10.55]],
+            vec![[20.1, 1.0], [20.4, 1.0], [21.9, 28.0], [21.6, 28.0]],
+            vec![[-5.0, -3.0], [50.0, 4.0], [45.0, 40.0], [-2.0, 33.0]],
+            vec![[7.5, 7.5], [17.5, 7.5], [17.5, 17.5], [7.5, 17.5]],
+            vec![
+                [10.0, 3.0],
+                [14.0, 6.0],
+                [12.0, 20.0],
+                [8.0, 22.0],
+                [6.0, 9.0],
+            ],
+        ];
+        for pts in cases {
+            let got = coverage(w, h, &pts);
+            for v in 0..h {
+                for u in 0..w {
+                    let e = exact(&pts, u, v);
+                    let g = f64::from(got[v * w + u]);
+                    assert!((g - e).abs() < 2e-5, "{pts:?} pixel ({u}, {v}): {g} vs {e}");
+                }
+            }
+        }
+    }
+
+    /// Two polygons sharing an edge cover the pixels along it whole, between them.
+    #[test]
+    fn neighbours_sum_to_whole_pixels() {
+        let cam = CameraConfig {
+            width: 30,
+            height: 20,
+            ..CameraConfig::simtwo()
+        };
+        let mut r = Rasteriser::new(&cam).unwrap();
+        let p = |x: f64, y: f64| DVec2::new(x, y);
+        let (a, b, c, d) = (p(2.0, 1.3), p(27.2, 4.9), p(25.0, 18.1), p(4.4, 15.2));
+        let m = p(13.7, 9.1);
+        let mut s = Vec::new();
+        r.fill_screen(&[a, b, m], 0.25, &mut s);
+        r.fill_screen(&[b, c, m], 0.5, &mut s);
+        r.fill_screen(&[c, d, m], 0.75, &mut s);
+        r.fill_screen(&[d, a, m], 1.0, &mut s);
+        // Pixels well inside the quad a b c d are covered whole by the four.
+        for v in 6..13 {
+            for u in 10..18 {
+                let i = v * 30 + u;
+                assert!(r.rem[i].abs() < 1e-5, "({u}, {v}) left {}", r.rem[i]);
+            }
+        }
+    }
+}

@@ -22,9 +22,26 @@ fn bench(args: &[&str]) -> String {
 fn render_prints_the_reference_beside_it_and_identical_frames() {
     let out = bench(&["render", "--poses", "3", "--every", "400", "--repeats", "1"]);
     assert!(out.contains("baseline: reference ray caster"), "{out}");
-    assert_eq!(out.matches("ratio full / reference").count(), 2, "{out}");
+    assert_eq!(
+        out.matches("ratio ray caster / reference").count(),
+        2,
+        "{out}"
+    );
     assert_eq!(
         out.matches("frames identical to the reference's").count(),
+        2,
+        "{out}"
+    );
+    // The sim's renderer on the level's pinhole camera, and how its frames differ.
+    assert_eq!(
+        out.matches("rafsim: analytic coverage (the sim's, one thread)")
+            .count(),
+        2,
+        "{out}"
+    );
+    assert_eq!(
+        out.matches("against the ray caster's frames: mean |diff|")
+            .count(),
         2,
         "{out}"
     );

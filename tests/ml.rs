@@ -708,13 +708,14 @@ fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_
 }
 
 /// Every regressor the window's jobs panel offers trains the default model's recipe on a
-/// coarse dataset A (20 cm × 8 headings: 1,232 views, 1,047 trained on) without an error, and
-/// its model localizes the held-out views as well as it did when measured (2026-12-18, this
-/// test's output): within 10 % of that held-out RMS in each of x, y and θ, and never above 0.97×
-/// the mean's. A model that has stopped learning (the mean's RMS, ratio 1) fails every kind;
-/// in θ every kind was ≤ 0.59× the mean, the forests, neighbours and boosting ≤ 0.27×. (The
-/// issue's example margin, 0.5× in x and y, no regressor reaches on so coarse a dataset: the
-/// forest is 0.54× / 0.61×; the linear models, given per-marker features, 0.90–0.96×.)
+/// coarse dataset A (20 cm × 8 headings) without an error, and its model localizes the held-out
+/// views as well as it did when measured (2026-12-18, this test's output, on the frames of the
+/// analytic-coverage rasteriser): within 10 % of that held-out RMS in each of x, y and θ, and
+/// never above 0.99× the mean's. A model that has stopped learning (the mean's RMS, ratio 1)
+/// fails every kind; in θ every kind was ≤ 0.69× the mean, the forests, neighbours and
+/// boosting ≤ 0.27×. (The example margin, 0.5× in x and y, no regressor reaches on so
+/// coarse a dataset: the forest is 0.53× / 0.56×; the linear models, given per-marker
+/// features, 0.90–0.98×. On the ray caster's frames before, Ridge and Lasso were 0.955× in x.)
 #[cfg(feature = "gui")]
 #[test]
 fn every_regressor_the_jobs_panel_offers_localizes_as_well_as_measured() {
@@ -737,14 +738,14 @@ fn every_regressor_the_jobs_panel_offers_localizes_as_well_as_measured() {
     };
     // Held-out RMS over the mean's, x, y, θ, as measured.
     let measured = |kind| match kind {
-        ModelKind::Rf => [0.537, 0.605, 0.257],
-        ModelKind::Knn => [0.546, 0.639, 0.269],
-        ModelKind::Mlp => [0.930, 0.685, 0.432],
-        ModelKind::Gb => [0.687, 0.634, 0.217],
-        ModelKind::Ridge => [0.955, 0.901, 0.587],
-        ModelKind::Lasso => [0.955, 0.909, 0.587],
-        ModelKind::Tree => [0.640, 0.845, 0.260],
-        ModelKind::Svr => [0.928, 0.767, 0.475],
+        ModelKind::Rf => [0.525, 0.557, 0.267],
+        ModelKind::Knn => [0.564, 0.617, 0.232],
+        ModelKind::Mlp => [0.949, 0.632, 0.410],
+        ModelKind::Gb => [0.658, 0.663, 0.266],
+        ModelKind::Ridge => [0.974, 0.897, 0.672],
+        ModelKind::Lasso => [0.981, 0.908, 0.689],
+        ModelKind::Tree => [0.627, 0.796, 0.281],
+        ModelKind::Svr => [0.926, 0.664, 0.426],
         other => panic!("{other:?} has no measurement here: add one"),
     };
     let mean = train(ModelKind::Baseline);
@@ -757,7 +758,7 @@ fn every_regressor_the_jobs_panel_offers_localizes_as_well_as_measured() {
             "{kind:?}: held-out RMS / the mean's: x {:.3}, y {:.3}, θ {:.3}",
             ratio[0], ratio[1], ratio[2]
         );
-        let bound = measured(kind).map(|m: f64| (m * 1.1).min(0.97));
+        let bound = measured(kind).map(|m: f64| (m * 1.1).min(0.99));
         if ratio.iter().zip(&bound).any(|(r, b)| r > b) {
             worse.push(format!("{kind:?}: {ratio:.3?} against at most {bound:.3?}"));
         }

@@ -337,7 +337,7 @@ fn renderer_gives_the_reference_ray_casters_bytes() {
     ];
     let mut differ = Vec::new();
     for (ci, cam) in [&level.camera, &rpi].into_iter().enumerate() {
-        let mut fast = Renderer::new(cam);
+        let mut fast = Renderer::ray_caster(cam);
         let mut reference = ReferenceRenderer::new(cam);
         for (i, (pose, parts)) in views.iter().enumerate() {
             // Every view with the first options, every fourth with the others.
@@ -382,7 +382,7 @@ fn the_rasteriser_draws_what_the_ray_caster_does() {
     let cam = &level.camera;
     assert!(rafsim::camera::render::Rasteriser::new(&CameraConfig::rpi_v2()).is_none());
     let mut raster = rafsim::camera::render::Rasteriser::new(cam).expect("a pinhole camera");
-    let mut rays = Renderer::new(cam);
+    let mut rays = Renderer::ray_caster(cam);
     let opts = RenderOptions::default();
     let (mut flat, mut off, mut markers) = (0u64, 0u64, 0);
     // Views with a part sunk into a wall or another part (these views put a part where the

@@ -114,21 +114,23 @@ pub fn digest<'a>(frames: impl IntoIterator<Item = &'a Frame>) -> u64 {
 pub struct RenderSetReport {
     pub name: String,
     pub poses: usize,
-    /// What the simulator renders: [`Renderer`], adaptive 4 × 4 supersampling.
+    /// The ray caster ([`Renderer::ray_caster`]), adaptive 4 × 4 supersampling: what the
+    /// simulator renders with a distorted camera.
     pub full: Stats,
     /// Baseline: the reference ray caster ([`ReferenceRenderer`]), the same frames.
     pub reference: Stats,
-    /// Another baseline: [`Renderer`] with one sample per pixel, no anti-aliasing.
+    /// Another baseline: the ray caster with one sample per pixel, no anti-aliasing.
     pub single: Stats,
-    /// [`Renderer`] on every rayon thread (the others are timed on one).
+    /// The ray caster on every rayon thread (the others are timed on one).
     pub threaded: Stats,
     pub threads: usize,
-    /// Digest of the frames [`Renderer`] made (see [`digest`]).
+    /// Digest of the frames the ray caster made (see [`digest`]).
     pub digest: u64,
     /// Whether every frame equals the reference's, byte for byte.
     pub same_as_reference: bool,
-    /// The analytic-coverage rasteriser ([`Rasteriser`]) on the same views, one thread, and how
-    /// its frames differ from [`Renderer`]'s; `None` for a distorted camera.
+    /// The analytic-coverage rasteriser ([`Rasteriser`]: what the simulator renders with a
+    /// pinhole camera) on the same views, one thread, and how its frames differ from the ray
+    /// caster's; `None` for a distorted camera.
     pub raster: Option<(Stats, FrameDiff)>,
 }
 
@@ -178,7 +180,7 @@ pub fn render(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> RenderRe
         Err(_) => render_timed(level, sets, repeats),
     };
     let scene = crate::field::render_scene(level);
-    let mut renderer = Renderer::new(&level.camera);
+    let mut renderer = Renderer::ray_caster(&level.camera);
     let opts = RenderOptions::default();
     for (set, r) in sets.iter().zip(&mut report.sets) {
         let mut t = Vec::new();
@@ -197,7 +199,7 @@ pub fn render(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> RenderRe
 
 fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> RenderReport {
     let scene = crate::field::render_scene(level);
-    let mut renderer = Renderer::new(&level.camera);
+    let mut renderer = Renderer::ray_caster(&level.camera);
     let mut reference = ReferenceRenderer::new(&level.camera);
     let mut raster = Rasteriser::new(&level.camera);
     let full_opts = RenderOptions::default();
@@ -281,11 +283,11 @@ impl std::fmt::Display for RenderReport {
             for (label, st) in [
                 ("baseline: reference ray caster, 4x4 AA", &s.reference),
                 ("rafsim: 1 sample/pixel, no AA", &s.single),
-                ("rafsim: adaptive 4x4 AA (the sim's)", &s.full),
+                ("rafsim: ray caster, adaptive 4x4 AA", &s.full),
             ] {
                 writeln!(f, "  {label:<44} {:>9.3} {:>9.3}", st.median, st.p90)?;
             }
-            let label = format!("rafsim: the same on {} threads", s.threads);
+            let label = format!("rafsim: the ray caster on {} threads", s.threads);
             writeln!(
                 f,
                 "  {label:<44} {:>9.3} {:>9.3}",
@@ -293,7 +295,7 @@ impl std::fmt::Display for RenderReport {
             )?;
             writeln!(
                 f,
-                "  ratio full / reference   {:.3}x   frames {} the reference's (digest {:016x})",
+                "  ratio ray caster / reference   {:.3}x   frames {} the reference's (digest {:016x})",
                 s.full.median / s.reference.median,
                 if s.same_as_reference {
                     "identical to"
@@ -306,11 +308,11 @@ impl std::fmt::Display for RenderReport {
                 writeln!(
                     f,
                     "  {:<44} {:>9.3} {:>9.3}",
-                    "rafsim: analytic coverage (rasteriser)", st.median, st.p90
+                    "rafsim: analytic coverage (the sim's, one thread)", st.median, st.p90
                 )?;
                 writeln!(
                     f,
-                    "  ratio rasteriser / sim's  {:.3}x   against the sim's frames: mean |diff| {:.4} grey levels, max {}, {:.3} % of pixels differ ({:.4} % by more than 8); {} views left to the ray caster",
+                    "  ratio analytic / ray caster  {:.3}x   against the ray caster's frames: mean |diff| {:.4} grey levels, max {}, {:.3} % of pixels differ ({:.4} % by more than 8); {} views left to the ray caster",
                     st.median / s.full.median,
                     d.mean_abs(),
                     d.max_abs,

@@ -18,11 +18,12 @@ use crate::ml::model::Model;
 pub use recipe::{ML2_DEFAULT, Ml2Training, train_ml2};
 
 /// The default model's file name for `level`: the recipe's version, the level's marker-set hash
-/// and the camera (a model is never used with markers or a camera it was not made for).
+/// and the camera (a model is never used with markers or a camera it was not made for). v11:
+/// the frames drawn by the analytic-coverage rasteriser (issue 26).
 pub fn default_key(level: &LoadedLevel) -> String {
     let cam = &level.camera;
     format!(
-        "ml2-knn-sincos-v10-{:016x}-{}-{}x{}-{:.1}.model",
+        "ml2-knn-sincos-v11-{:016x}-{}-{}x{}-{:.1}.model",
         level.marker_set_hash(),
         cam.name,
         cam.width,

@@ -100,8 +100,13 @@ const EDGE_THRESHOLD: f32 = 0.01;
 const SUBSAMPLES: usize = 4;
 
 /// A renderer for one camera: owns the ray table and scratch buffers (reused across frames).
+/// A pinhole camera's anti-aliased frames are drawn by the analytic-coverage rasteriser
+/// ([`Rasteriser`]), which takes a quarter of the ray caster's time; a distorted camera's, a
+/// frame without anti-aliasing, and a view the rasteriser cannot order (boxes sunk into each
+/// other) are ray cast.
 pub struct Renderer {
     camera: CameraConfig,
+    raster: Option<Rasteriser>,
     grid: Grid,
     base: Vec<f32>,
     out: Vec<f32>,
@@ -112,6 +117,16 @@ pub struct Renderer {
 
 impl Renderer {
     pub fn new(camera: &CameraConfig) -> Self {
+        Self {
+            raster: Rasteriser::new(camera),
+            ..Self::ray_caster(camera)
+        }
+    }
+
+    /// The ray caster alone (adaptive 4 × 4 supersampling, byte-identical to
+    /// [`ReferenceRenderer`]): the renderer of distorted cameras, and the rasteriser's
+    /// baseline.
+    pub fn ray_caster(camera: &CameraConfig) -> Self {
         let grid = Grid::new(camera);
         let (w, h) = (grid.w, grid.h);
         let (blocks_x, blocks_y) = (w.div_ceil(BLOCK), h.div_ceil(BLOCK));
@@ -128,6 +143,7 @@ impl Renderer {
         }
         Self {
             camera: camera.clone(),
+            raster: None,
             grid,
             base: vec![0.0; w * h],
             out: vec![0.0; w * h],
@@ -161,6 +177,12 @@ impl Renderer {
         c: DVec3,
         opts: &RenderOptions,
     ) -> Frame {
+        if opts.antialias
+            && let Some(raster) = self.raster.as_mut()
+            && let Some(frame) = raster.render_from(scene, parts, r_wc, c, opts)
+        {
+            return frame;
+        }
         let part_boxes = Scene::part_boxes(parts);
         let o = c.as_vec3();
         let boxes: Vec<FrameBox> = scene

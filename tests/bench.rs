@@ -34,8 +34,7 @@ fn render_prints_the_reference_beside_it_and_identical_frames() {
     );
     // The sim's renderer on the level's pinhole camera, and how its frames differ.
     assert_eq!(
-        out.matches("rafsim: analytic coverage (the sim's, one thread)")
-            .count(),
+        out.matches("rafsim: analytic coverage (the sim's)").count(),
         2,
         "{out}"
     );

@@ -274,7 +274,7 @@ impl std::fmt::Display for RenderReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         writeln!(
             f,
-            "render {}x{}, one thread (the last row: every rayon thread)",
+            "render {}x{}, one thread (but the row that says threads)",
             self.width, self.height
         )?;
         for s in &self.sets {
@@ -308,7 +308,7 @@ impl std::fmt::Display for RenderReport {
                 writeln!(
                     f,
                     "  {:<44} {:>9.3} {:>9.3}",
-                    "rafsim: analytic coverage (the sim's, one thread)", st.median, st.p90
+                    "rafsim: analytic coverage (the sim's)", st.median, st.p90
                 )?;
                 writeln!(
                     f,

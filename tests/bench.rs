@@ -38,6 +38,13 @@ fn render_prints_the_reference_beside_it_and_identical_frames() {
         2,
         "{out}"
     );
+    // Its bands of rows on every thread draw the one-thread bytes.
+    assert_eq!(
+        out.matches("frames identical to the one-thread frames")
+            .count(),
+        2,
+        "{out}"
+    );
     assert_eq!(
         out.matches("against the ray caster's frames: mean |diff|")
             .count(),

@@ -132,6 +132,9 @@ pub struct RenderSetReport {
     /// pinhole camera) on the same views, one thread, and how its frames differ from the ray
     /// caster's; `None` for a distorted camera.
     pub raster: Option<(Stats, FrameDiff)>,
+    /// The rasteriser on every rayon thread (bands of rows), and whether its frames are the
+    /// one-thread frames, byte for byte; with the digest of those.
+    pub raster_threaded: Option<(Stats, bool, u64)>,
 }
 
 /// How two renderers' frames differ, pixel by pixel.
@@ -194,6 +197,26 @@ pub fn render(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> RenderRe
         r.threaded = stats(t);
         r.threads = rayon::current_num_threads();
     }
+    let mut raster = Rasteriser::new(&level.camera);
+    for (set, r) in sets.iter().zip(&mut report.sets) {
+        let (Some(raster), Some(&(_, _, one_digest))) =
+            (raster.as_mut(), r.raster_threaded.as_ref())
+        else {
+            continue;
+        };
+        let (mut t, mut frames) = (Vec::new(), Vec::new());
+        for (p, parts) in &set.views {
+            for k in 0..repeats.max(1) {
+                let t0 = Instant::now();
+                let f = std::hint::black_box(raster.render(&scene, parts, p, &opts));
+                t.push(t0.elapsed().as_secs_f64() * 1e3);
+                if k == 0 {
+                    frames.extend(f);
+                }
+            }
+        }
+        r.raster_threaded = Some((stats(t), digest(&frames) == one_digest, one_digest));
+    }
     report
 }
 
@@ -212,6 +235,7 @@ fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> Render
         let (mut full, mut single, mut refr) = (Vec::new(), Vec::new(), Vec::new());
         let (mut rast, mut diff) = (Vec::new(), FrameDiff::default());
         let mut frames = Vec::with_capacity(set.views.len());
+        let mut raster_frames = Vec::new();
         let mut same = true;
         // Warm-up: caches and page faults out of the way.
         if let Some((p, parts)) = set.views.first() {
@@ -236,7 +260,10 @@ fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> Render
                     rast.push(t.elapsed().as_secs_f64() * 1e3);
                     if k == 0 {
                         match g {
-                            Some(g) => diff.add(&f, &g),
+                            Some(g) => {
+                                diff.add(&f, &g);
+                                raster_frames.push(g);
+                            }
                             None => diff.refused += 1,
                         }
                     }
@@ -256,6 +283,13 @@ fn render_timed(level: &LoadedLevel, sets: &[PoseSet], repeats: usize) -> Render
             digest: digest(&frames),
             same_as_reference: same,
             raster: raster.is_some().then(|| (stats(rast), diff)),
+            raster_threaded: raster.is_some().then(|| {
+                let nan = Stats {
+                    median: f64::NAN,
+                    p90: f64::NAN,
+                };
+                (nan, true, digest(&raster_frames))
+            }),
             threaded: Stats {
                 median: f64::NAN,
                 p90: f64::NAN,
@@ -319,6 +353,15 @@ impl std::fmt::Display for RenderReport {
                     100.0 * d.differ as f64 / d.pixels.max(1) as f64,
                     100.0 * d.over_8 as f64 / d.pixels.max(1) as f64,
                     d.refused,
+                )?;
+            }
+            if let Some((st, same, dg)) = &s.raster_threaded {
+                let label = format!("rafsim: analytic coverage on {} threads", s.threads);
+                writeln!(f, "  {label:<44} {:>9.3} {:>9.3}", st.median, st.p90)?;
+                writeln!(
+                    f,
+                    "  frames {} the one-thread frames (digest {dg:016x})",
+                    if *same { "identical to" } else { "DIFFER from" },
                 )?;
             }
         }
@@ -442,6 +485,9 @@ fn fully_visible(set: &[super::parity::ParityFrame]) -> usize {
         .sum()
 }
 
+/// Timed passes over a set in `bench vision`, beside the scoring pass; the fastest is reported.
+const TIMED_PASSES: usize = 3;
+
 /// One row per backend on `set` (recall, precision, wrong ids, corner RMS, pose errors, time
 /// per frame) and, with two backends, their corner RMS on the markers both found and their
 /// time ratio; and the scores.
@@ -450,13 +496,14 @@ fn score_table(
     set: &[super::parity::ParityFrame],
     backends: &[crate::vision::Backend],
 ) -> Result<(String, Vec<super::parity::Score>), crate::vision::VisionError> {
-    use super::parity::{common_corner_rms, score};
+    use super::parity::{common_corner_rms, fastest_pass, score};
     let mut out = String::from(
-        "| backend | recall | precision | wrong ids | corner RMS px | median tvec err mm | median rot err deg | detect+pose ms/frame | digest |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| backend | recall | precision | wrong ids | corner RMS px | median tvec err mm | median rot err deg | detect+pose ms/frame (fastest pass) | digest |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut scores = Vec::new();
     for &b in backends {
-        let s = score(level, set, b)?;
+        let mut s = score(level, set, b)?;
+        s.seconds = s.seconds.min(fastest_pass(level, set, b, TIMED_PASSES)?);
         out += &format!(
             "| {b:?} | {:.2} % | {:.2} % | {} | {:.3} | {:.2} | {:.3} | {:.3} | {:016x} |\n",
             100.0 * s.recall(),

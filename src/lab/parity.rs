@@ -199,6 +199,30 @@ fn rotation_deg(a: &DMat3, b: &DMat3) -> f64 {
     ((trace - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees()
 }
 
+/// The fastest of `passes` timed passes of `backend` over `set`, in seconds: this machine kind is
+/// a VM whose neighbours make one pass vary by ±30 %, and the fastest pass is what the code costs.
+pub fn fastest_pass(
+    level: &LoadedLevel,
+    set: &[ParityFrame],
+    backend: Backend,
+    passes: usize,
+) -> Result<f64, VisionError> {
+    let vision = Vision::new(
+        backend,
+        level.dictionary,
+        crate::field::marker_sizes(&level.level),
+    );
+    let mut best = f64::INFINITY;
+    for _ in 0..passes.max(1) {
+        let start = std::time::Instant::now();
+        for f in set {
+            std::hint::black_box(vision.observe(&f.image, &f.camera)?);
+        }
+        best = best.min(start.elapsed().as_secs_f64());
+    }
+    Ok(best)
+}
+
 /// Scores `backend` on `set`. A detection is correct when the frame's truth lists its id (at any
 /// visibility) and the centres agree within half the marker's projected diagonal (at least 5 px);
 /// otherwise its id is wrong. Recall counts the

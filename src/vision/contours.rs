@@ -58,6 +58,11 @@ impl BitImage {
     pub fn set_row_01(&mut self, y: usize, row: &[u8]) {
         let out = &mut self.bits[y * self.words..(y + 1) * self.words];
         for (k, chunk) in row.chunks(64).enumerate() {
+            #[cfg(target_arch = "x86_64")]
+            if let Ok(bytes) = <&[u8; 64]>::try_from(chunk) {
+                out[k] = pack_64_sse2(bytes);
+                continue;
+            }
             let mut word = 0u64;
             let mut eights = chunk.chunks_exact(8);
             for (j, e) in eights.by_ref().enumerate() {
@@ -79,6 +84,42 @@ impl BitImage {
         }
         let (x, y) = (x as usize, y as usize);
         (self.bits[y * self.words + x / 64] >> (x % 64)) & 1 == 1
+    }
+
+    /// The 8 neighbours of (x, y) as bits, bit d for [`DIRS`]`[d]`; outside the image is
+    /// background.
+    #[inline]
+    fn neighbours(&self, x: i32, y: i32) -> u8 {
+        // Bits x - 1, x, x + 1 of row `yy` as bits 0, 1, 2.
+        let three = |yy: i32| -> u32 {
+            if yy < 0 || yy as usize >= self.h {
+                return 0;
+            }
+            let row = &self.bits[yy as usize * self.words..][..self.words];
+            let bit = |xx: i32| -> u32 {
+                if xx < 0 || xx as usize >= self.w {
+                    return 0;
+                }
+                ((row[xx as usize / 64] >> (xx as usize % 64)) & 1) as u32
+            };
+            if x >= 1 && (x as usize + 1) % 64 >= 2 && (x as usize + 1) < self.w {
+                // x - 1 ..= x + 1 in one word.
+                ((row[(x as usize - 1) / 64] >> ((x as usize - 1) % 64)) & 7) as u32
+            } else {
+                bit(x - 1) | bit(x) << 1 | bit(x + 1) << 2
+            }
+        };
+        let (up, mid, down) = (three(y - 1), three(y), three(y + 1));
+        // E 0, NE 1, N 2, NW 3, W 4, SW 5, S 6, SE 7.
+        let m = (mid >> 2 & 1)
+            | (up >> 2 & 1) << 1
+            | (up >> 1 & 1) << 2
+            | (up & 1) << 3
+            | (mid & 1) << 4
+            | (down & 1) << 5
+            | (down >> 1 & 1) << 6
+            | (down >> 2 & 1) << 7;
+        m as u8
     }
 
     /// Appends row `y`'s runs of foreground to `runs`.
@@ -120,6 +161,25 @@ impl BitImage {
             });
         }
     }
+}
+
+/// 64 bytes that are exactly 0 or 1 as the bits of a word, sixteen at a time: shifted left by
+/// 7, each byte's low bit is its sign bit, which `movemask` gathers (SSE2: every x86-64 has it).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn pack_64_sse2(bytes: &[u8; 64]) -> u64 {
+    use std::arch::x86_64::{__m128i, _mm_loadu_si128, _mm_movemask_epi8, _mm_slli_epi16};
+    let mut word = 0u64;
+    for (j, sixteen) in bytes.chunks_exact(16).enumerate() {
+        // SAFETY: `sixteen` is 16 readable bytes (the load is unaligned), and SSE2 is part of
+        // every x86-64 CPU.
+        let bits = unsafe {
+            let v = _mm_loadu_si128(sixteen.as_ptr().cast::<__m128i>());
+            _mm_movemask_epi8(_mm_slli_epi16::<7>(v)) as u32 as u64
+        };
+        word |= bits << (16 * j);
+    }
+    word
 }
 
 #[derive(Clone, Copy)]
@@ -234,16 +294,15 @@ fn trace(img: &BitImage, start: (i32, i32), max_len: usize) -> Option<Border> {
     let (mut i2_dir_from_i3, mut i3) = (d1, start); // direction from i3 to i2
     let mut border = vec![start];
     loop {
-        // 3.3: counter-clockwise around i3, starting after i2, for the first foreground pixel.
-        let mut next = None;
-        for k in 1..=8 {
-            let d = (i2_dir_from_i3 + k) % 8;
-            if fg(step(i3, d)) {
-                next = Some(d);
-                break;
-            }
+        // 3.3: counter-clockwise around i3, starting after i2, for the first foreground pixel:
+        // the neighbours' bits turned so that the one after i2 is bit 0.
+        let around = img
+            .neighbours(i3.0, i3.1)
+            .rotate_right(((i2_dir_from_i3 + 1) % 8) as u32);
+        if around == 0 {
+            return None;
         }
-        let d4 = next?;
+        let d4 = (i2_dir_from_i3 + 1 + around.trailing_zeros() as usize) % 8;
         let i4 = step(i3, d4);
         // 3.5: back at the start, about to repeat the first move.
         if i4 == start && i3 == i1 {
@@ -286,6 +345,37 @@ mod tests {
             assert_eq!(a, b, "width {w}");
         }
     }
+    /// Each neighbour bit is the pixel in that direction, at the image's edges and where the
+    /// three pixels of a row straddle two words.
+    #[test]
+    fn neighbour_bits_are_the_neighbours() {
+        let mut seed = 5u64;
+        for w in [1usize, 2, 63, 64, 65, 129] {
+            let h = 4;
+            let bytes: Vec<u8> = (0..w * h)
+                .map(|_| {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (seed >> 62) as u8 & 1
+                })
+                .collect();
+            let img = BitImage::from_bytes(&bytes, w, h);
+            for y in -1..=h as i32 {
+                for x in -1..=w as i32 {
+                    let m = img.neighbours(x, y);
+                    for (d, (dx, dy)) in DIRS.iter().enumerate() {
+                        assert_eq!(
+                            m >> d & 1 == 1,
+                            img.get(x + dx, y + dy),
+                            "w {w} ({x}, {y}) d {d}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
     use image::GrayImage;
     use imageproc::contours::{BorderType, find_contours};
 

@@ -1,4 +1,5 @@
-//! The ArUco detector in pure Rust (no threads, no C: it builds for wasm32). It follows OpenCV
+//! The ArUco detector in pure Rust (no C: it builds for wasm32; natively its three threshold
+//! windows run side by side where rayon has threads, with the same result). It follows OpenCV
 //! 4.6's `aruco::detectMarkers` step by step, with OpenCV's default parameters, so the two can
 //! be compared candidate for candidate:
 //!
@@ -200,25 +201,62 @@ pub struct BoxSums {
 impl BoxSums {
     /// For windows up to `2 · pad + 1` pixels.
     pub fn new(img: &GrayImage, pad: usize) -> Self {
+        Self::new_in(img, pad, Vec::new())
+    }
+
+    /// [`Self::new`] in `buf`'s memory (a frame's table is 1.3 MB: allocated and zeroed anew
+    /// each frame, it cost as much as filling it); [`Self::into_buffer`] gives it back.
+    pub fn new_in(img: &GrayImage, pad: usize, mut sat: Vec<u32>) -> Self {
         let (w, h) = (img.width() as usize, img.height() as usize);
         let raw = img.as_raw();
         let (pw, ph) = (w + 2 * pad, h + 2 * pad);
         let stride = pw + 1;
-        let mut sat = vec![0u32; stride * (ph + 1)];
-        let mut padded = vec![0u8; pw];
-        for y in 0..ph {
+        // Every entry but the first row and column is written below: those are zeroed, the
+        // rest of a reused buffer is taken as it is.
+        sat.resize(stride * (ph + 1), 0);
+        sat[..stride].fill(0);
+        for row in sat.chunks_exact_mut(stride) {
+            row[0] = 0;
+        }
+        let padded_row = |y: usize, out: &mut [u8]| {
             let sy = y.saturating_sub(pad).min(h - 1);
             let src = &raw[sy * w..(sy + 1) * w];
-            padded[..pad].fill(src[0]);
-            padded[pad..pad + w].copy_from_slice(src);
-            padded[pad + w..].fill(src[w - 1]);
-            let (above, here) = sat.split_at_mut((y + 1) * stride);
-            let above = &above[y * stride + 1..y * stride + 1 + pw];
+            out[..pad].fill(src[0]);
+            out[pad..pad + w].copy_from_slice(src);
+            out[pad + w..].fill(src[w - 1]);
+        };
+        let (mut p0, mut p1) = (vec![0u8; pw], vec![0u8; pw]);
+        // Two rows at a time: each row's running sum is a chain of dependent additions, and
+        // two independent chains run side by side (the same sums, so the same table).
+        let mut y = 0;
+        while y < ph {
+            let two = y + 1 < ph;
+            padded_row(y, &mut p0);
+            if two {
+                padded_row(y + 1, &mut p1);
+            }
+            let (above, rest) = sat.split_at_mut((y + 1) * stride);
+            let above = &above[y * stride + 1..][..pw];
+            let (here, next) = rest.split_at_mut(stride);
             let here = &mut here[1..1 + pw];
-            let mut row = 0u32;
-            for x in 0..pw {
-                row += u32::from(padded[x]);
-                here[x] = above[x] + row;
+            if two {
+                let next = &mut next[1..1 + pw];
+                let (mut r0, mut r1) = (0u32, 0u32);
+                for x in 0..pw {
+                    r0 += u32::from(p0[x]);
+                    r1 += u32::from(p1[x]);
+                    let v = above[x] + r0;
+                    here[x] = v;
+                    next[x] = v + r1;
+                }
+                y += 2;
+            } else {
+                let mut r0 = 0u32;
+                for x in 0..pw {
+                    r0 += u32::from(p0[x]);
+                    here[x] = above[x] + r0;
+                }
+                y += 1;
             }
         }
         Self {
@@ -228,6 +266,11 @@ impl BoxSums {
             stride,
             sat,
         }
+    }
+
+    /// The table's memory, for the next [`Self::new_in`].
+    pub fn into_buffer(self) -> Vec<u32> {
+        self.sat
     }
 
     /// OpenCV's adaptive threshold, `ADAPTIVE_THRESH_MEAN_C` + `THRESH_BINARY_INV`: 255 where the
@@ -249,39 +292,96 @@ impl BoxSums {
         // The test in f32 where every value it compares is an integer below 2^24 (OpenCV's
         // windows and constant: 23 px and 7 give at most 2^19), else in u64.
         let largest = (2 * 255 * area).max((2 * (255 + i64::from(idelta)).max(0) as u64) * area);
+        let rows = |row: &dyn Fn(Row, &mut [u8])| self.threshold_rows(img, win, row);
         if largest < 1 << 24 {
             let a = area as f32;
-            self.threshold_with(img, win, idelta, |sum, k| foreground_f32(sum, k, a))
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2 (checked just above).
+                return rows(&|r, dst| unsafe { row_f32_avx2(r, idelta, a, dst) });
+            }
+            rows(&|r, dst| row_f32(r, idelta, a, dst))
         } else {
-            self.threshold_with(img, win, idelta, |sum, k| foreground_u64(sum, k, area))
+            rows(&|r, dst| {
+                for (x, d) in dst.iter_mut().enumerate() {
+                    *d = u8::from(foreground_u64(r.sum(x), i32::from(r.src[x]) + idelta, area));
+                }
+            })
         }
     }
 
-    /// The threshold of window `win` with the foreground test `fg(sum, k)`, k = pixel + ⌊c⌋.
-    #[inline(always)]
-    fn threshold_with(
+    /// The threshold of window `win`, each row's 0/1 bytes written by `row`.
+    fn threshold_rows(
         &self,
         img: &GrayImage,
         win: usize,
-        idelta: i32,
-        fg: impl Fn(u32, i32) -> bool,
+        row: &dyn Fn(Row, &mut [u8]),
     ) -> BitImage {
         let raw = img.as_raw();
         let mut out = BitImage::new(self.w, self.h);
         let mut dst = vec![0u8; self.w];
         let off = self.pad - win / 2;
+        let w = self.w;
         for y in 0..self.h {
-            let top = &self.sat[(y + off) * self.stride + off..][..self.w + win];
-            let bottom = &self.sat[(y + off + win) * self.stride + off..][..self.w + win];
-            let src = &raw[y * self.w..][..self.w];
-            for x in 0..self.w {
-                let sum = bottom[x + win] + top[x] - top[x + win] - bottom[x];
-                dst[x] = u8::from(fg(sum, i32::from(src[x]) + idelta));
-            }
+            let top = &self.sat[(y + off) * self.stride + off..][..w + win];
+            let bottom = &self.sat[(y + off + win) * self.stride + off..][..w + win];
+            let r = Row {
+                top_left: &top[..w],
+                top_right: &top[win..],
+                bottom_left: &bottom[..w],
+                bottom_right: &bottom[win..],
+                src: &raw[y * w..][..w],
+            };
+            row(r, &mut dst);
             out.set_row_01(y, &dst);
         }
         out
     }
+}
+
+/// One row of the threshold: the summed-area table at each pixel's window corners (all as long
+/// as the row) and the pixels.
+#[derive(Clone, Copy)]
+struct Row<'a> {
+    top_left: &'a [u32],
+    top_right: &'a [u32],
+    bottom_left: &'a [u32],
+    bottom_right: &'a [u32],
+    src: &'a [u8],
+}
+
+impl Row<'_> {
+    /// The window's sum at pixel `x`.
+    #[inline(always)]
+    fn sum(&self, x: usize) -> u32 {
+        self.bottom_right[x] + self.top_left[x] - self.top_right[x] - self.bottom_left[x]
+    }
+}
+
+/// A row's foreground bytes by [`foreground_f32`]; the loop vectorises (equal-length slices, no
+/// branches).
+#[inline(always)]
+fn row_f32(r: Row, idelta: i32, area: f32, dst: &mut [u8]) {
+    let n = dst.len();
+    let (tl, tr, bl, br, src) = (
+        &r.top_left[..n],
+        &r.top_right[..n],
+        &r.bottom_left[..n],
+        &r.bottom_right[..n],
+        &r.src[..n],
+    );
+    for x in 0..n {
+        let sum = br[x] + tl[x] - tr[x] - bl[x];
+        dst[x] = u8::from(foreground_f32(sum, i32::from(src[x]) + idelta, area));
+    }
+}
+
+/// [`row_f32`] compiled for AVX2 (eight lanes instead of SSE2's four): the same integer and
+/// exact-f32 operations, so the same bits on any CPU; chosen at run time where the CPU has it.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn row_f32_avx2(r: Row, idelta: i32, area: f32, dst: &mut [u8]) {
+    row_f32(r, idelta, area, dst);
 }
 
 /// Whether a pixel is foreground: round(sum / area) ≥ k (OpenCV's box mean rounds half to
@@ -318,10 +418,21 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
     if img.width() < 3 || img.height() < 3 {
         return out;
     }
-    let sums = BoxSums::new(img, p.adaptive_thresh_win_size_max as usize / 2);
+    thread_local! {
+        // The summed-area table's memory, kept from frame to frame on each thread.
+        static SAT: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
+    }
+    let buf = SAT.with(|b| std::mem::take(&mut *b.borrow_mut()));
+    let sums = BoxSums::new_in(img, p.adaptive_thresh_win_size_max as usize / 2, buf);
+    let mut wins = Vec::new();
     let mut win = p.adaptive_thresh_win_size_min.max(3) | 1;
     while win <= p.adaptive_thresh_win_size_max {
-        let binary = sums.threshold_bits(img, win as usize, p.adaptive_thresh_constant);
+        wins.push(win as usize);
+        win += p.adaptive_thresh_win_size_step.max(1);
+    }
+    let of_window = |win: usize| {
+        let binary = sums.threshold_bits(img, win, p.adaptive_thresh_constant);
+        let mut out = Vec::new();
         // Markers are dark squares on light ground: their outline is an outer border.
         for border in outer_borders(&binary, min_perimeter, max_perimeter) {
             let points: Vec<Point<i32>> = border.iter().map(|&(x, y)| Point::new(x, y)).collect();
@@ -338,8 +449,21 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
                 });
             }
         }
-        win += p.adaptive_thresh_win_size_step.max(1);
-    }
+        out
+    };
+    // The windows side by side where there are threads (natively), their candidates joined in
+    // window order either way, so the detections do not depend on the threads.
+    #[cfg(not(target_arch = "wasm32"))]
+    let per_window: Vec<Vec<Candidate>> = if rayon::current_num_threads() > 1 {
+        use rayon::prelude::*;
+        wins.par_iter().map(|&w| of_window(w)).collect()
+    } else {
+        wins.iter().map(|&w| of_window(w)).collect()
+    };
+    #[cfg(target_arch = "wasm32")]
+    let per_window: Vec<Vec<Candidate>> = wins.iter().map(|&w| of_window(w)).collect();
+    out.extend(per_window.into_iter().flatten());
+    SAT.with(|b| *b.borrow_mut() = sums.into_buffer());
     out
 }
 
@@ -766,22 +890,23 @@ fn fit_line(points: &[DVec2]) -> Option<(DVec2, DVec2)> {
 fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) -> DVec2 {
     let mut q = start;
     let inv_w2 = 1.0 / f64::from(win * win);
+    // The window's Gaussian weights, the same for every iteration (as OpenCV's mask).
+    let weights: Vec<(DVec2, f64)> = (-win..=win)
+        .flat_map(|j| (-win..=win).map(move |i| DVec2::new(f64::from(i), f64::from(j))))
+        .map(|o| (o, (-(o.length_squared()) * inv_w2).exp()))
+        .collect();
     for _ in 0..p.corner_refinement_max_iterations {
         let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for j in -win..=win {
-            for i in -win..=win {
-                let o = DVec2::new(f64::from(i), f64::from(j));
-                let at = q + o;
-                let gx = (sample(img, at + DVec2::X) - sample(img, at - DVec2::X)) * 0.5;
-                let gy = (sample(img, at + DVec2::Y) - sample(img, at - DVec2::Y)) * 0.5;
-                let m = (-(o.length_squared()) * inv_w2).exp();
-                let (gxx, gxy, gyy) = (gx * gx * m, gx * gy * m, gy * gy * m);
-                a += gxx;
-                b += gxy;
-                c += gyy;
-                bb1 += gxx * o.x + gxy * o.y;
-                bb2 += gxy * o.x + gyy * o.y;
-            }
+        for &(o, m) in &weights {
+            let at = q + o;
+            let gx = (sample(img, at + DVec2::X) - sample(img, at - DVec2::X)) * 0.5;
+            let gy = (sample(img, at + DVec2::Y) - sample(img, at - DVec2::Y)) * 0.5;
+            let (gxx, gxy, gyy) = (gx * gx * m, gx * gy * m, gy * gy * m);
+            a += gxx;
+            b += gxy;
+            c += gyy;
+            bb1 += gxx * o.x + gxy * o.y;
+            bb2 += gxy * o.x + gyy * o.y;
         }
         let det = a * c - b * b;
         if det.abs() < 1e-9 {
@@ -834,6 +959,46 @@ mod tests {
                 reference(&img, i64::from(win), 7),
                 "window {win}"
             );
+        }
+    }
+
+    /// The AVX2 build of a threshold row gives the plain (SSE2, wasm32) build's bytes, on rows
+    /// of every width around the vector lengths, at each of OpenCV's windows; and a summed-area
+    /// table built in a reused buffer is the fresh one.
+    #[test]
+    fn every_build_of_the_threshold_row_gives_the_same_bytes() {
+        let img = GrayImage::from_fn(97, 41, |x, y| {
+            image::Luma([((x * 53 + y * 29 + (x ^ y) * 11) % 256) as u8])
+        });
+        let fresh = BoxSums::new(&img, 11);
+        let reused = BoxSums::new_in(&img, 11, vec![7; fresh.sat.len() + 5]);
+        assert_eq!(fresh.sat, reused.sat);
+        for win in [3usize, 13, 23] {
+            let off = fresh.pad - win / 2;
+            let a = (win * win) as f32;
+            for y in 0..img.height() as usize {
+                for n in [1usize, 7, 8, 9, 31, 64, 97] {
+                    let top = &fresh.sat[(y + off) * fresh.stride + off..][..n + win];
+                    let bottom = &fresh.sat[(y + off + win) * fresh.stride + off..][..n + win];
+                    let r = Row {
+                        top_left: &top[..n],
+                        top_right: &top[win..],
+                        bottom_left: &bottom[..n],
+                        bottom_right: &bottom[win..],
+                        src: &img.as_raw()[y * 97..][..n],
+                    };
+                    let mut plain = vec![9u8; n];
+                    row_f32(r, 7, a, &mut plain);
+                    #[cfg(target_arch = "x86_64")]
+                    if std::arch::is_x86_feature_detected!("avx2") {
+                        let mut wide = vec![9u8; n];
+                        // SAFETY: the CPU has AVX2 (checked just above).
+                        unsafe { row_f32_avx2(r, 7, a, &mut wide) };
+                        assert_eq!(wide, plain, "window {win}, row {y}, width {n}");
+                    }
+                    assert!(plain.iter().all(|&b| b <= 1));
+                }
+            }
         }
     }
 

@@ -521,18 +521,19 @@ fn effects(img: &mut Vec<f32>, w: usize, h: usize, opts: &RenderOptions) {
 }
 
 /// `v.round().clamp(0.0, 255.0) as u8` without libm's `roundf` (a call per pixel on baseline
-/// x86-64): below 2^23 a float's fraction `v - trunc(v)` is exact, so comparing it with 0.5
-/// rounds half away from zero as `round` does. NaN gives 0, as the cast does.
+/// x86-64) and without branches, so a frame's loop vectorises: clamped first (`max` takes NaN to
+/// 0, as the cast does), then, below 2^23, a float's fraction `v - trunc(v)` is exact, so
+/// comparing it with 0.5 rounds half away from zero as `round` does (254.5 and above clamp to
+/// 255 either way: 255's fraction is 0).
 #[inline(always)]
 fn quantise(v: f32) -> u8 {
-    if v >= 254.5 {
-        255
-    } else if v > 0.0 {
-        let i = v as u32;
-        (i + u32::from(v - i as f32 >= 0.5)) as u8
-    } else {
-        0
-    }
+    // Not `clamp`: that keeps NaN, `max` takes it to 0.
+    #[allow(clippy::manual_clamp)]
+    let c = v.max(0.0).min(255.0);
+    // SAFETY: `c` is finite and within 0..=255, so it fits an i32 (the checked cast's NaN and
+    // range tests are what kept this loop scalar).
+    let i: i32 = unsafe { c.to_int_unchecked() };
+    (i + i32::from(c - i as f32 >= 0.5)) as u8
 }
 
 /// Separable Gaussian blur with clamped borders.

@@ -59,6 +59,10 @@ pub struct Rasteriser {
     /// Per row, the cells touched by the polygon being drawn: its downward and upward edges'
     /// (first, last), empty as (MAX, MIN).
     zones: Vec<[i32; 4]>,
+    /// The frame's projected polygons in drawing order: their points (cell coordinates) and,
+    /// per polygon, its end in `points` and its value.
+    points: Vec<[f32; 2]>,
+    polys: Vec<(usize, f32)>,
 }
 
 /// One polygon of the frame, in the world, with its value.
@@ -86,6 +90,8 @@ impl Rasteriser {
             rem: vec![1.0; w * h],
             cells: vec![0.0; (w + 2 * PAD) * h],
             zones: vec![[i32::MAX, i32::MIN, i32::MAX, i32::MIN]; h],
+            points: Vec::new(),
+            polys: Vec::new(),
         })
     }
 
@@ -117,8 +123,8 @@ impl Rasteriser {
         let boxes: Vec<&SceneBox> = scene.boxes.iter().chain(part_boxes.iter()).collect();
         let r_cw = r_wc.transpose();
         let order = depth_order(&boxes, &r_cw, c)?;
-        self.acc.fill(0.0);
-        self.rem.fill(1.0);
+        self.points.clear();
+        self.polys.clear();
         let mut poly = Poly {
             pts: Vec::with_capacity(16),
             value: 0.0,
@@ -196,6 +202,7 @@ impl Rasteriser {
             poly.value = scene.surround_albedo;
             self.draw(&mut poly, false, &r_cw, c, &mut scratch);
         }
+        self.composite();
         let mut out: Vec<f32> = self
             .acc
             .iter()
@@ -243,34 +250,119 @@ impl Rasteriser {
         self.fill(&pts, value);
     }
 
-    /// Accumulates the polygon `pts` (cell coordinates: x + PAD + ½, y + ½) and composites its
-    /// coverage, row by row, into the pixels' remaining coverage.
+    /// Queues the polygon `pts` (cell coordinates: x + PAD + ½, y + ½) for [`Self::composite`].
     fn fill(&mut self, pts: &[[f32; 2]], value: f32) {
-        let stride = self.w + 2 * PAD;
-        let (mut y_lo, mut y_hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        for p in pts {
-            y_lo = y_lo.min(p[1]);
-            y_hi = y_hi.max(p[1]);
-        }
-        let r0 = (y_lo.floor().max(0.0) as usize).min(self.h);
-        let r1 = (y_hi.ceil().max(0.0) as usize).min(self.h);
-        if r0 >= r1 {
+        self.points.extend_from_slice(pts);
+        self.polys.push((self.points.len(), value));
+    }
+
+    /// Draws the queued polygons in order into what is left of each pixel, in bands of rows on
+    /// the threads there are (one band on one thread, and on wasm32). A row's pixels depend on
+    /// the polygons' crossings of that row alone, which every band computes the same way
+    /// ([`line`] steps each edge from its top whatever the band), so the frame is the same
+    /// bytes for any number of bands.
+    fn composite(&mut self) {
+        #[cfg(not(target_arch = "wasm32"))]
+        let bands = rayon::current_num_threads().clamp(1, 8);
+        #[cfg(target_arch = "wasm32")]
+        let bands = 1;
+        self.composite_in(bands);
+    }
+
+    /// [`Self::composite`] in `bands` bands of rows.
+    fn composite_in(&mut self, bands: usize) {
+        let (w, h) = (self.w, self.h);
+        let stride = w + 2 * PAD;
+        let rows = h.div_ceil(bands).max(1);
+        let queue = Queue {
+            points: &self.points,
+            polys: &self.polys,
+            stride,
+            h,
+        };
+        let band = |(i, (((acc, rem), cells), zones)): (usize, Band)| {
+            acc.fill(0.0);
+            rem.fill(1.0);
+            queue.draw_band(i * rows, acc, rem, cells, zones);
+        };
+        #[cfg(not(target_arch = "wasm32"))]
+        if bands > 1 {
+            use rayon::prelude::*;
+            self.acc
+                .par_chunks_mut(rows * w)
+                .zip(self.rem.par_chunks_mut(rows * w))
+                .zip(self.cells.par_chunks_mut(rows * stride))
+                .zip(self.zones.par_chunks_mut(rows))
+                .enumerate()
+                .for_each(band);
             return;
         }
-        for z in &mut self.zones[r0..r1] {
-            *z = [i32::MAX, i32::MIN, i32::MAX, i32::MIN];
-        }
-        for k in 0..pts.len() {
-            let (p, q) = (pts[k], pts[(k + 1) % pts.len()]);
-            line(&mut self.cells, &mut self.zones, stride, self.h, p, q);
-        }
-        for v in r0..r1 {
-            let z = self.zones[v];
-            let row = &mut self.cells[v * stride..(v + 1) * stride];
-            let px = v * self.w;
-            let acc = &mut self.acc[px..px + self.w];
-            let rem = &mut self.rem[px..px + self.w];
-            composite_row(row, acc, rem, z, value);
+        self.acc
+            .chunks_mut(rows * w)
+            .zip(self.rem.chunks_mut(rows * w))
+            .zip(self.cells.chunks_mut(rows * stride))
+            .zip(self.zones.chunks_mut(rows))
+            .enumerate()
+            .for_each(band);
+    }
+}
+
+/// One band's rows of `acc`, `rem`, `cells` and `zones`, as the zipped chunks give them.
+type Band<'a> = (
+    ((&'a mut [f32], &'a mut [f32]), &'a mut [f32]),
+    &'a mut [[i32; 4]],
+);
+
+/// A frame's queued polygons, drawn band by band.
+struct Queue<'a> {
+    points: &'a [[f32; 2]],
+    polys: &'a [(usize, f32)],
+    stride: usize,
+    h: usize,
+}
+
+impl Queue<'_> {
+    /// Every polygon, in order, into the band of rows from `b0` (`zones.len()` of them): its
+    /// edges accumulated into the band's cells, then its coverage composited row by row.
+    fn draw_band(
+        &self,
+        b0: usize,
+        acc: &mut [f32],
+        rem: &mut [f32],
+        cells: &mut [f32],
+        zones: &mut [[i32; 4]],
+    ) {
+        let (stride, b1) = (self.stride, b0 + zones.len());
+        let w = acc.len() / zones.len().max(1);
+        let mut start = 0;
+        for &(end, value) in self.polys {
+            let pts = &self.points[start..end];
+            start = end;
+            let (mut y_lo, mut y_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for p in pts {
+                y_lo = y_lo.min(p[1]);
+                y_hi = y_hi.max(p[1]);
+            }
+            let r0 = (y_lo.floor().max(0.0) as usize).min(self.h).max(b0);
+            let r1 = (y_hi.ceil().max(0.0) as usize).min(self.h).min(b1);
+            if r0 >= r1 {
+                continue;
+            }
+            for z in &mut zones[r0 - b0..r1 - b0] {
+                *z = [i32::MAX, i32::MIN, i32::MAX, i32::MIN];
+            }
+            for k in 0..pts.len() {
+                let (p, q) = (pts[k], pts[(k + 1) % pts.len()]);
+                line(cells, zones, stride, b0, self.h, p, q);
+            }
+            for v in r0..r1 {
+                let z = zones[v - b0];
+                let row = &mut cells[(v - b0) * stride..(v - b0 + 1) * stride];
+                let px = (v - b0) * w;
+                let acc = &mut acc[px..px + w];
+                let rem = &mut rem[px..px + w];
+                composite_row(row, acc, rem, z, value);
+            }
         }
     }
 }
@@ -562,11 +654,14 @@ fn clip_rect<'a>(
 }
 
 /// Adds the signed area the edge p → q bounds to the cells it crosses, row by row (font-rs's
-/// `draw_line`), and widens each row's zone of touched cells for the edge's direction.
+/// `draw_line`), and widens each row's zone of touched cells for the edge's direction; `cells`
+/// and `zones` hold the band of rows from `b0`, and the edge is stepped from its top row
+/// whatever the band, so each row gets the same crossings in any band.
 fn line(
     cells: &mut [f32],
     zones: &mut [[i32; 4]],
     stride: usize,
+    b0: usize,
     h: usize,
     p: [f32; 2],
     q: [f32; 2],
@@ -582,11 +677,16 @@ fn line(
     let dxdy = (q[0] - p[0]) / (q[1] - p[1]);
     let mut x = p[0];
     let y0 = p[1].max(0.0) as usize;
-    let y1 = (q[1].ceil().max(0.0) as usize).min(h);
-    for (y, z) in zones.iter_mut().enumerate().take(y1).skip(y0) {
-        let start = y * stride;
+    let y1 = (q[1].ceil().max(0.0) as usize).min(h).min(b0 + zones.len());
+    for y in y0..y1 {
         let dy = ((y + 1) as f32).min(q[1]) - (y as f32).max(p[1]);
         let xnext = x + dxdy * dy;
+        if y < b0 {
+            x = xnext;
+            continue;
+        }
+        let z = &mut zones[y - b0];
+        let start = (y - b0) * stride;
         let d = dy * dir;
         let (x0, x1) = if x < xnext { (x, xnext) } else { (xnext, x) };
         let x0f = x0.floor();
@@ -698,8 +798,55 @@ mod tests {
             .map(|p| DVec2::new(p[0].into(), p[1].into()))
             .collect();
         r.fill_screen(&pts, 1.0, &mut Vec::new());
+        r.composite_in(1);
         assert!(r.cells.iter().all(|&c| c == 0.0), "cells left behind");
         r.acc
+    }
+
+    /// Overlapping polygons of every slope, some reaching out of the frame, drawn in 1 to 7
+    /// bands of rows: the same bits in every pixel (the band a row falls in changes nothing).
+    #[test]
+    fn any_number_of_bands_draws_the_same_bits() {
+        let cam = CameraConfig {
+            width: 64,
+            height: 48,
+            ..CameraConfig::simtwo()
+        };
+        let mut seed = 7u64;
+        let mut rnd = |lo: f64, hi: f64| {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
+        };
+        let polys: Vec<(Vec<DVec2>, f32)> = (0..40)
+            .map(|_| {
+                let (cx, cy, r) = (rnd(-10.0, 74.0), rnd(-10.0, 58.0), rnd(0.3, 30.0));
+                let n = 3 + (rnd(0.0, 4.0) as usize);
+                let a0 = rnd(0.0, 6.3);
+                let pts = (0..n)
+                    .map(|k| {
+                        let a = a0 + k as f64 * std::f64::consts::TAU / n as f64;
+                        DVec2::new(cx + r * a.cos(), cy + 0.7 * r * a.sin())
+                    })
+                    .collect();
+                (pts, rnd(0.0, 1.0) as f32)
+            })
+            .collect();
+        let draw = |bands: usize| {
+            let mut r = Rasteriser::new(&cam).unwrap();
+            for (pts, v) in &polys {
+                r.fill_screen(pts, *v, &mut Vec::new());
+            }
+            r.composite_in(bands);
+            let bits: Vec<u32> = r.acc.iter().chain(&r.rem).map(|v| v.to_bits()).collect();
+            bits
+        };
+        let one = draw(1);
+        assert!(one.iter().any(|&b| b != 0), "nothing drawn");
+        for bands in 2..=7 {
+            assert_eq!(draw(bands), one, "{bands} bands");
+        }
     }
 
     /// Area of `pts` ∩ the pixel square centred on (u, v), by clipping.
@@ -768,6 +915,7 @@ mod tests {
         r.fill_screen(&[b, c, m], 0.5, &mut s);
         r.fill_screen(&[c, d, m], 0.75, &mut s);
         r.fill_screen(&[d, a, m], 1.0, &mut s);
+        r.composite_in(1);
         // Pixels well inside the quad a b c d are covered whole by the four.
         for v in 6..13 {
             for u in 10..18 {

@@ -11,6 +11,9 @@
 
 pub mod aruco;
 pub mod camera;
+// The command line and the lab (benchmarks, the paper's tables, files everywhere) are native
+// only: the browser build is the window and the simulation under it.
+#[cfg(not(target_arch = "wasm32"))]
 pub mod cli;
 pub mod competition;
 pub mod control;
@@ -18,6 +21,7 @@ pub mod field;
 #[cfg(feature = "gui")]
 pub mod gui;
 pub mod io;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod lab;
 pub mod level;
 pub mod localization;

@@ -71,6 +71,19 @@ fn vision_scores_the_parity_set_and_a_matchs_frames() {
         rows.iter()
             .all(|r| r.trim_end().ends_with('|') && r.contains("100.00 %"))
     );
+    // Issue 26's line on the markers at least 20 px across, for each set, with a recall and a
+    // median corner error.
+    let large: Vec<&str> = out
+        .lines()
+        .filter(|l| l.starts_with("Markers at least 20 px across ("))
+        .collect();
+    assert_eq!(large.len(), 2, "{out}");
+    assert!(
+        large
+            .iter()
+            .all(|l| l.contains("Rust found ") && l.contains(" %, median corner RMS 0.")),
+        "{out}"
+    );
 }
 
 #[test]

@@ -92,6 +92,32 @@ fn rust_detector_matches_or_beats_opencv_on_the_parity_set() {
     assert!(a <= b + 0.1, "on common markers: Rust {a} vs OpenCV {b}");
 }
 
+/// The frames' edges are good enough for sub-pixel corners (issue 26's check of the rasteriser's
+/// frames): on markers at least 20 px across on their shortest side, OpenCV's
+/// `CORNER_REFINE_SUBPIX` puts the corners within half a pixel of the truth (median; 0.445 px
+/// on 180 of these frames), clearly better than its default contour corners (0.83 px), and
+/// ours are no worse than either.
+#[cfg(feature = "opencv")]
+#[test]
+fn large_markers_get_sub_pixel_corners_from_opencv_and_from_ours() {
+    let contour = parity::score(level(), set(), Backend::Opencv).unwrap();
+    let subpix = parity::score(level(), set(), Backend::OpencvSubpix).unwrap();
+    let ours = rust_score();
+    assert!(subpix.large_markers > 600, "{}", subpix.large_markers);
+    let (c, s, r) = (
+        contour.large_median_corner(),
+        subpix.large_median_corner(),
+        ours.large_median_corner(),
+    );
+    assert!(s <= 0.5, "OpenCV SUBPIX: median {s} px");
+    assert!(
+        s < c - 0.1,
+        "OpenCV SUBPIX {s} px vs its contour corners {c} px"
+    );
+    assert!(r <= s, "ours {r} px vs OpenCV SUBPIX {s} px");
+    assert!(ours.large_recall() >= subpix.large_recall());
+}
+
 #[cfg(feature = "opencv")]
 #[test]
 fn ippe_pose_agrees_with_opencv_solvepnp_ippe_square() {

@@ -391,7 +391,7 @@ fn apply_overrides(s: &mut Scenario, overrides: &Overrides) -> Result<(), FileEr
     if let Some(o) = &overrides.odometry {
         s.odometry = Some(o.clone());
     }
-    if overrides.detector == Some(crate::vision::Backend::Opencv) && !cfg!(feature = "opencv") {
+    if overrides.detector.is_some_and(|d| d.is_opencv()) && !cfg!(feature = "opencv") {
         return Err(command_line(
             "detector: OpenCV is not built in (build with --features opencv)".into(),
         ));

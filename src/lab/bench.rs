@@ -408,7 +408,7 @@ pub fn vision_report(
     {
         // One core for both: OpenCV would otherwise spread detectMarkers over every core.
         crate::vision::opencv_backend::single_thread()?;
-        backends.push(Backend::Opencv);
+        backends.extend([Backend::Opencv, Backend::OpencvSubpix]);
     }
     let mut out = format!(
         "parity set: {} frames ({} conditions x {per_condition}), {} fully visible markers\n\n",
@@ -419,11 +419,7 @@ pub fn vision_report(
     let (table, scores) = score_table(level, &set, &backends)?;
     out += &table;
     out += "\nPer condition (recall):\n\n| condition | frames | markers |";
-    let names: Vec<String> = if scores.len() == 2 {
-        vec!["Rust".into(), "OpenCV".into()]
-    } else {
-        vec!["Rust".into()]
-    };
+    let names: Vec<&str> = backends.iter().map(|b| b.label()).collect();
     for n in &names {
         out += &format!(" {n} |");
     }
@@ -522,7 +518,17 @@ fn score_table(
         }
         scores.push(s);
     }
-    if scores.len() == 2 {
+    out += "\n";
+    for (b, s) in backends.iter().zip(&scores) {
+        out += &format!(
+            "Markers at least {} px across ({} fully visible): {b:?} found {:.2} %, median corner RMS {:.3} px\n",
+            super::parity::LARGE_PX,
+            s.large_markers,
+            100.0 * s.large_recall(),
+            s.large_median_corner(),
+        );
+    }
+    if scores.len() >= 2 {
         let (a, b, n) = common_corner_rms(&scores[0], &scores[1]);
         out += &format!(
             "\nOn the {n} markers both found: corner RMS Rust {a:.3} px, OpenCV {b:.3} px. Time ratio Rust / OpenCV: {:.2}x\n",

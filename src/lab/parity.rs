@@ -142,6 +142,21 @@ pub struct MatchError {
     pub corner_rms: f64,
     pub tvec_mm: f64,
     pub rot_deg: f64,
+    /// The marker's size in the image: the shortest of its true sides (px).
+    pub side_px: f64,
+}
+
+/// Markers at least this many pixels across, on their shortest side: issue 26's "OpenCV reads
+/// every marker ≥ 20 px across to ≤ 0.5 px median corner error". The shortest side, not the
+/// mean: a floor marker seen at a grazing angle can be 40 px wide and 5 px tall, its cells
+/// under a pixel high, which no detector reads.
+pub const LARGE_PX: f64 = 20.0;
+
+/// The shortest side of a quadrilateral.
+fn shortest_side(c: &[DVec2]) -> f64 {
+    (0..4)
+        .map(|i| (c[(i + 1) % 4] - c[i]).length())
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// A backend's score on a set.
@@ -153,6 +168,9 @@ pub struct Score {
     pub wrong: Vec<(usize, u32)>,
     pub matches: Vec<MatchError>,
     pub seconds: f64,
+    /// Fully visible markers at least [`LARGE_PX`] across, and how many of them were found.
+    pub large_markers: usize,
+    pub large_found: usize,
     /// FNV-1a over every observation's id, corners, rvec and tvec bits, frame by frame: two
     /// builds detect the same when their digests agree.
     pub digest: u64,
@@ -173,6 +191,20 @@ impl Score {
     }
     pub fn median_rot_deg(&self) -> f64 {
         median(self.matches.iter().map(|m| m.rot_deg).collect())
+    }
+    /// Recall on the fully visible markers at least [`LARGE_PX`] across.
+    pub fn large_recall(&self) -> f64 {
+        self.large_found as f64 / self.large_markers.max(1) as f64
+    }
+    /// Median corner RMS of the markers found that are at least [`LARGE_PX`] across (px).
+    pub fn large_median_corner(&self) -> f64 {
+        median(
+            self.matches
+                .iter()
+                .filter(|m| m.side_px >= LARGE_PX)
+                .map(|m| m.corner_rms)
+                .collect(),
+        )
     }
 }
 
@@ -257,6 +289,16 @@ pub fn score(
     s.digest = crate::io::fnv1a(bytes);
     for (fi, (f, obs)) in set.iter().zip(&all_obs).enumerate() {
         s.truth_markers += f.truth.markers.iter().filter(|m| m.fully_visible).count();
+        let true_side = |t: &crate::camera::truth::MarkerTruth| -> Option<f64> {
+            let c: Option<Vec<DVec2>> = t.corners.iter().map(|c| c.map(DVec2::from)).collect();
+            c.map(|c| shortest_side(&c))
+        };
+        s.large_markers += f
+            .truth
+            .markers
+            .iter()
+            .filter(|m| m.fully_visible && true_side(m).is_some_and(|d| d >= LARGE_PX))
+            .count();
         s.detections += obs.len();
         for o in obs {
             let t = f.truth.markers.iter().find(|m| m.id == o.id);
@@ -268,12 +310,21 @@ pub fn score(
                 let centre = |v: &[DVec2]| v.iter().copied().sum::<DVec2>() / 4.0;
                 let diag = (c[2] - c[0]).length().max((c[3] - c[1]).length());
                 let ok = (centre(&det) - centre(&c)).length() <= (0.5 * diag).max(5.0);
-                ok.then(|| (rms((0..4).map(|i| (det[i] - c[i]).length())), t))
+                ok.then(|| {
+                    (
+                        rms((0..4).map(|i| (det[i] - c[i]).length())),
+                        t,
+                        shortest_side(&c),
+                    )
+                })
             });
             match located {
-                Some((rms_px, t)) => {
+                Some((rms_px, t, side_px)) => {
                     if t.fully_visible {
                         s.found += 1;
+                        if side_px >= LARGE_PX {
+                            s.large_found += 1;
+                        }
                     }
                     let rt = matrix_from_rodrigues(DVec3::from(t.rvec));
                     let ro = matrix_from_rodrigues(DVec3::from(o.rvec));
@@ -283,6 +334,7 @@ pub fn score(
                         corner_rms: rms_px,
                         tvec_mm: (DVec3::from(o.tvec) - DVec3::from(t.tvec)).length() * 1000.0,
                         rot_deg: rotation_deg(&rt, &ro),
+                        side_px,
                     });
                 }
                 None => s.wrong.push((fi, o.id)),

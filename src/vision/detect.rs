@@ -634,16 +634,30 @@ fn filter_too_close(cands: Vec<Candidate>, rate: f64) -> Vec<Vec<Candidate>> {
 
 /// Bilinear sample with clamped borders.
 fn sample(img: &GrayImage, p: DVec2) -> f64 {
-    let (w, h) = (img.width() as i64, img.height() as i64);
+    let (w, h) = (img.width() as usize, img.height() as usize);
     let x = p.x.clamp(0.0, (w - 1) as f64);
     let y = p.y.clamp(0.0, (h - 1) as f64);
     // Non-negative after the clamp: truncation is floor (and no libm call).
-    let (x0, y0) = (x as i64, y as i64);
+    let (x0, y0) = (x as usize, y as usize);
     let (x1, y1) = ((x0 + 1).min(w - 1), (y0 + 1).min(h - 1));
     let (fx, fy) = (x - x0 as f64, y - y0 as f64);
-    let g = |xx: i64, yy: i64| f64::from(img.get_pixel(xx as u32, yy as u32).0[0]);
+    let raw = img.as_raw();
+    let g = |xx: usize, yy: usize| f64::from(raw[yy * w + xx]);
     let top = g(x0, y0) * (1.0 - fx) + g(x1, y0) * fx;
     let bottom = g(x0, y1) * (1.0 - fx) + g(x1, y1) * fx;
+    top * (1.0 - fy) + bottom * fy
+}
+
+/// [`sample`] at a point `p` with `0 <= p.x < width - 1` and `0 <= p.y < height - 1`, where its
+/// clamps change nothing: the same arithmetic on the same pixels, without the clamps.
+#[inline(always)]
+fn sample_inside(raw: &[u8], stride: usize, p: DVec2) -> f64 {
+    let (x0, y0) = (p.x as usize, p.y as usize);
+    let (fx, fy) = (p.x - x0 as f64, p.y - y0 as f64);
+    let i = y0 * stride + x0;
+    let g = |i: usize| f64::from(raw[i]);
+    let top = g(i) * (1.0 - fx) + g(i + 1) * fx;
+    let bottom = g(i + stride) * (1.0 - fx) + g(i + stride + 1) * fx;
     top * (1.0 - fy) + bottom * fy
 }
 
@@ -895,12 +909,32 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
         .flat_map(|j| (-win..=win).map(move |i| DVec2::new(f64::from(i), f64::from(j))))
         .map(|o| (o, (-(o.length_squared()) * inv_w2).exp()))
         .collect();
+    let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+    let (raw, stride) = (img.as_raw().as_slice(), img.width() as usize);
+    // Every gradient sample lies within `win + 1` of `q` (and the sums' rounding far less than
+    // the spare pixel): where that square is inside the image, the samples skip the clamps.
+    let reach = f64::from(win) + 2.0;
     for _ in 0..p.corner_refinement_max_iterations {
         let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        let inside = q.x - reach >= 0.0
+            && q.x + reach < w - 1.0
+            && q.y - reach >= 0.0
+            && q.y + reach < h - 1.0;
         for &(o, m) in &weights {
             let at = q + o;
-            let gx = (sample(img, at + DVec2::X) - sample(img, at - DVec2::X)) * 0.5;
-            let gy = (sample(img, at + DVec2::Y) - sample(img, at - DVec2::Y)) * 0.5;
+            let (gx, gy) = if inside {
+                let s = |p: DVec2| sample_inside(raw, stride, p);
+                (
+                    (s(at + DVec2::X) - s(at - DVec2::X)) * 0.5,
+                    (s(at + DVec2::Y) - s(at - DVec2::Y)) * 0.5,
+                )
+            } else {
+                let s = |p: DVec2| sample(img, p);
+                (
+                    (s(at + DVec2::X) - s(at - DVec2::X)) * 0.5,
+                    (s(at + DVec2::Y) - s(at - DVec2::Y)) * 0.5,
+                )
+            };
             let (gxx, gxy, gyy) = (gx * gx * m, gx * gy * m, gy * gy * m);
             a += gxx;
             b += gxy;
@@ -958,6 +992,34 @@ mod tests {
                 adaptive_threshold(&img, win, 7.0),
                 reference(&img, i64::from(win), 7),
                 "window {win}"
+            );
+        }
+    }
+
+    /// The unclamped sample gives the clamped one's bits wherever it may be used, up to the
+    /// image's last pixel but one, at integer and fractional positions.
+    #[test]
+    fn samples_inside_the_image_are_the_clamped_samples() {
+        let img = GrayImage::from_fn(37, 23, |x, y| {
+            image::Luma([((x * 71 + y * 43 + (x ^ y) * 13) % 256) as u8])
+        });
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (raw, stride) = (img.as_raw().as_slice(), 37);
+        let mut points: Vec<DVec2> = (0..2000)
+            .map(|_| DVec2::new(next() * 35.999, next() * 21.999))
+            .collect();
+        points.extend([DVec2::ZERO, DVec2::new(35.0, 21.0), DVec2::new(35.5, 0.25)]);
+        for p in points {
+            assert_eq!(
+                sample_inside(raw, stride, p).to_bits(),
+                sample(&img, p).to_bits(),
+                "{p}"
             );
         }
     }

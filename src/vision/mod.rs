@@ -49,6 +49,26 @@ pub enum Backend {
     /// OpenCV 4.6's `aruco::detectMarkers` with default parameters and
     /// `solvePnP(SOLVEPNP_IPPE_SQUARE)` (feature `opencv`).
     Opencv,
+    /// [`Backend::Opencv`] with `cornerRefinementMethod = CORNER_REFINE_SUBPIX` (OpenCV's
+    /// default is no refinement: its corners are the contour's pixels), the other parameters
+    /// default (feature `opencv`).
+    OpencvSubpix,
+}
+
+impl Backend {
+    /// Whether this is one of OpenCV's (built with the `opencv` feature only).
+    pub fn is_opencv(self) -> bool {
+        matches!(self, Backend::Opencv | Backend::OpencvSubpix)
+    }
+
+    /// Its name in tables and the window.
+    pub fn label(self) -> &'static str {
+        match self {
+            Backend::Rust => "Rust",
+            Backend::Opencv => "OpenCV",
+            Backend::OpencvSubpix => "OpenCV SUBPIX",
+        }
+    }
 }
 
 /// Marker sides by id, and the side used for ids not listed.
@@ -187,9 +207,11 @@ impl Vision {
                 })
                 .collect()),
             #[cfg(feature = "opencv")]
-            Backend::Opencv => opencv_backend::detect(img, self.dictionary),
+            Backend::Opencv => opencv_backend::detect(img, self.dictionary, false),
+            #[cfg(feature = "opencv")]
+            Backend::OpencvSubpix => opencv_backend::detect(img, self.dictionary, true),
             #[cfg(not(feature = "opencv"))]
-            Backend::Opencv => Err(VisionError::BackendMissing),
+            Backend::Opencv | Backend::OpencvSubpix => Err(VisionError::BackendMissing),
         }
     }
 
@@ -212,7 +234,9 @@ impl Vision {
             };
             let pose = match self.backend {
                 #[cfg(feature = "opencv")]
-                Backend::Opencv => opencv_backend::solve_square(cam, &c.corners, size)?,
+                Backend::Opencv | Backend::OpencvSubpix => {
+                    opencv_backend::solve_square(cam, &c.corners, size)?
+                }
                 _ => pose::solve_square(cam, &c.corners, size),
             };
             if let Some(p) = pose {

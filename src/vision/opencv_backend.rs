@@ -45,12 +45,20 @@ pub fn predefined_bytes(dict: &Dictionary) -> Result<Vec<u8>, VisionError> {
     Ok(table.data_bytes().map_err(cv)?.to_vec())
 }
 
-/// `aruco::detectMarkers` with OpenCV's default parameters.
-pub fn detect(img: &GrayImage, dict: &Dictionary) -> Result<Vec<Corners>, VisionError> {
+/// `aruco::detectMarkers` with OpenCV's default parameters, or with `subpix` its
+/// `CORNER_REFINE_SUBPIX` corner refinement (window, iterations and accuracy default).
+pub fn detect(
+    img: &GrayImage,
+    dict: &Dictionary,
+    subpix: bool,
+) -> Result<Vec<Corners>, VisionError> {
     let mat = Mat::new_rows_cols_with_data(img.height() as i32, img.width() as i32, img.as_raw())
         .map_err(cv)?;
     let dictionary = aruco::Dictionary::get(predefined(dict)?).map_err(cv)?;
-    let params = aruco::DetectorParameters::create().map_err(cv)?;
+    let mut params = aruco::DetectorParameters::create().map_err(cv)?;
+    if subpix {
+        params.set_corner_refinement_method(aruco::CORNER_REFINE_SUBPIX);
+    }
     let mut corners: Vector<Vector<Point2f>> = Vector::new();
     let mut ids: Vector<i32> = Vector::new();
     let mut rejected: Vector<Vector<Point2f>> = Vector::new();

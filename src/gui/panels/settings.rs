@@ -97,11 +97,14 @@ pub(super) fn run_settings(ui: &mut egui::Ui, session: &Session, panel: &mut Pan
     ui.add(egui::Slider::new(&mut turn_slip, 0.0..=10.0).text("turn slip σ, % per tick"));
     d.odometry.turn_slip_sigma = turn_slip / 100.0;
     egui::ComboBox::from_label("detector")
-        .selected_text(format!("{:?}", d.detector))
+        .selected_text(d.detector.label())
         .show_ui(ui, |ui| {
-            ui.selectable_value(&mut d.detector, crate::vision::Backend::Rust, "Rust");
+            use crate::vision::Backend;
+            ui.selectable_value(&mut d.detector, Backend::Rust, Backend::Rust.label());
             if cfg!(feature = "opencv") {
-                ui.selectable_value(&mut d.detector, crate::vision::Backend::Opencv, "Opencv");
+                for b in [Backend::Opencv, Backend::OpencvSubpix] {
+                    ui.selectable_value(&mut d.detector, b, b.label());
+                }
             }
         });
     let changed = *d != current;

@@ -1,5 +1,6 @@
-//! The ArUco detector in pure Rust (no C: it builds for wasm32; natively its three threshold
-//! windows run side by side where rayon has threads, with the same result). It follows OpenCV
+//! The ArUco detector in pure Rust (no C: it builds for wasm32; natively, where rayon has
+//! threads, its three threshold windows, the candidate groups' bit reading and the corner
+//! refinement run side by side, with the same result). It follows OpenCV
 //! 4.6's `aruco::detectMarkers` step by step, with OpenCV's default parameters, so the two can
 //! be compared candidate for candidate:
 //!
@@ -131,24 +132,25 @@ fn detect_inner(
     );
     let max_bits =
         (f64::from(dict.max_correction_bits) * params.error_correction_rate).floor() as u32;
-    let mut found: Vec<(Detection, usize)> = Vec::with_capacity(groups.len());
-    for g in &groups {
-        // The first candidate that decodes and is framed as a marker is (dark border, light
-        // around it); else the first that decodes. A marker printed on a sheet with a narrow
-        // margin, lying on a darker table, also decodes from the sheet's outline: that
-        // outline has the sheet's white inside it and the table outside.
+    // The first candidate that decodes and is framed as a marker is (dark border, light around
+    // it); else the first that decodes. A marker printed on a sheet with a narrow margin, lying
+    // on a darker table, also decodes from the sheet's outline: that outline has the sheet's
+    // white inside it and the table outside.
+    let read = |g: &Vec<Candidate>| {
         let mut first = None;
-        let mut chosen = None;
         for c in g {
             if let Some(d) = identify(img, c, dict, max_bits, params) {
                 if framed(img, &c.corners, dict.marker_size + 2) {
-                    chosen = Some((d, c.perimeter));
-                    break;
+                    return Some((d, c.perimeter));
                 }
                 first.get_or_insert((d, c.perimeter));
             }
         }
-        match chosen.or(first) {
+        first
+    };
+    let mut found: Vec<(Detection, usize)> = Vec::with_capacity(groups.len());
+    for (g, read) in groups.iter().zip(each(&groups, read)) {
+        match read {
             Some(d) => found.push(d),
             None => {
                 if let (Some(r), Some(c)) = (rejected.as_deref_mut(), g.first()) {
@@ -160,7 +162,8 @@ fn detect_inner(
     suppress_nested(&mut found);
     let mut out: Vec<Detection> = found.into_iter().map(|(d, _)| d).collect();
     if params.corner_refinement {
-        for d in &mut out {
+        let refine = |d: &Detection| {
+            let mut d = d.clone();
             let side = (0..4)
                 .map(|i| (d.corners[(i + 1) % 4] - d.corners[i]).length())
                 .fold(f64::MAX, f64::min);
@@ -182,10 +185,23 @@ fn detect_inner(
                     }
                 }
             }
-        }
+            d
+        };
+        out = each(&out, refine);
     }
     out.sort_by_key(|d| d.id);
     out
+}
+
+/// `f` of each item, in order; natively, where rayon has threads, items side by side (each
+/// result depends on its item alone, so the same results either way).
+fn each<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync + Send) -> Vec<R> {
+    #[cfg(not(target_arch = "wasm32"))]
+    if rayon::current_num_threads() > 1 && items.len() > 1 {
+        use rayon::prelude::*;
+        return items.par_iter().map(f).collect();
+    }
+    items.iter().map(f).collect()
 }
 
 /// A summed-area table of the image padded by replicating its border, shared by every window

@@ -446,7 +446,7 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
         wins.push(win as usize);
         win += p.adaptive_thresh_win_size_step.max(1);
     }
-    let of_window = |win: usize| {
+    let of_window = |&win: &usize| {
         let binary = sums.threshold_bits(img, win, p.adaptive_thresh_constant);
         let mut out = Vec::new();
         // Markers are dark squares on light ground: their outline is an outer border.
@@ -469,16 +469,7 @@ fn find_candidates(img: &GrayImage, p: &DetectorParams) -> Vec<Candidate> {
     };
     // The windows side by side where there are threads (natively), their candidates joined in
     // window order either way, so the detections do not depend on the threads.
-    #[cfg(not(target_arch = "wasm32"))]
-    let per_window: Vec<Vec<Candidate>> = if rayon::current_num_threads() > 1 {
-        use rayon::prelude::*;
-        wins.par_iter().map(|&w| of_window(w)).collect()
-    } else {
-        wins.iter().map(|&w| of_window(w)).collect()
-    };
-    #[cfg(target_arch = "wasm32")]
-    let per_window: Vec<Vec<Candidate>> = wins.iter().map(|&w| of_window(w)).collect();
-    out.extend(per_window.into_iter().flatten());
+    out.extend(each(&wins, of_window).into_iter().flatten());
     SAT.with(|b| *b.borrow_mut() = sums.into_buffer());
     out
 }
@@ -675,6 +666,15 @@ fn sample_inside(raw: &[u8], stride: usize, p: DVec2) -> f64 {
     let top = g(i) * (1.0 - fx) + g(i + 1) * fx;
     let bottom = g(i + stride) * (1.0 - fx) + g(i + stride + 1) * fx;
     top * (1.0 - fy) + bottom * fy
+}
+
+/// The central-difference gradient at `at` of the image that `s` samples.
+#[inline(always)]
+fn gradient(at: DVec2, s: impl Fn(DVec2) -> f64) -> (f64, f64) {
+    (
+        (s(at + DVec2::X) - s(at - DVec2::X)) * 0.5,
+        (s(at + DVec2::Y) - s(at - DVec2::Y)) * 0.5,
+    )
 }
 
 /// Reads the candidate's cells and looks the bits up.
@@ -939,17 +939,9 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
         for &(o, m) in &weights {
             let at = q + o;
             let (gx, gy) = if inside {
-                let s = |p: DVec2| sample_inside(raw, stride, p);
-                (
-                    (s(at + DVec2::X) - s(at - DVec2::X)) * 0.5,
-                    (s(at + DVec2::Y) - s(at - DVec2::Y)) * 0.5,
-                )
+                gradient(at, |p| sample_inside(raw, stride, p))
             } else {
-                let s = |p: DVec2| sample(img, p);
-                (
-                    (s(at + DVec2::X) - s(at - DVec2::X)) * 0.5,
-                    (s(at + DVec2::Y) - s(at - DVec2::Y)) * 0.5,
-                )
+                gradient(at, |p| sample(img, p))
             };
             let (gxx, gxy, gyy) = (gx * gx * m, gx * gy * m, gy * gy * m);
             a += gxx;

@@ -369,8 +369,9 @@ fn renderer_gives_the_reference_ray_casters_bytes() {
     );
 }
 
-/// The analytic-coverage rasteriser (pinhole cameras) against the ray caster on the views a
-/// match takes: the same true corners on the black border (`check_borders`), and where the ray
+/// The analytic-coverage rasteriser against the ray caster on the views a match takes, with the
+/// SimTwo pinhole and the distorted Raspberry Pi lens (its edges cut into pieces that follow the
+/// bend): the same true corners on the black border (`check_borders`), and where the ray
 /// caster's frame is flat (a pixel and its eight neighbours alike: no edge within a pixel) the
 /// same grey level to within one, but for the rare thin print the ray caster's first pass steps
 /// over. A wrong depth order or face shows as whole regions of another grey there. Views it
@@ -379,27 +380,39 @@ fn renderer_gives_the_reference_ray_casters_bytes() {
 fn the_rasteriser_draws_what_the_ray_caster_does() {
     let level = common::official();
     let scene = rafsim::field::render_scene(&level);
-    let cam = &level.camera;
-    assert!(rafsim::camera::render::Rasteriser::new(&CameraConfig::rpi_v2()).is_none());
-    let mut raster = rafsim::camera::render::Rasteriser::new(cam).expect("a pinhole camera");
+    let rpi = CameraConfig::rpi_v2();
+    // The Raspberry Pi's 62° sees fewer markers than SimTwo's 110°.
+    for (cam, min_markers) in [(&level.camera, 100), (&rpi, 50)] {
+        rasteriser_matches_ray_caster(&level, &scene, cam, min_markers);
+    }
+}
+
+fn rasteriser_matches_ray_caster(
+    level: &rafsim::level::LoadedLevel,
+    scene: &rafsim::camera::scene::Scene,
+    cam: &CameraConfig,
+    min_markers: usize,
+) {
+    let mut raster =
+        rafsim::camera::render::Rasteriser::new(cam).expect("a lens that does not fold");
     let mut rays = Renderer::ray_caster(cam);
     let opts = RenderOptions::default();
     let (mut flat, mut off, mut markers) = (0u64, 0u64, 0);
     // Views with a part sunk into a wall or another part (these views put a part where the
     // magnet holds it, whatever is there, and tip one over into its neighbours) may be left to
     // the ray caster; views with the parts at rest may not.
-    let rest = rafsim::field::parts_at_rest(&level);
+    let rest = rafsim::field::parts_at_rest(level);
     let (mut drawn, mut refused) = (0, 0);
     let mut failures = Vec::new();
-    for (pose, parts) in match_like_views(&level) {
-        let a = rays.render(&scene, &parts, &pose, &opts);
-        let Some(b) = raster.render(&scene, &parts, &pose, &opts) else {
+    for (pose, parts) in match_like_views(level) {
+        let a = rays.render(scene, &parts, &pose, &opts);
+        let Some(b) = raster.render(scene, &parts, &pose, &opts) else {
             assert!(parts != rest, "refused with the parts at rest: {pose:?}");
             refused += 1;
             continue;
         };
         drawn += 1;
-        let t = truth(&scene, &parts, cam, &pose);
+        let t = truth(scene, &parts, cam, &pose);
         let (n, _, f) = check_borders(&b, &t, cam);
         markers += n;
         failures.extend(f.into_iter().map(|f| format!("{pose:?}: {f}")));
@@ -416,14 +429,18 @@ fn the_rasteriser_draws_what_the_ray_caster_does() {
             }
         }
     }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
-    assert!(markers >= 100, "{markers} markers checked");
+    let name = &cam.name;
+    assert!(failures.is_empty(), "{name}: {}", failures.join("\n"));
+    eprintln!(
+        "{name}: {markers} markers, {drawn} drawn, {refused} refused, {off} of {flat} flat pixels off"
+    );
+    assert!(markers >= min_markers, "{name}: {markers} markers checked");
     assert!(
         drawn >= 60,
-        "{drawn} views drawn, {refused} left to the ray caster"
+        "{name}: {drawn} views drawn, {refused} left to the ray caster"
     );
     assert!(
         (off as f64) < 2e-4 * flat as f64,
-        "{off} of {flat} flat pixels differ by more than one grey level"
+        "{name}: {off} of {flat} flat pixels differ by more than one grey level"
     );
 }

@@ -100,10 +100,10 @@ const EDGE_THRESHOLD: f32 = 0.01;
 const SUBSAMPLES: usize = 4;
 
 /// A renderer for one camera: owns the ray table and scratch buffers (reused across frames).
-/// A pinhole camera's anti-aliased frames are drawn by the analytic-coverage rasteriser
-/// ([`Rasteriser`]), which takes a quarter of the ray caster's time; a distorted camera's, a
-/// frame without anti-aliasing, and a view the rasteriser cannot order (boxes sunk into each
-/// other) are ray cast.
+/// Anti-aliased frames are drawn by the analytic-coverage rasteriser ([`Rasteriser`]), which
+/// takes a quarter of the ray caster's time, through a distorted lens as well; a frame without
+/// anti-aliasing, a view the rasteriser cannot order (boxes sunk into each other) and a lens
+/// that folds back inside the frame are ray cast.
 pub struct Renderer {
     camera: CameraConfig,
     raster: Option<Rasteriser>,
@@ -124,8 +124,7 @@ impl Renderer {
     }
 
     /// The ray caster alone (adaptive 4 × 4 supersampling, byte-identical to
-    /// [`ReferenceRenderer`]): the renderer of distorted cameras, and the rasteriser's
-    /// baseline.
+    /// [`ReferenceRenderer`]): the rasteriser's baseline and fallback.
     pub fn ray_caster(camera: &CameraConfig) -> Self {
         let grid = Grid::new(camera);
         let (w, h) = (grid.w, grid.h);

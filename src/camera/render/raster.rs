@@ -22,8 +22,14 @@
 //! (a pass over every pixel of its bounds per polygon, and no front-to-back composition); the
 //! tests check the coverage against exact areas.
 //!
-//! Pinhole cameras only: a lens's distortion bends straight edges, so a distorted camera keeps
-//! the ray caster ([`Rasteriser::new`] says `None`).
+//! A lens's distortion bends straight edges. A distorted camera's polygons are clipped in
+//! undistorted normalised coordinates (x/z, y/z, where perspective keeps edges straight) to the
+//! convex hull of the image's preimage, and each edge is cut into pieces (one per
+//! [`LONG_PIECE`] px, each halved while its middle lies more than [`CHORD_TOLERANCE`] off its
+//! chord: where the lens bends most, near the frame's corners, it is cut finest); the pieces' ends are distorted into
+//! pixels and the polygon, no longer convex, is drawn as any other (the signed-area coverage
+//! does not need convexity). A lens whose polynomial folds back inside that hull keeps the ray
+//! caster ([`Rasteriser::new`] says `None`).
 
 use glam::{DMat3, DVec2, DVec3};
 
@@ -41,6 +47,12 @@ const NEAR: f64 = 1e-4;
 const PAD: usize = 3;
 /// Coverage this close to 1 counts as whole (the running sum's rounding).
 const WHOLE: f32 = 1.0 - 1e-5;
+/// Farthest a distorted edge's chords may lie from the bent edge (px).
+const CHORD_TOLERANCE: f64 = 1.0 / 128.0;
+/// Longest a distorted edge's first pieces are (px), before halving where they bend.
+const LONG_PIECE: f64 = 48.0;
+/// How many times a piece is halved at most.
+const MAX_HALVINGS: u32 = 8;
 
 /// A renderer for one pinhole camera: its intrinsics and scratch buffers, reused across frames.
 pub struct Rasteriser {
@@ -63,6 +75,153 @@ pub struct Rasteriser {
     /// per polygon, its end in `points` and its value.
     points: Vec<[f32; 2]>,
     polys: Vec<(usize, f32)>,
+    /// A distorted camera's lens; `None` for a pinhole.
+    lens: Option<Lens>,
+}
+
+/// What drawing through a distorted lens takes: the region of normalised coordinates whose
+/// image covers the frame and its guard, and the distortion itself.
+struct Lens {
+    camera: CameraConfig,
+    /// The convex hull of the guard's preimage, as half-planes `n·p + d ≥ 0`.
+    planes: Vec<(DVec2, f64)>,
+}
+
+impl Lens {
+    /// `None` where the lens folds back inside the region or the undistortion does not
+    /// converge there (the ray caster draws such a camera).
+    fn new(camera: &CameraConfig) -> Option<Self> {
+        let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+        // A rectangle half a pixel outside the guard `fill_screen` clips to, 32 points a side:
+        // between two of them the preimage's border lies far closer to its chord than that.
+        let (x0, x1, y0, y1) = (-2.0, w + 1.0, -1.0, h);
+        let n = 32;
+        let mut border = Vec::with_capacity(4 * n);
+        for k in 0..n {
+            let t = k as f64 / n as f64;
+            border.push(DVec2::new(x0 + (x1 - x0) * t, y0));
+            border.push(DVec2::new(x1, y0 + (y1 - y0) * t));
+            border.push(DVec2::new(x1 - (x1 - x0) * t, y1));
+            border.push(DVec2::new(x0, y1 - (y1 - y0) * t));
+        }
+        let mut pre = Vec::with_capacity(border.len());
+        for px in border {
+            let p = camera.undistort_pixel(px);
+            if !p.is_finite() || (camera.distort_normalized(p) - px).length() > 1e-6 {
+                return None;
+            }
+            pre.push(p);
+        }
+        let hull = hull(pre);
+        // r² is convex, so its largest value over the hull is at a vertex.
+        let max_r2 = camera.max_radius2();
+        if hull.len() < 3 || hull.iter().any(|p| p.length_squared() >= 0.98 * max_r2) {
+            return None;
+        }
+        // The Jacobian's determinant stays positive (no local fold from the tangential
+        // terms) on a grid over the hull's bounds.
+        let (lo, hi) = hull.iter().fold(
+            (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let e = 1e-6;
+        for i in 0..=16 {
+            for j in 0..=16 {
+                let p = lo + (hi - lo) * DVec2::new(f64::from(i) / 16.0, f64::from(j) / 16.0);
+                let d = camera.distort_normalized(p);
+                let dx = camera.distort_normalized(p + DVec2::X * e) - d;
+                let dy = camera.distort_normalized(p + DVec2::Y * e) - d;
+                if p.length_squared() < max_r2 && dx.perp_dot(dy) <= 0.0 {
+                    return None;
+                }
+            }
+        }
+        let centre = hull.iter().copied().sum::<DVec2>() / hull.len() as f64;
+        let planes = (0..hull.len())
+            .map(|k| {
+                let (a, b) = (hull[k], hull[(k + 1) % hull.len()]);
+                let mut n = (b - a).perp();
+                if n.dot(centre - a) < 0.0 {
+                    n = -n;
+                }
+                (n, -n.dot(a))
+            })
+            .collect();
+        Some(Self {
+            camera: camera.clone(),
+            planes,
+        })
+    }
+
+    /// The polygon `norm` (normalised coordinates) clipped to the lens's region, its edges cut
+    /// into pieces and distorted, into `screen` (pixels).
+    fn project(&self, norm: &mut Vec<DVec2>, tmp: &mut Vec<DVec2>, screen: &mut Vec<DVec2>) {
+        for &(n, d) in &self.planes {
+            let side = |p: DVec2| n.dot(p) + d;
+            if norm.iter().all(|&p| side(p) >= 0.0) {
+                continue;
+            }
+            tmp.clear();
+            for k in 0..norm.len() {
+                let (p, q) = (norm[k], norm[(k + 1) % norm.len()]);
+                let (sp, sq) = (side(p), side(q));
+                if sp >= 0.0 {
+                    tmp.push(p);
+                }
+                if (sp >= 0.0) != (sq >= 0.0) {
+                    tmp.push(p + (q - p) * (sp / (sp - sq)));
+                }
+            }
+            std::mem::swap(norm, tmp);
+            if norm.len() < 3 {
+                norm.clear();
+                return;
+            }
+        }
+        screen.clear();
+        let Some(&first) = norm.first() else {
+            return;
+        };
+        let cam = &self.camera;
+        let mut pa = cam.distort_normalized(first);
+        for k in 0..norm.len() {
+            let (a, b) = (norm[k], norm[(k + 1) % norm.len()]);
+            let pb = cam.distort_normalized(b);
+            screen.push(pa);
+            // A piece per LONG_PIECE px of chord at least (no bend hides between two ends
+            // that close), each halved while its middle lies off its chord.
+            let pieces = ((pb - pa).length() / LONG_PIECE).ceil().clamp(1.0, 64.0) as usize;
+            let mut a0 = (a, pa);
+            for i in 1..=pieces {
+                let t = i as f64 / pieces as f64;
+                let a1 = if i == pieces {
+                    (b, pb)
+                } else {
+                    let q = a + (b - a) * t;
+                    (q, cam.distort_normalized(q))
+                };
+                self.halve(a0, a1, MAX_HALVINGS, screen);
+                if i < pieces {
+                    screen.push(a1.1);
+                }
+                a0 = a1;
+            }
+            pa = pb;
+        }
+    }
+
+    /// The points strictly between `a` and `b` (normalised, pixels) that keep every chord's
+    /// middle within [`CHORD_TOLERANCE`] of the bent edge, into `screen`.
+    fn halve(&self, a: (DVec2, DVec2), b: (DVec2, DVec2), depth: u32, screen: &mut Vec<DVec2>) {
+        let m = (a.0 + b.0) * 0.5;
+        let pm = self.camera.distort_normalized(m);
+        if depth == 0 || (pm - (a.1 + b.1) * 0.5).length_squared() <= CHORD_TOLERANCE.powi(2) {
+            return;
+        }
+        self.halve(a, (m, pm), depth - 1, screen);
+        screen.push(pm);
+        self.halve((m, pm), b, depth - 1, screen);
+    }
 }
 
 /// One polygon of the frame, in the world, with its value.
@@ -72,11 +231,13 @@ struct Poly {
 }
 
 impl Rasteriser {
-    /// `None` for a camera with lens distortion.
+    /// `None` for a lens that folds back inside the frame (see the module's doc).
     pub fn new(camera: &CameraConfig) -> Option<Self> {
-        if camera.has_distortion() {
-            return None;
-        }
+        let lens = if camera.has_distortion() {
+            Some(Lens::new(camera)?)
+        } else {
+            None
+        };
         let (w, h) = (camera.width as usize, camera.height as usize);
         Some(Self {
             camera: camera.clone(),
@@ -92,6 +253,7 @@ impl Rasteriser {
             zones: vec![[i32::MAX, i32::MIN, i32::MAX, i32::MIN]; h],
             points: Vec::new(),
             polys: Vec::new(),
+            lens,
         })
     }
 
@@ -225,11 +387,22 @@ impl Rasteriser {
             return;
         }
         s.screen.clear();
-        s.screen.extend(
-            s.cam
-                .iter()
-                .map(|p| DVec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy)),
-        );
+        match &self.lens {
+            None => {
+                s.screen.extend(s.cam.iter().map(|p| {
+                    DVec2::new(self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy)
+                }))
+            }
+            Some(lens) => {
+                s.norm.clear();
+                s.norm
+                    .extend(s.cam.iter().map(|p| DVec2::new(p.x / p.z, p.y / p.z)));
+                lens.project(&mut s.norm, &mut s.a2, &mut s.screen);
+            }
+        }
+        if s.screen.len() < 3 {
+            return;
+        }
         self.fill_screen(&s.screen, poly.value, &mut s.a2);
     }
 
@@ -372,6 +545,7 @@ impl Queue<'_> {
 struct Scratch {
     cam: Vec<DVec3>,
     screen: Vec<DVec2>,
+    norm: Vec<DVec2>,
     a2: Vec<DVec2>,
     a3: Vec<DVec3>,
 }
@@ -846,6 +1020,63 @@ mod tests {
         assert!(one.iter().any(|&b| b != 0), "nothing drawn");
         for bands in 2..=7 {
             assert_eq!(draw(bands), one, "{bands} bands");
+        }
+    }
+
+    /// A lens whose polynomial folds back inside the frame is left to the ray caster; the
+    /// Raspberry Pi's is drawn.
+    #[test]
+    fn only_lenses_that_do_not_fold_in_the_frame_are_rasterised() {
+        assert!(Rasteriser::new(&CameraConfig::rpi_v2()).is_some());
+        let folding = CameraConfig {
+            distortion: [-0.9, 0.0, 0.0, 0.0, 0.0],
+            ..CameraConfig::simtwo()
+        };
+        assert!(folding.max_radius2() < 1.0, "the case must fold");
+        assert!(Rasteriser::new(&folding).is_none());
+    }
+
+    /// A straight edge across a distorted frame becomes chords whose ends lie on the bent
+    /// edge and whose middles lie within the tolerance of it, cut finest near the frame's
+    /// edge where the lens bends most; a polygon leaving the lens's region is clipped to it.
+    #[test]
+    fn distorted_edges_follow_their_bend() {
+        let cam = CameraConfig::rpi_v2();
+        let lens = Lens::new(&cam).expect("the RPi lens");
+        // A long thin triangle from far left to far right across the top of the frame, and a
+        // point far outside the region.
+        let (a, b, c) = (
+            DVec2::new(-0.7, -0.35),
+            DVec2::new(0.7, -0.35),
+            DVec2::new(0.0, 9.0),
+        );
+        let mut norm = vec![a, b, c];
+        let (mut tmp, mut screen) = (Vec::new(), Vec::new());
+        lens.project(&mut norm, &mut tmp, &mut screen);
+        assert!(screen.len() > 20, "{} points", screen.len());
+        assert!(norm.iter().all(|p| p.y < 2.0), "not clipped: {norm:?}");
+        // The pieces of the edge a b (those whose preimage lies on it), in order along it:
+        // chords within the tolerance of the bent edge.
+        let undist = |x: DVec2| cam.undistort_pixel(x);
+        let mut on_ab: Vec<DVec2> = screen
+            .iter()
+            .copied()
+            .filter(|&p| (undist(p).y + 0.35).abs() < 1e-9)
+            .collect();
+        on_ab.sort_by(|p, q| p.x.total_cmp(&q.x));
+        assert!(on_ab.len() > 10, "{} points on the edge", on_ab.len());
+        assert!(
+            on_ab[0].x < -1.0 && on_ab[on_ab.len() - 1].x > 640.0,
+            "{on_ab:?}"
+        );
+        for pair in on_ab.windows(2) {
+            let (p, q) = (pair[0], pair[1]);
+            let mid = cam.distort_normalized((undist(p) + undist(q)) * 0.5);
+            let off = (mid - (p + q) * 0.5).length();
+            assert!(
+                off <= CHORD_TOLERANCE,
+                "chord {p} {q} {off} px from the edge"
+            );
         }
     }
 

@@ -18,7 +18,7 @@ pub mod cli;
 pub mod competition;
 pub mod control;
 pub mod field;
-#[cfg(feature = "gui")]
+#[cfg(feature = "window")]
 pub mod gui;
 pub mod io;
 #[cfg(not(target_arch = "wasm32"))]

@@ -31,7 +31,8 @@ fn err(path: &Path, message: impl Into<String>) -> CameraFileError {
 
 /// Loads a camera from `.yaml`/`.yml` (OpenCV) or `.ron`.
 pub fn load(path: &Path) -> Result<CameraConfig, CameraFileError> {
-    let text = std::fs::read_to_string(path).map_err(|e| err(path, format!("cannot read: {e}")))?;
+    let text = crate::io::files::read_to_string(path)
+        .map_err(|e| err(path, format!("cannot read: {e}")))?;
     let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
     let yaml = matches!(ext, "yaml" | "yml");
     let cam = match ext {

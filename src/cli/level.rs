@@ -1,18 +1,44 @@
-//! `rafsim level check`: validate a level and summarise it.
+//! `rafsim level check`: validate a level and summarise it; `rafsim level model`: write the
+//! level's default ML model to a file (the browser build's `model.bin`).
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use super::{CliResult, load_level};
+use super::{CliError, CliResult, load_level};
 
 #[derive(clap::Subcommand, Debug)]
 pub enum LevelCommand {
     /// Validate a level file and print a summary (markers, solids, slots).
     Check { file: PathBuf },
+    /// Write the level's default ML model (the one `play` and `match` use, trained and cached
+    /// at first use) to a file: what `web/build.sh` ships as the page's `model.bin`.
+    Model {
+        file: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 pub fn run(c: LevelCommand) -> CliResult {
     match c {
+        LevelCommand::Model { file, out } => {
+            let l = load_level(&file)?;
+            let store = crate::model_store::ModelStore::user();
+            store
+                .default_ml2(&l, &|s| eprintln!("{s}"))
+                .map_err(|e| CliError::failed(e.to_string()))?;
+            let from = store.dir().join(crate::model_store::default_key(&l));
+            let bytes = std::fs::read(&from)
+                .map_err(|e| CliError::failed(format!("{}: {e}", from.display())))?;
+            crate::io::write_atomic(&out, &bytes)
+                .map_err(|e| CliError::input(format!("{}: {e}", out.display())))?;
+            println!(
+                "{}: the default ML model of {}",
+                out.display(),
+                file.display()
+            );
+            Ok(())
+        }
         LevelCommand::Check { file } => {
             let l = load_level(&file)?;
             let lv = &l.level;

@@ -51,7 +51,7 @@ pub struct PlayArgs {
     pub frame_stats: bool,
 }
 
-#[cfg(feature = "gui")]
+#[cfg(feature = "window")]
 pub fn run(a: PlayArgs, replay: Option<crate::competition::Record>) -> CliResult {
     use crate::gui::{PlayError, PlayOptions, play};
     if !crate::gui::controls::SPEEDS.contains(&a.speed) {
@@ -100,7 +100,7 @@ pub fn run(a: PlayArgs, replay: Option<crate::competition::Record>) -> CliResult
     })
 }
 
-#[cfg(not(feature = "gui"))]
+#[cfg(not(feature = "window"))]
 pub fn run(_: PlayArgs, _: Option<crate::competition::Record>) -> CliResult {
     Err(CliError::failed(
         "this rafsim was built without the window (feature `gui`); headless: `rafsim match \

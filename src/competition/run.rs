@@ -79,7 +79,7 @@ pub struct Record {
 
 /// FNV-1a (hex) of a prepared scenario's level file, as it is on disk now.
 pub fn level_fnv(prep: &Prepared) -> String {
-    let bytes = std::fs::read(&prep.level.path).unwrap_or_default();
+    let bytes = crate::io::files::read(&prep.level.path).unwrap_or_default();
     format!("{:016x}", crate::io::fnv1a(bytes))
 }
 
@@ -468,7 +468,7 @@ pub fn play_in(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &O
     // A new setup restarts the run; the update that does so also runs its first tick.
     app.world_mut().insert_resource(setup);
     let mut attempt = 0;
-    let mut started = std::time::Instant::now();
+    let mut started = bevy::platform::time::Instant::now();
     loop {
         app.update();
         let w = app.world();
@@ -478,7 +478,7 @@ pub fn play_in(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &O
         }
         if run.attempt() != attempt {
             attempt = run.attempt();
-            started = std::time::Instant::now();
+            started = bevy::platform::time::Instant::now();
             dt = w.resource::<RunSetup>().config.dt();
             continue;
         }

@@ -297,7 +297,7 @@ impl Scenario {
 
 /// Reads, checks and prepares a scenario file.
 pub fn load(path: &Path, overrides: &Overrides) -> Result<Prepared, FileError> {
-    let text = std::fs::read_to_string(path).map_err(|e| FileError::io(path, &e))?;
+    let text = crate::io::files::read_to_string(path).map_err(|e| FileError::io(path, &e))?;
     prepare(&text, path, overrides)
 }
 

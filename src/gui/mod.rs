@@ -37,6 +37,7 @@ mod script;
 mod session;
 pub mod timeline;
 mod view;
+pub mod web;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -100,6 +101,7 @@ pub fn play(opts: PlayOptions) -> Result<(), PlayError> {
     }
     // Bad input first (exit 2), then the display (exit 1).
     let session = Session::new(&opts)?;
+    #[cfg(not(target_arch = "wasm32"))]
     if let Err(why) = display_available() {
         return Err(PlayError::Failed(format!(
             "{why}: the window needs X11. Run it under a virtual display \
@@ -131,6 +133,11 @@ pub fn play(opts: PlayOptions) -> Result<(), PlayError> {
                     title: format!("rafsim — {}", session.prep.scenario.name),
                     resolution: WindowResolution::new(opts.width, opts.height),
                     present_mode: PresentMode::AutoVsync,
+                    // The page's canvas, sized to the browser's window and following it.
+                    #[cfg(target_arch = "wasm32")]
+                    canvas: Some("#bevy".into()),
+                    #[cfg(target_arch = "wasm32")]
+                    fit_canvas_to_parent: true,
                     ..default()
                 }),
                 ..default()

@@ -85,6 +85,13 @@ fn script(world: &mut World) {
             _ => (None, script.report.clone()),
         }
     };
+    // The page has no files to write a screenshot into (its options never ask for one).
+    #[cfg(target_arch = "wasm32")]
+    if screenshot.is_some() {
+        world.resource_mut::<Script>().shot = ShotState::Saved;
+        return;
+    }
+    #[cfg(not(target_arch = "wasm32"))]
     if let Some(path) = screenshot {
         world
             .spawn(bevy::render::view::screenshot::Screenshot::primary_window())

@@ -52,7 +52,7 @@ impl Session {
         let (text, path) = match (&opts.replay, &opts.scenario) {
             (Some(r), _) => (r.scenario_text.clone(), PathBuf::from(&r.scenario_path)),
             (None, Some(p)) => (
-                std::fs::read_to_string(p)
+                crate::io::files::read_to_string(p)
                     .map_err(|e| PlayError::Input(format!("{}: {e}", p.display())))?,
                 p.clone(),
             ),
@@ -61,6 +61,8 @@ impl Session {
                     .level
                     .clone()
                     .unwrap_or_else(|| PathBuf::from("levels/robotatfactory4.ron"));
+                // The page has no file system: its levels are found by name.
+                #[cfg(not(target_arch = "wasm32"))]
                 let level = std::fs::canonicalize(&level)
                     .map_err(|e| PlayError::Input(format!("{}: {e}", level.display())))?;
                 (free_play_text(&level, 1), PathBuf::from("free-play.ron"))
@@ -73,9 +75,12 @@ impl Session {
         let prep = scenario::prepare(&text, &path, &overrides)
             .map_err(|e| PlayError::Input(e.to_string()))?;
         let specs = competition::localizer_specs(&prep, || {
-            crate::model_store::ModelStore::user()
+            #[cfg(not(target_arch = "wasm32"))]
+            return crate::model_store::ModelStore::user()
                 .default_ml2(&prep.level, &|s| eprintln!("{s}"))
-                .map(Arc::new)
+                .map(Arc::new);
+            #[cfg(target_arch = "wasm32")]
+            return super::web::model(&prep.level).map(Arc::new);
         })
         .map_err(|e| PlayError::Failed(e.to_string()))?;
         let steerable = prep.localizers.clone();

@@ -1,6 +1,7 @@
 //! Files: output that never leaves a half-written file (write beside the target, then rename), and
 //! the located error of an input file that cannot be used (`file:line:column: message`).
 
+pub mod files;
 pub mod locate;
 
 use std::io::Write;

@@ -68,7 +68,7 @@ impl LoadedLevel {
 
 /// Loads and validates a level file.
 pub fn load(path: &Path) -> Result<LoadedLevel, LevelError> {
-    let text = std::fs::read_to_string(path).map_err(|e| LevelError::io(path, &e))?;
+    let text = crate::io::files::read_to_string(path).map_err(|e| LevelError::io(path, &e))?;
     load_str(&text, path)
 }
 
@@ -82,7 +82,7 @@ pub fn load_str(text: &str, path: &Path) -> Result<LoadedLevel, LevelError> {
     let dictionary = v.check(&level);
     let base = path.parent().unwrap_or(Path::new("."));
     let robot = v.resolve("robot", &level.robot, base, RobotConfig::preset, |p| {
-        let t = std::fs::read_to_string(p)
+        let t = crate::io::files::read_to_string(p)
             .map_err(|e| Invalid(format!("cannot read {}: {e}", p.display())))?;
         ron::from_str::<RobotConfig>(&t).map_err(|e| {
             Invalid(format!(

@@ -355,7 +355,7 @@ impl Model {
     /// Trains one regressor per target, in parallel. The rows are checked first: at least one,
     /// and a whole number of rows of features.
     pub fn train(params: &TrainParams, rows: &Rows) -> Result<Model, MlError> {
-        let start = std::time::Instant::now();
+        let start = bevy::platform::time::Instant::now();
         check_rows(rows)?;
         let cols = target_columns(rows, params.theta);
         let targets =
@@ -388,7 +388,7 @@ impl Model {
             }
             return Ok(());
         }
-        let start = std::time::Instant::now();
+        let start = bevy::platform::time::Instant::now();
         check_rows(rows)?;
         // x, y, θ (streams 0, 1, 2 as in the θ-in-degrees model), sin, cos (2, 3 as in the
         // sin/cos model).

@@ -95,7 +95,7 @@ impl ModelStore {
             )
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-        let started = std::time::Instant::now();
+        let started = bevy::platform::time::Instant::now();
         let trained = train_ml2(level, &ML2_DEFAULT, &|f| {
             bar.set_position((f * 1000.0) as u64);
         });

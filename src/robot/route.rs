@@ -114,7 +114,8 @@ impl Route {
 
     /// Loads and validates a route file, with located errors.
     pub fn load(path: &std::path::Path) -> Result<Route, crate::io::FileError> {
-        let text = std::fs::read_to_string(path).map_err(|e| crate::io::FileError::io(path, &e))?;
+        let text = crate::io::files::read_to_string(path)
+            .map_err(|e| crate::io::FileError::io(path, &e))?;
         let route: Route =
             ron::from_str(&text).map_err(|e| crate::io::FileError::parse(path, &e))?;
         if let Err((place, e)) = route.check() {

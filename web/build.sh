@@ -43,7 +43,7 @@ CARGO_TARGET_DIR="$target-wasm32" RUSTC_BOOTSTRAP=1 PATH="/usr/bin:$PATH" \
   --target wasm32-unknown-unknown -Zbuild-std=std,panic_abort
 
 say "the default ML model (trained natively at first use, then cached)"
-cargo run -q --release -- level model levels/robotatfactory4.ron --out "$target/model.bin"
+CARGO_TARGET_DIR="$target" cargo run -q --release -- level model levels/robotatfactory4.ron --out "$target/model.bin"
 
 say "web/dist"
 rm -rf "$dist.new"

@@ -18,10 +18,20 @@ use super::controls::ViewMode;
 #[cfg(target_arch = "wasm32")]
 use crate::{level::LoadedLevel, ml::MlError, ml::model::Model};
 
+/// What the page's URL asks for.
+#[derive(Debug, Default)]
+pub struct PageOptions {
+    pub play: PlayOptions,
+    /// `report=1`: play the scenario to its end headless, as fast as the page can, and write
+    /// its JSON report into `<pre id="report">` (what `rafsim match` writes).
+    pub report: bool,
+}
+
 /// The page's query (`?scenario=round3_analytic&autopilot=1&seed=7`) as play options: a
 /// shipped scenario by name (free play on the official field without one), the round, the
-/// seed, the autopilot, the localizer it steers on, the view and the speed.
-pub fn options(query: &str) -> Result<PlayOptions, String> {
+/// seed, the autopilot, the localizer it steers on, the view and the speed; or `report=1`.
+pub fn options(query: &str) -> Result<PageOptions, String> {
+    let mut report = false;
     let mut o = PlayOptions {
         speed: 1.0,
         width: 1280,
@@ -51,6 +61,7 @@ pub fn options(query: &str) -> Result<PlayOptions, String> {
             "round" => o.round = Some(v.parse().map_err(|_| bad("1, 2 or 3"))?),
             "seed" => o.seed = Some(v.parse().map_err(|_| bad("a whole number"))?),
             "autopilot" => o.autopilot = matches!(v, "1" | "true" | ""),
+            "report" => report = matches!(v, "1" | "true" | ""),
             "localizer" => o.localizer = Some(v.to_owned()),
             "speed" => {
                 let s: f64 = v.parse().map_err(|_| bad("a number"))?;
@@ -68,12 +79,15 @@ pub fn options(query: &str) -> Result<PlayOptions, String> {
             _ => {
                 return Err(format!(
                     "?{k}: not a setting of the page (scenario, round, seed, autopilot, \
-                     localizer, speed, view)"
+                     localizer, speed, view, report)"
                 ));
             }
         }
     }
-    Ok(o)
+    if report && o.scenario.is_none() {
+        return Err("?report=1 plays a scenario: add ?scenario=NAME".into());
+    }
+    Ok(PageOptions { play: o, report })
 }
 
 /// The shipped scenarios' names.
@@ -121,12 +135,62 @@ pub fn start() {
     let query = web_sys::window()
         .and_then(|w| w.location().search().ok())
         .unwrap_or_default();
-    let opts = match options(&query) {
+    let page = match options(&query) {
         Ok(o) => o,
         Err(e) => return show_error(&e),
     };
-    if let Err(PlayError::Input(e) | PlayError::Failed(e)) = super::play(opts) {
+    if page.report {
+        return match report(&page.play) {
+            Ok(json) => show_report(&json),
+            Err(e) => show_error(&e),
+        };
+    }
+    if let Err(PlayError::Input(e) | PlayError::Failed(e)) = super::play(page.play) {
         show_error(&e);
+    }
+}
+
+/// The scenario of `opts` played to its end headless (the run `rafsim match` plays), as its
+/// JSON report.
+#[cfg(target_arch = "wasm32")]
+fn report(opts: &PlayOptions) -> Result<String, String> {
+    use crate::competition::{self, Options, scenario};
+    let path = opts.scenario.clone().ok_or("no scenario")?;
+    let overrides = scenario::Overrides {
+        seed: opts.seed,
+        round: opts.round,
+        localizer: opts.localizer.clone(),
+        ..Default::default()
+    };
+    let prep = scenario::load(&path, &overrides).map_err(|e| e.to_string())?;
+    let specs = competition::localizer_specs(&prep, || model(&prep.level).map(std::sync::Arc::new))
+        .map_err(|e| e.to_string())?;
+    let outcome = competition::play(&prep, &specs, &Options::default(), |_| {});
+    Ok(outcome.report.to_json())
+}
+
+/// Writes the report into `<pre id="report">` (made if the page has none) and
+/// `window.rafsimReport`, for scripts and `chromium --dump-dom`.
+#[cfg(target_arch = "wasm32")]
+fn show_report(json: &str) {
+    let Some(window) = web_sys::window() else {
+        return;
+    };
+    let _ = js_sys::Reflect::set(&window, &"rafsimReport".into(), &json.into());
+    let Some(doc) = window.document() else {
+        return;
+    };
+    let el = doc.get_element_by_id("report").or_else(|| {
+        let el = doc.create_element("pre").ok()?;
+        el.set_id("report");
+        doc.body()?.append_child(&el).ok()?;
+        Some(el)
+    });
+    if let Some(el) = el {
+        el.set_text_content(Some(json));
+    }
+    if let Some(status) = doc.get_element_by_id("status") {
+        status.set_text_content(Some("report written"));
     }
 }
 
@@ -136,16 +200,20 @@ mod tests {
 
     #[test]
     fn the_url_says_what_to_open() {
-        let o = options("?scenario=round3_analytic&autopilot=1&seed=7").unwrap();
+        let o = options("?scenario=round3_analytic&autopilot=1&seed=7")
+            .unwrap()
+            .play;
         assert_eq!(
             o.scenario.as_deref(),
             Some(std::path::Path::new("levels/scenarios/round3_analytic.ron"))
         );
         assert!(o.autopilot);
         assert_eq!(o.seed, Some(7));
-        let o = options("").unwrap();
+        let o = options("").unwrap().play;
         assert!(o.scenario.is_none() && !o.autopilot && o.speed == 1.0);
-        let o = options("?round=2&speed=4&view=top-down&localizer=odometry").unwrap();
+        let o = options("?round=2&speed=4&view=top-down&localizer=odometry")
+            .unwrap()
+            .play;
         assert_eq!((o.round, o.speed), (Some(2), 4.0));
         assert_eq!(o.localizer.as_deref(), Some("odometry"));
     }
@@ -162,5 +230,8 @@ mod tests {
         assert!(options("?seed=x").unwrap_err().contains("?seed=x"));
         assert!(options("?speed=3").unwrap_err().contains("0.25"));
         assert!(options("?colour=red").unwrap_err().contains("?colour"));
+        assert!(options("?report=1").unwrap_err().contains("?scenario=NAME"));
+        let p = options("?scenario=round1_analytic&report=1").unwrap();
+        assert!(p.report && p.play.scenario.is_some());
     }
 }

@@ -5,10 +5,11 @@
 //!
 //! Owns no state of its own but [`Field`], the level and its scene shared read-only by a run.
 
+use crate::math::det;
 use std::sync::Arc;
 
 use bevy::prelude::Resource;
-use glam::{DMat3, DVec3, Vec2};
+use glam::{DVec3, Vec2};
 
 use crate::camera::scene::{
     Outline, PartBox, Scene, SceneBox, SceneMarker, decal_of, marker_cells,
@@ -46,7 +47,7 @@ pub fn render_scene(l: &LoadedLevel) -> Scene {
     let mut floor_decals = Vec::new();
     for m in &lv.floor_markers {
         let code = l.dictionary.code(m.id).unwrap_or(0);
-        let rotation = DMat3::from_rotation_z(m.rot_deg.to_radians());
+        let rotation = det::rot_z(m.rot_deg.to_radians());
         let centre = DVec3::new(m.centre.0, m.centre.1, 0.0);
         let sm = SceneMarker {
             id: m.id,

@@ -5,7 +5,11 @@
 //! x right, y towards the incoming warehouse, z up; camera frames follow OpenCV (x right, y down,
 //! z forward).
 
+pub mod det;
+
 use glam::{DMat3, DVec2, DVec3};
+
+use det::DetMath;
 use serde::{Deserialize, Serialize};
 
 /// A robot pose on the floor: position (m) and heading θ (rad, from +x, counter-clockwise).
@@ -27,7 +31,7 @@ impl Pose2 {
 
     /// Maps a point given in the robot frame (x forward, y left) to the world.
     pub fn transform_point(&self, p: DVec2) -> DVec2 {
-        let (s, c) = self.theta.sin_cos();
+        let (s, c) = self.theta.det_sin_cos();
         DVec2::new(self.x + c * p.x - s * p.y, self.y + s * p.x + c * p.y)
     }
 }
@@ -46,7 +50,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 /// The rules' marker rotation: "rotations are done in a fixed frame, first in Z, then in Y and
 /// finally in X", i.e. `R = Rx(rx) · Ry(ry) · Rz(rz)` (angles in radians).
 pub fn rotation_fixed_zyx(rx: f64, ry: f64, rz: f64) -> DMat3 {
-    DMat3::from_rotation_x(rx) * DMat3::from_rotation_y(ry) * DMat3::from_rotation_z(rz)
+    det::rot_x(rx) * det::rot_y(ry) * det::rot_z(rz)
 }
 
 /// Rotation matrix → OpenCV's Rodrigues vector (axis × angle, angle in [0, π]).
@@ -58,7 +62,7 @@ pub fn rodrigues_from_matrix(r: &DMat3) -> DVec3 {
     if s < 1e-15 {
         return DVec3::new(2.0 * q.x, 2.0 * q.y, 2.0 * q.z);
     }
-    let angle = 2.0 * s.atan2(q.w);
+    let angle = 2.0 * s.det_atan2(q.w);
     DVec3::new(q.x, q.y, q.z) * (angle / s)
 }
 
@@ -68,12 +72,12 @@ pub fn matrix_from_rodrigues(v: DVec3) -> DMat3 {
     if angle < 1e-15 {
         return DMat3::IDENTITY;
     }
-    DMat3::from_axis_angle(v / angle, angle)
+    det::axis_angle(v / angle, angle)
 }
 
 /// Heading (rad) of a rotation's x axis projected on the floor.
 pub fn yaw_of(r: &DMat3) -> f64 {
-    r.x_axis.y.atan2(r.x_axis.x)
+    r.x_axis.y.det_atan2(r.x_axis.x)
 }
 
 #[cfg(test)]

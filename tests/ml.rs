@@ -1,5 +1,6 @@
 //! The paper's pipeline: features, datasets (determinism, sharding), models (files, errors),
 //! localizers, and the ordering of Table 2 at small scale.
+#![allow(clippy::disallowed_methods)]
 
 mod common;
 

@@ -6,6 +6,7 @@
 //! follows a hand-written command log (a replay), so every time in them is known in advance.
 //! A few seconds in all. Default test run only (nothing here uses the detector).
 #![cfg(not(feature = "opencv"))]
+#![allow(clippy::disallowed_methods)]
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! The CPU renderer against the ground truth it reports.
+#![allow(clippy::disallowed_methods)]
 
 mod common;
 

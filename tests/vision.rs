@@ -1,4 +1,5 @@
 //! The detector and marker pose: parity set scores, robustness, the CLI, the ECS plugin.
+#![allow(clippy::disallowed_methods)]
 
 mod common;
 

@@ -5,10 +5,10 @@ headless Chromium with WebGL2 on SwiftShader.
 1. Free play on the official field: no error in the page (console.error, a panic, an uncaught
    exception: index.html keeps them in #errors), and a canvas that is not blank (the
    screenshot's colours).
-2. `?scenario=NAME&report=1` for round 1 and round 3 (analytic EKF): the report in the page
-   against `rafsim match NAME --report`. The same bytes pass; otherwise every difference is
-   listed, and the test fails unless all of them are numbers equal to 1e-12 relative (the
-   platforms' libm, see docs/window.md), which it reports as such.
+2. `?scenario=NAME&report=1` for every shipped scenario: the report in the page against
+   `rafsim match NAME --report`, byte for byte (docs/reliability.md, "The desktop and the
+   browser"); a difference fails, listed value by value (numbers within 1e-12 relative are
+   marked: a platform's libm where math::det is not used).
 """
 import functools
 import html
@@ -83,7 +83,9 @@ def main():
               f"the screenshot has {colours} colours")
         if colours < 200:
             failures.append(f"free play: the canvas looks blank ({colours} colours)")
-        for name in ["round1_analytic", "round3_analytic"]:
+        names = sorted(f[:-4] for f in os.listdir(os.path.join(ROOT, "levels", "scenarios"))
+                       if f.endswith(".ron"))
+        for name in names:
             dom, errors = chromium(f"{base}?scenario={name}&report=1", budget_ms=600000)
             failures += [f"{name}: error in the page: {e}" for e in errors]
             m = re.search(r'<pre id="report">(.*?)</pre>', dom, re.S)
@@ -102,12 +104,13 @@ def main():
                 continue
             diffs = []
             numbers_close(json.loads(native), json.loads(page), "report", diffs)
-            far = [d for d in diffs if not d[3]]
-            print(f"{name}: the reports differ in {len(diffs)} values, "
-                  f"{len(diffs) - len(far)} of them numbers within 1e-12 relative")
-            for path, a, b, close in diffs:
-                print(f"  {path}: native {a!r}, page {b!r}{'' if close else '  <- FAR'}")
-            failures += [f"{name}: {p}: native {a!r}, page {b!r}" for p, a, b, _ in far]
+            close = sum(1 for d in diffs if d[3])
+            print(f"{name}: the reports differ in {len(diffs)} values, {close} of them "
+                  f"numbers within 1e-12 relative" if diffs else
+                  f"{name}: the reports differ in their bytes, not in their values")
+            for path, a, b, near in diffs:
+                print(f"  {path}: native {a!r}, page {b!r}{'  (within 1e-12)' if near else ''}")
+            failures.append(f"{name}: the page's report is not the native one")
     if failures:
         print("FAILED:\n" + "\n".join(failures))
         sys.exit(1)

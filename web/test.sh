@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The browser test: builds the page if web/dist is missing, then web/test.py (headless
-# Chromium: free play drawn without errors, and the page's reports of round 1 and round 3
-# against `rafsim match`). Needs `chromium` and ImageMagick (`apt-get install chromium
+# Chromium: free play drawn without errors, and the page's report of every shipped scenario
+# against `rafsim match`'s, byte for byte). Needs `chromium` and ImageMagick (`apt-get install chromium
 # imagemagick`). Not part of `cargo test`: the README's test command needs no wasm toolchain.
 set -euo pipefail
 cd "$(dirname "$0")/.."

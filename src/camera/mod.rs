@@ -13,6 +13,8 @@ pub mod scene;
 pub mod truth;
 
 use crate::io::Invalid;
+use crate::math::det;
+use crate::math::det::DetMath;
 use glam::{DMat3, DVec2, DVec3};
 use serde::{Deserialize, Serialize};
 
@@ -84,7 +86,7 @@ impl CameraConfig {
     /// A Raspberry Pi camera v2 at 640 × 480 (≈62° horizontal field of view), with the mild
     /// barrel distortion typical of its calibrations, on the SimTwo mount.
     pub fn rpi_v2() -> Self {
-        let fx = 320.0 / (62.2f64.to_radians() / 2.0).tan();
+        let fx = 320.0 / (62.2f64.to_radians() / 2.0).det_tan();
         Self {
             name: "rpi_v2".into(),
             width: 640,
@@ -255,15 +257,15 @@ impl CameraConfig {
         let m = &self.mount;
         // Camera looking along robot +x with no tilt: x_cam = -y_robot, y_cam = -z_robot.
         let base = DMat3::from_cols(DVec3::NEG_Y, DVec3::NEG_Z, DVec3::X);
-        DMat3::from_rotation_z(m.yaw_deg.to_radians())
+        det::rot_z(m.yaw_deg.to_radians())
             * base
-            * DMat3::from_rotation_x(-m.pitch_down_deg.to_radians())
-            * DMat3::from_rotation_z(m.roll_deg.to_radians())
+            * det::rot_x(-m.pitch_down_deg.to_radians())
+            * det::rot_z(m.roll_deg.to_radians())
     }
 
     /// The camera pose in the world for a robot standing at `robot`: (R_world_cam, C_world).
     pub fn world_pose(&self, robot: &Pose2) -> (DMat3, DVec3) {
-        let r_wr = DMat3::from_rotation_z(robot.theta);
+        let r_wr = det::rot_z(robot.theta);
         let c = robot.transform_point(DVec2::new(self.mount.forward, self.mount.left));
         (
             r_wr * self.rotation_in_robot(),
@@ -299,7 +301,11 @@ mod tests {
     fn simtwo_camera_looks_forward_and_30_degrees_down() {
         let cam = CameraConfig::simtwo();
         let axis = cam.rotation_in_robot().z_axis;
-        let expected = DVec3::new(30f64.to_radians().cos(), 0.0, -30f64.to_radians().sin());
+        let expected = DVec3::new(
+            30f64.to_radians().det_cos(),
+            0.0,
+            -30f64.to_radians().det_sin(),
+        );
         assert!((axis - expected).length() < 1e-12);
         // Image x (right) is the robot's right.
         assert!((cam.rotation_in_robot().x_axis - DVec3::NEG_Y).length() < 1e-12);
@@ -327,7 +333,7 @@ mod tests {
     #[test]
     fn rpi_preset_has_62_degree_horizontal_fov() {
         let cam = CameraConfig::rpi_v2();
-        let hfov = 2.0 * (320.0 / cam.fx).atan();
+        let hfov = 2.0 * (320.0 / cam.fx).det_atan();
         assert!((hfov.to_degrees() - 62.2).abs() < 0.01);
     }
 }

@@ -1,6 +1,7 @@
 //! The command line: one file per subcommand, each a thin layer over the library. Bad input
 //! (a malformed level, an unreadable file, a bad argument) exits 2 with a message naming the file
 //! and place; anything else that fails exits 1. Output files are written atomically.
+#![allow(clippy::disallowed_methods)]
 
 mod bench;
 mod detect;

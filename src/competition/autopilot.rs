@@ -12,6 +12,8 @@
 //! position σ above a few centimetres) it stops and turns on the spot until markers fix it;
 //! between, it slows down as σ grows.
 
+use crate::math::det;
+use crate::math::det::DetMath;
 use std::sync::Arc;
 
 use glam::DVec2;
@@ -170,7 +172,7 @@ impl Autopilot {
             + opening * (depth / 2.0 + self.level.robot.front() + 0.001);
         Dock {
             contact,
-            heading: (-opening).to_angle(),
+            heading: det::to_angle(-opening),
             opening,
         }
     }
@@ -260,10 +262,10 @@ impl Autopilot {
         let lv = &self.level.level;
         let r = &self.level.robot;
         let (hl, hw) = (r.body[0] / 2.0, r.body[1] / 2.0);
-        let body = (hl + r.body_offset.abs()).hypot(hw);
+        let body = (hl + r.body_offset.abs()).det_hypot(hw);
         let radius = if carrying {
             let front = r.front() + lv.part.size.1;
-            body.max(front.hypot(lv.part.size.0 / 2.0))
+            body.max(front.det_hypot(lv.part.size.0 / 2.0))
         } else {
             body
         } + 0.01;
@@ -342,7 +344,7 @@ impl Autopilot {
         let Some(t) = target else {
             return DriveCommand::from_twist(0.0, 1.0, input.robot.track);
         };
-        let err = wrap_angle((t - here).to_angle() - pose.theta);
+        let err = wrap_angle(det::to_angle(t - here) - pose.theta);
         if err.abs() < 0.15 {
             // Facing it: a slow sweep so the next frames see it from a few angles.
             return DriveCommand::from_twist(0.0, 0.3, input.robot.track);
@@ -494,24 +496,24 @@ impl Autopilot {
         }
         if to_goal.length() < 0.06 {
             // The last centimetres: straight at the point, turning on the spot first.
-            let alpha = wrap_angle(to_goal.to_angle() - pose.theta);
+            let alpha = wrap_angle(det::to_angle(to_goal) - pose.theta);
             if alpha.abs() > 0.35 {
                 return self.turn_command(alpha, input);
             }
-            let v = (1.5 * to_goal.length() + 0.03) * alpha.cos();
+            let v = (1.5 * to_goal.length() + 0.03) * alpha.det_cos();
             return DriveCommand::from_twist(v, 4.0 * alpha, track);
         }
         let target = pursuit_point(path, here, 0.12);
         let d = target - here;
-        let alpha = wrap_angle(d.to_angle() - pose.theta);
+        let alpha = wrap_angle(det::to_angle(d) - pose.theta);
         if alpha.abs() > 0.7 {
             return self.turn_command(alpha, input);
         }
         // Brake to stop at the goal: v² = 2 a s with a gentle a.
         let v = (self.setup.cruise * confidence).min((2.0 * 0.8 * remaining).sqrt() + 0.02)
-            * alpha.cos();
+            * alpha.det_cos();
         let l = d.length().max(0.02);
-        let omega = (2.0 * v * alpha.sin() / l + 2.0 * alpha)
+        let omega = (2.0 * v * alpha.det_sin() / l + 2.0 * alpha)
             .clamp(-self.setup.max_turn, self.setup.max_turn);
         DriveCommand::from_twist(v, omega, track)
     }

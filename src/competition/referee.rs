@@ -10,6 +10,7 @@
 //! `STOP` (the rules' Fig 6.1), or, when nobody asks, at the referee's go; the run ends when every
 //! part has reached the end of its chain or the time limit passes.
 
+use crate::math::det::DetMath;
 use glam::{DVec2, DVec3};
 use serde::Serialize;
 
@@ -187,7 +188,7 @@ impl Referee {
                 .flatten();
             let (speed, spin) = physics.part_speed(i);
             let at_rest = speed < self.rules.rest_speed && spin < 0.05;
-            let upright = pose.rotation.z_axis.z >= self.rules.max_tilt_deg.to_radians().cos();
+            let upright = pose.rotation.z_axis.z >= self.rules.max_tilt_deg.to_radians().det_cos();
             let placed = inside.filter(|_| at_rest && upright);
             let rec = &mut self.parts[i];
             if rec.placed_in.is_some() && inside != rec.placed_in {

@@ -2,6 +2,7 @@
 //! other run (one app, restarted for each attempt by a new `RunSetup`), judged by the referee,
 //! reported ([`super::report`]), recorded and replayed ([`Record`]).
 
+use crate::math::det::DetMath;
 use std::sync::Arc;
 
 use bevy::app::{App, Plugin};
@@ -597,7 +598,7 @@ impl AttemptWatch {
                 y: p.centre.y,
                 z: p.centre.z,
                 yaw_deg: crate::math::yaw_of(&p.rotation).to_degrees(),
-                tilt_deg: p.rotation.z_axis.z.clamp(-1.0, 1.0).acos().to_degrees(),
+                tilt_deg: p.rotation.z_axis.z.clamp(-1.0, 1.0).det_acos().to_degrees(),
                 slot: referee
                     .slot_at(p.centre.x, p.centre.y)
                     .map(|s| s.name.clone()),
@@ -659,7 +660,7 @@ impl AttemptWatch {
 pub fn tum(poses: &[(f64, Pose2)]) -> String {
     let mut s = String::with_capacity(poses.len() * 64);
     for (t, p) in poses {
-        let (sz, cz) = (p.theta / 2.0).sin_cos();
+        let (sz, cz) = (p.theta / 2.0).det_sin_cos();
         s += &format!(
             "{t:.6} {:.6} {:.6} 0.000000 0.000000 0.000000 {sz:.9} {cz:.9}\n",
             p.x, p.y

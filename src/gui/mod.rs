@@ -21,6 +21,7 @@
 //! Nothing here reads files or starts threads on its own (the browser build will run it): the
 //! command line's `--screenshot` and `--report` outputs, the exports, a "what if" model file and
 //! the jobs panel's thread are native-only.
+#![allow(clippy::disallowed_methods)]
 
 pub mod controls;
 mod dev_tools;

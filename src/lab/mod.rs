@@ -4,6 +4,7 @@
 //!
 //! Everything here may use every module of the crate; nothing in the simulation, the localizers
 //! or the game imports it.
+#![allow(clippy::disallowed_methods)]
 
 pub mod bench;
 pub mod paper;

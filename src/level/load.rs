@@ -2,6 +2,7 @@
 //! semantic checks, each located at the element it is about.
 
 use crate::io::Invalid;
+use crate::math::det::DetMath;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -368,7 +369,7 @@ impl Validator<'_> {
             let (x, y) = m.centre;
             // The rotated square's extent along x and y.
             let r = m.rot_deg.to_radians();
-            let half = m.size / 2.0 * (r.cos().abs() + r.sin().abs());
+            let half = m.size / 2.0 * (r.det_cos().abs() + r.det_sin().abs());
             if !(x.is_finite() && y.is_finite())
                 || x - half < -hw
                 || x + half > hw
@@ -533,8 +534,8 @@ impl LoadedLevel {
         let axes = [
             glam::DVec2::X,
             glam::DVec2::Y,
-            glam::DVec2::new(pose.theta.cos(), pose.theta.sin()),
-            glam::DVec2::new(-pose.theta.sin(), pose.theta.cos()),
+            glam::DVec2::new(pose.theta.det_cos(), pose.theta.det_sin()),
+            glam::DVec2::new(-pose.theta.det_sin(), pose.theta.det_cos()),
         ];
         let top = r.body_clearance + r.body[2];
         !self.level.solids.iter().any(|s| {

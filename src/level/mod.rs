@@ -10,6 +10,7 @@ pub use crate::io::{FileError as LevelError, Located};
 pub use crate::math::PoseDeg as StartPose;
 pub use load::{LoadedLevel, load, load_str};
 
+use crate::math::det::DetMath;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::CameraConfig;
@@ -217,7 +218,7 @@ impl Level {
                 let py = cy.clamp(s.min.1, s.max.1);
                 (cx - px, cy - py)
             })
-            .min_by(|a, b| a.0.hypot(a.1).total_cmp(&b.0.hypot(b.1)));
+            .min_by(|a, b| a.0.det_hypot(a.1).total_cmp(&b.0.det_hypot(b.1)));
         match nearest {
             Some((dx, dy)) if dx.abs() > dy.abs() => (dx.signum(), 0.0),
             Some((_, dy)) if dy != 0.0 => (0.0, dy.signum()),
@@ -228,7 +229,7 @@ impl Level {
     /// The yaw that turns a part's plate (its local −y face) towards the slot's opening.
     pub fn slot_yaw(&self, slot: &PartSlot) -> f64 {
         let (ox, oy) = self.slot_opening(slot);
-        oy.atan2(ox) + std::f64::consts::FRAC_PI_2
+        oy.det_atan2(ox) + std::f64::consts::FRAC_PI_2
     }
 
     /// The slot called `name`.
@@ -240,7 +241,7 @@ impl Level {
 impl PartSlot {
     /// Distance (m) from the slot's centre to the floor point (x, y).
     pub fn distance_to(&self, x: f64, y: f64) -> f64 {
-        (self.centre.0 - x).hypot(self.centre.1 - y)
+        (self.centre.0 - x).det_hypot(self.centre.1 - y)
     }
 
     /// Whether the floor point lies in the slot's footprint grown by `margin` on every side.

@@ -26,6 +26,8 @@
 //! datasets and live frames alike; for live frames it agrees with the detector's own second
 //! solution up to the corners' noise (tested).
 
+use crate::math::det;
+use crate::math::det::DetMath;
 use std::collections::HashMap;
 
 use glam::{DMat3, DVec2, DVec3};
@@ -45,7 +47,7 @@ pub fn marker_world_poses(level: &LoadedLevel) -> HashMap<u32, (DVec3, DMat3)> {
             m.id,
             (
                 DVec3::new(m.centre.0, m.centre.1, 0.0),
-                DMat3::from_rotation_z(m.rot_deg.to_radians()),
+                det::rot_z(m.rot_deg.to_radians()),
             ),
         );
     }
@@ -147,7 +149,7 @@ impl Flips {
         let tilt = up
             .dot(self.up_in_camera)
             .clamp(-1.0, 1.0)
-            .acos()
+            .det_acos()
             .to_degrees();
         // The camera's height: the marker's less the marker's offset from the camera along up.
         let height = k.height - up.dot(DVec3::from(m.tvec));

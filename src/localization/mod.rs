@@ -25,6 +25,7 @@ pub use flips::{Flips, Verdict};
 pub use id::{LocalizerId, UnknownLocalizer};
 pub use roster::{Estimates, Estimators, LocalizerSpec, NamedEstimate, Roster};
 
+use crate::math::det::DetMath;
 use std::sync::Arc;
 
 use glam::{DMat3, DVec2, DVec3};
@@ -86,8 +87,8 @@ fn diag(a: f64, b: f64, c: f64) -> [[f64; 3]; 3] {
 fn dead_reckon(p: &mut Pose2, m: Motion) {
     let (ds, dth) = (m.distance, m.turn);
     let mid = p.theta + dth / 2.0;
-    p.x += ds * mid.cos();
-    p.y += ds * mid.sin();
+    p.x += ds * mid.det_cos();
+    p.y += ds * mid.det_sin();
     p.theta = wrap_angle(p.theta + dth);
 }
 
@@ -462,8 +463,8 @@ impl<M: Measurer> Localizer for Ekf<M> {
             let mid = pose.theta + dth / 2.0;
             dead_reckon(pose, i.odometry);
             let f = [
-                [1.0, 0.0, -ds * mid.sin()],
-                [0.0, 1.0, ds * mid.cos()],
+                [1.0, 0.0, -ds * mid.det_sin()],
+                [0.0, 1.0, ds * mid.det_cos()],
                 [0.0, 0.0, 1.0],
             ];
             let ft = std::array::from_fn(|r| std::array::from_fn(|c| f[c][r]));
@@ -570,9 +571,9 @@ pub fn average(poses: &[Pose2]) -> Option<Pose2> {
     let n = poses.len() as f64;
     let (sx, sy) = poses.iter().fold((0.0, 0.0), |a, p| (a.0 + p.x, a.1 + p.y));
     let (ss, sc) = poses.iter().fold((0.0, 0.0), |a, p| {
-        (a.0 + p.theta.sin(), a.1 + p.theta.cos())
+        (a.0 + p.theta.det_sin(), a.1 + p.theta.det_cos())
     });
-    Some(Pose2::new(sx / n, sy / n, ss.atan2(sc)))
+    Some(Pose2::new(sx / n, sy / n, ss.det_atan2(sc)))
 }
 
 /// The last fix of a per-frame estimator, carried forward by dead reckoning between frames.

@@ -16,6 +16,7 @@
 //! same files as an unsharded run.
 
 use super::MlError;
+use crate::math::det::DetMath;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -232,8 +233,8 @@ fn route(level: &LoadedLevel, seed: u64, n: usize) -> Vec<Pose2> {
     while out.len() < n {
         turn = (0.8 * turn + rng.random_range(-0.25..0.25)).clamp(-0.6, 0.6);
         let ahead = Pose2::new(
-            p.x + step * p.theta.cos(),
-            p.y + step * p.theta.sin(),
+            p.x + step * p.theta.det_cos(),
+            p.y + step * p.theta.det_sin(),
             wrap_angle(p.theta + turn),
         );
         p = if roomy(&ahead) {

@@ -24,6 +24,7 @@
 //! features: smartcore 0.7's SMO copies each row with the row count as its length, so it would
 //! fit on rows cut short (found by the width check below, which stays).
 
+use crate::math::det::DetMath;
 use serde::{Deserialize, Serialize};
 use smartcore::linalg::basic::matrix::DenseMatrix;
 
@@ -449,7 +450,7 @@ impl Kernel {
                     .zip(&self.weight)
                     .fold(self.bias, |f, (s, w)| {
                         let dist: f64 = s.iter().zip(r).map(|(a, b)| (a - b) * (a - b)).sum();
-                        f + w * (-self.gamma * dist).exp()
+                        f + w * (-self.gamma * dist).det_exp()
                     });
                 self.standard.untarget(f)
             })
@@ -499,9 +500,9 @@ mod tests {
         let mut x = Vec::new();
         let mut y = Vec::new();
         for i in 0..60 {
-            let (a, b) = (f64::from(i) * 0.1, (f64::from(i) * 0.7).sin());
+            let (a, b) = (f64::from(i) * 0.1, (f64::from(i) * 0.7).det_sin());
             x.extend([a, 0.0, b]);
-            y.push(2.0 * a - 3.0 * b + 0.1 * (f64::from(i) * 1.3).cos());
+            y.push(2.0 * a - 3.0 * b + 0.1 * (f64::from(i) * 1.3).det_cos());
         }
         (x, y)
     }

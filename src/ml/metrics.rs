@@ -4,6 +4,7 @@
 // Numeric loops over parallel arrays read better indexed.
 #![allow(clippy::needless_range_loop)]
 
+use crate::math::det::DetMath;
 use serde::Serialize;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -34,9 +35,9 @@ pub fn metrics(truth: &[f64], pred: &[f64], wrap_deg: bool) -> Metrics {
         // The circular mean: R²'s spread of the truth measured the way its errors are, wrapped.
         let (sin, cos) = truth.iter().take(n).fold((0.0, 0.0), |(s, c), t| {
             let r = t.to_radians();
-            (s + r.sin(), c + r.cos())
+            (s + r.det_sin(), c + r.det_cos())
         });
-        f64::atan2(sin, cos).to_degrees()
+        sin.det_atan2(cos).to_degrees()
     } else {
         truth.iter().take(n).sum::<f64>() / n.max(1) as f64
     };

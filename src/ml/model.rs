@@ -32,6 +32,7 @@
 //! is either loaded whole and safe to use, or refused with a clear error (another marker set, a
 //! truncated, corrupted or unsafe file, another version).
 
+use crate::math::det::DetMath;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
@@ -230,11 +231,11 @@ fn theta_columns(rows: &Rows, theta: Theta) -> Vec<Vec<f64>> {
         Theta::Sincos => vec![
             rows.theta_deg
                 .iter()
-                .map(|d| d.to_radians().sin())
+                .map(|d| d.to_radians().det_sin())
                 .collect(),
             rows.theta_deg
                 .iter()
-                .map(|d| d.to_radians().cos())
+                .map(|d| d.to_radians().det_cos())
                 .collect(),
         ],
     }
@@ -493,7 +494,10 @@ impl Model {
             .map(|i| {
                 let theta = match self.header.theta {
                     Theta::Deg => cols[2][i],
-                    Theta::Sincos => cols[2][i].atan2(cols[3][i]).to_degrees().rem_euclid(360.0),
+                    Theta::Sincos => cols[2][i]
+                        .det_atan2(cols[3][i])
+                        .to_degrees()
+                        .rem_euclid(360.0),
                 };
                 (cols[0][i], cols[1][i], theta)
             })

@@ -19,11 +19,12 @@ pub use recipe::{ML2_DEFAULT, Ml2Training, train_ml2};
 
 /// The default model's file name for `level`: the recipe's version, the level's marker-set hash
 /// and the camera (a model is never used with markers or a camera it was not made for). v11:
-/// the frames drawn by the analytic-coverage rasteriser (issue 26).
+/// the frames drawn by the analytic-coverage rasteriser (issue 26); v12: trained with
+/// `math::det`'s sines (the same model on a fresh machine as the golden hashes were made with).
 pub fn default_key(level: &LoadedLevel) -> String {
     let cam = &level.camera;
     format!(
-        "ml2-knn-sincos-v11-{:016x}-{}-{}x{}-{:.1}.model",
+        "ml2-knn-sincos-v12-{:016x}-{}-{}x{}-{:.1}.model",
         level.marker_set_hash(),
         cam.name,
         cam.width,

@@ -16,6 +16,7 @@
 //! robot does. Releasing puts the collider back on the part's body where it is now, with the
 //! robot's velocity, and gravity takes over (a part dropped half on a divider tips).
 
+use crate::math::det::DetMath;
 use glam::{DMat3, DQuat, DVec3};
 use rapier3d::prelude::*;
 
@@ -167,8 +168,8 @@ impl Physics {
             let (rx, ry) = (r.x as f64, r.y as f64);
             b.set_linvel(
                 Vector::new(
-                    (v * theta.cos() - omega * ry) as f32,
-                    (v * theta.sin() + omega * rx) as f32,
+                    (v * theta.det_cos() - omega * ry) as f32,
+                    (v * theta.det_sin() + omega * rx) as f32,
                     0.0,
                 ),
                 true,
@@ -247,14 +248,14 @@ impl Physics {
             return false;
         };
         let r = self.robot_pose();
-        let heading = glam::DVec2::new(r.theta.cos(), r.theta.sin());
+        let heading = glam::DVec2::new(r.theta.det_cos(), r.theta.det_sin());
         let normal3 = pose.rotation * DVec3::NEG_Y; // the plate's outward normal
         if normal3.z.abs() > 0.2 {
             return false; // the part lies on its side
         }
         let normal = normal3.truncate().normalize_or_zero();
         let m = robot.magnet.clone();
-        if (-normal).dot(heading) < m.max_angle_deg.to_radians().cos() {
+        if (-normal).dot(heading) < m.max_angle_deg.to_radians().det_cos() {
             return false;
         }
         let plate = pose.centre.truncate() + normal * part.half.y;

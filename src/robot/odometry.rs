@@ -6,6 +6,7 @@
 //! errors of [`super::OdometryNoise`]: wheel scales, unequal diameters, the track) and a seeded
 //! random slip per wheel and per turn each tick.
 
+use crate::math::det::DetMath;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -86,8 +87,8 @@ impl Odometry {
             dtheta *= 1.0 + n;
         }
         let mid = self.pose.theta + dtheta / 2.0;
-        self.pose.x += ds * mid.cos();
-        self.pose.y += ds * mid.sin();
+        self.pose.x += ds * mid.det_cos();
+        self.pose.y += ds * mid.det_sin();
         self.pose.theta = wrap_angle(self.pose.theta + dtheta);
         self.last_increment = (ds, dtheta);
         (ds, dtheta)
@@ -215,7 +216,7 @@ mod tests {
         };
         // UMBmark's measure: the larger of the two return errors (in one direction the two
         // errors can cancel, which is why it drives both).
-        let err = |p: Pose2| p.x.hypot(p.y);
+        let err = |p: Pose2| p.x.det_hypot(p.y);
         let mut worst = 0.0f64;
         for dir in [1.0, -1.0] {
             let ideal = drive(OdometryNoise::none(), &square(dir));

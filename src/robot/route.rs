@@ -5,6 +5,7 @@
 
 use crate::io::Invalid;
 use crate::io::locate::field_and_elements;
+use crate::math::det::DetMath;
 
 /// Where in a route file a problem is.
 enum Place {
@@ -247,11 +248,11 @@ impl RouteFollower {
         cfg: &RobotConfig,
     ) -> Option<DriveCommand> {
         let (dx, dy) = (x - odo.x, y - odo.y);
-        let dist = dx.hypot(dy);
-        let bearing = dy.atan2(dx);
+        let dist = dx.det_hypot(dy);
+        let bearing = dy.det_atan2(dx);
         let heading_err = wrap_angle(bearing - odo.theta);
         // Distance still to go along the heading; negative once the point is passed.
-        let along = dx * odo.theta.cos() + dy * odo.theta.sin();
+        let along = dx * odo.theta.det_cos() + dy * odo.theta.det_sin();
         let (v_now, _) = wheels.twist(cfg.track);
         if dist < REACHED_M || (!self.aligning && along <= 0.0) {
             return (v_now.abs() > 0.01).then_some(DriveCommand::STOP);

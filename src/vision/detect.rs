@@ -24,6 +24,7 @@
 //! which imageproc's `adaptive_threshold` does not. Known divergences: `docs/vision.md`.
 
 use super::contours::{BitImage, outer_borders};
+use crate::math::det::DetMath;
 use glam::DVec2;
 use image::GrayImage;
 use imageproc::geometry::approximate_polygon_dp;
@@ -899,8 +900,8 @@ fn fit_line(points: &[DVec2]) -> Option<(DVec2, DVec2)> {
             sxy += d.x * d.y;
             syy += d.y * d.y;
         }
-        let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
-        Some((m, DVec2::new(angle.cos(), angle.sin())))
+        let angle = 0.5 * (2.0 * sxy).det_atan2(sxx - syy);
+        Some((m, DVec2::new(angle.det_cos(), angle.det_sin())))
     };
     let (m, d) = fit(points)?;
     let residual = |p: &DVec2| (*p - m).perp_dot(d).abs();
@@ -923,7 +924,7 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
     // The window's Gaussian weights, the same for every iteration (as OpenCV's mask).
     let weights: Vec<(DVec2, f64)> = (-win..=win)
         .flat_map(|j| (-win..=win).map(move |i| DVec2::new(f64::from(i), f64::from(j))))
-        .map(|o| (o, (-(o.length_squared()) * inv_w2).exp()))
+        .map(|o| (o, (-(o.length_squared()) * inv_w2).det_exp()))
         .collect();
     let (w, h) = (f64::from(img.width()), f64::from(img.height()));
     let (raw, stride) = (img.as_raw().as_slice(), img.width() as usize);
@@ -970,6 +971,7 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::det;
 
     /// The threshold by its definition, one pixel at a time.
     fn reference(img: &GrayImage, win: i64, c: i64) -> GrayImage {
@@ -1178,7 +1180,7 @@ mod tests {
                                 // Rounded corners: outside the quarter circle in each corner square.
                                 let cu = u.clamp(round, 7.0 - round);
                                 let cv = v.clamp(round, 7.0 - round);
-                                (u - cu).hypot(v - cv) <= round
+                                (u - cu).det_hypot(v - cv) <= round
                             };
                             let on_sheet = sheet.is_none()
                                 || ((-margin..7.0 + margin).contains(&u)
@@ -1293,7 +1295,7 @@ mod tests {
                 let (s, a) = (300.0 * std::f64::consts::SQRT_2, 12f64.to_radians());
                 [0.0f64, 1.0, 2.0, 3.0].map(|k| {
                     let t = a - 3.0 * std::f64::consts::FRAC_PI_4 + k * std::f64::consts::FRAC_PI_2;
-                    c + s * DVec2::new(t.cos(), t.sin())
+                    c + s * DVec2::new(t.det_cos(), t.det_sin())
                 })
             },
             // Seen in perspective, 520 to 700 px a side.
@@ -1336,7 +1338,7 @@ mod tests {
         layout
             .iter()
             .map(|&(id, (cx, cy), side, turn, squeeze)| {
-                let (s, c) = f64::to_radians(turn).sin_cos();
+                let (s, c) = f64::to_radians(turn).det_sin_cos();
                 let half = side / 2.0;
                 // The far (top) side narrowed by `squeeze`, as a marker on a tilted sheet.
                 let local = [
@@ -1427,7 +1429,7 @@ mod tests {
                 (
                     "motion 15 px at 30° + σ 2",
                     imageproc::filter::gaussian_blur_f32(
-                        &motion_blur(&sharp, DVec2::from_angle(30f64.to_radians()), 7),
+                        &motion_blur(&sharp, det::from_angle(30f64.to_radians()), 7),
                         2.0,
                     ),
                 ),

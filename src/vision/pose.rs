@@ -185,6 +185,7 @@ pub fn solve_square(cam: &CameraConfig, corners: &[DVec2; 4], size: f64) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::det::DetMath;
 
     fn project(cam: &CameraConfig, r: &DMat3, t: DVec3, size: f64) -> [DVec2; 4] {
         let obj = marker_object_points(size);
@@ -205,7 +206,10 @@ mod tests {
                 let got_r = pose.best.rotation();
                 let angle = (got_r.transpose() * r).to_cols_array();
                 let trace = angle[0] + angle[4] + angle[8];
-                let err_deg = ((trace - 1.0) / 2.0).clamp(-1.0, 1.0).acos().to_degrees();
+                let err_deg = ((trace - 1.0) / 2.0)
+                    .clamp(-1.0, 1.0)
+                    .det_acos()
+                    .to_degrees();
                 assert!(
                     err_deg < 1e-6,
                     "{}: rotation off by {err_deg} deg",

@@ -9,6 +9,7 @@
 //! tiles their projected bounds cover, and anti-aliasing by adaptive supersampling (4 × 4
 //! samples where neighbouring pixels differ).
 
+use crate::math::det::DetMath;
 use glam::{DMat3, DVec3, Vec3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -539,7 +540,7 @@ fn quantise(v: f32) -> u8 {
 fn gaussian_blur(img: &[f32], w: usize, h: usize, sigma: f32) -> Vec<f32> {
     let r = (3.0 * sigma).ceil() as isize;
     let kernel: Vec<f32> = (-r..=r)
-        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).det_exp())
         .collect();
     let norm: f32 = kernel.iter().sum();
     let kernel: Vec<f32> = kernel.iter().map(|k| k / norm).collect();

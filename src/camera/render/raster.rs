@@ -958,6 +958,7 @@ fn composite_row(row: &mut [f32], acc: &mut [f32], rem: &mut [f32], z: [i32; 4],
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::det::DetMath;
 
     /// Coverage of a polygon drawn alone on an empty frame (remaining coverage all 1).
     fn coverage(w: usize, h: usize, pts: &[[f32; 2]]) -> Vec<f32> {
@@ -1001,7 +1002,7 @@ mod tests {
                 let pts = (0..n)
                     .map(|k| {
                         let a = a0 + k as f64 * std::f64::consts::TAU / n as f64;
-                        DVec2::new(cx + r * a.cos(), cy + 0.7 * r * a.sin())
+                        DVec2::new(cx + r * a.det_cos(), cy + 0.7 * r * a.det_sin())
                     })
                     .collect();
                 (pts, rnd(0.0, 1.0) as f32)

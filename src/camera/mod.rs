@@ -172,7 +172,7 @@ impl CameraConfig {
     }
 
     /// Jacobian of [`Self::distort`] at `p` (row-major: [[dxd/dx, dxd/dy], [dyd/dx, dyd/dy]]).
-    fn distort_jacobian(&self, p: DVec2) -> [[f64; 2]; 2] {
+    pub(crate) fn distort_jacobian(&self, p: DVec2) -> [[f64; 2]; 2] {
         let [k1, k2, p1, p2, k3] = self.distortion;
         let (x, y) = (p.x, p.y);
         let r2 = x * x + y * y;

@@ -86,6 +86,20 @@ pub struct PlayOptions {
     pub view: ViewMode,
 }
 
+impl PlayOptions {
+    /// What these options change in the scenario they play: the seed, the round and the
+    /// localizer steered on (the window and the page's `report=1` read them alike).
+    pub fn overrides(&self) -> crate::competition::scenario::Overrides {
+        crate::competition::scenario::Overrides {
+            seed: self.seed,
+            round: self.round,
+            localizer: self.localizer.clone(),
+            time_limit: None,
+            ..Default::default()
+        }
+    }
+}
+
 /// Why the window did not open or did not finish.
 #[derive(Debug)]
 pub enum PlayError {

@@ -42,13 +42,7 @@ pub struct Session {
 
 impl Session {
     pub(super) fn new(opts: &PlayOptions) -> Result<Self, PlayError> {
-        let overrides = Overrides {
-            seed: opts.seed,
-            round: opts.round,
-            localizer: opts.localizer.clone(),
-            time_limit: None,
-            ..Default::default()
-        };
+        let overrides = opts.overrides();
         let (text, path) = match (&opts.replay, &opts.scenario) {
             (Some(r), _) => (r.scenario_text.clone(), PathBuf::from(&r.scenario_path)),
             (None, Some(p)) => (

@@ -156,12 +156,7 @@ pub fn start() {
 fn report(opts: &PlayOptions) -> Result<String, String> {
     use crate::competition::{self, Options, scenario};
     let path = opts.scenario.clone().ok_or("no scenario")?;
-    let overrides = scenario::Overrides {
-        seed: opts.seed,
-        round: opts.round,
-        localizer: opts.localizer.clone(),
-        ..Default::default()
-    };
+    let overrides = opts.overrides();
     let prep = scenario::load(&path, &overrides).map_err(|e| e.to_string())?;
     let specs = competition::localizer_specs(&prep, || model(&prep.level).map(std::sync::Arc::new))
         .map_err(|e| e.to_string())?;

@@ -1,10 +1,10 @@
 //! Reading the project's input files on both targets. Natively these are the file system's
 //! reads. The browser has no file system: there the files under `levels/` are compiled in
-//! ([`EMBEDDED`], the same bytes: a native test compares them with the folder) and a file the
-//! page opens is added to them ([`add`]); a path is looked up after resolving its `.` and `..`
-//! (the scenario's `level: "../robotatfactory4.ron"` from `levels/scenarios/`).
+//! ([`EMBEDDED`], the same bytes: a native test compares them with the folder); a path is looked
+//! up after resolving its `.` and `..` (the scenario's `level: "../robotatfactory4.ron"` from
+//! `levels/scenarios/`). Files opened from the page are not there yet (docs/window.md).
 
-use std::path::{Component, Path, PathBuf};
+use std::path::{Component, Path};
 
 /// The files under `levels/`, by their path from the repository's root.
 pub const EMBEDDED: &[(&str, &str)] = &[
@@ -103,43 +103,17 @@ pub fn embedded(path: &Path) -> Option<&'static str> {
     EMBEDDED.iter().find(|(p, _)| *p == key).map(|(_, t)| *t)
 }
 
-/// Adds (or replaces) a file the page opened, at `path` (the browser build's reads find it).
-#[cfg(target_arch = "wasm32")]
-pub fn add(path: &Path, text: String) {
-    web::add(path, text);
-}
-
-/// Where a file added at `name` lives: beside the shipped scenarios, so that a scenario opened
-/// from the page finds the official level as `../robotatfactory4.ron`.
-pub fn opened_path(name: &str) -> PathBuf {
-    Path::new("levels/scenarios").join(name)
-}
-
 #[cfg(target_arch = "wasm32")]
 mod web {
-    use std::cell::RefCell;
-    use std::collections::BTreeMap;
     use std::path::Path;
 
-    thread_local! {
-        static OPENED: RefCell<BTreeMap<String, String>> = const { RefCell::new(BTreeMap::new()) };
-    }
-
     pub(super) fn read(path: &Path) -> std::io::Result<String> {
-        let key = super::normalise(path);
-        if let Some(t) = OPENED.with(|o| o.borrow().get(&key).cloned()) {
-            return Ok(t);
-        }
         super::embedded(path).map(str::to_owned).ok_or_else(|| {
             std::io::Error::new(
                 std::io::ErrorKind::NotFound,
-                "not in the page (its files are those under levels/ and the ones opened)",
+                "not in the page (its files are those under levels/)",
             )
         })
-    }
-
-    pub(super) fn add(path: &Path, text: String) {
-        OPENED.with(|o| o.borrow_mut().insert(super::normalise(path), text));
     }
 }
 

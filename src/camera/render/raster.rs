@@ -26,10 +26,10 @@
 //! undistorted normalised coordinates (x/z, y/z, where perspective keeps edges straight) to the
 //! convex hull of the image's preimage, and each edge is cut into pieces (one per
 //! [`LONG_PIECE`] px, each halved while its middle lies more than [`CHORD_TOLERANCE`] off its
-//! chord: where the lens bends most, near the frame's corners, it is cut finest); the pieces' ends are distorted into
-//! pixels and the polygon, no longer convex, is drawn as any other (the signed-area coverage
-//! does not need convexity). A lens whose polynomial folds back inside that hull keeps the ray
-//! caster ([`Rasteriser::new`] says `None`).
+//! chord: where the lens bends most, near the frame's corners, it is cut finest); the pieces'
+//! ends are distorted into pixels and the polygon, no longer convex, is drawn as any other (the
+//! signed-area coverage does not need convexity). A lens whose polynomial folds back inside that
+//! hull keeps the ray caster ([`Rasteriser::new`] says `None`).
 
 use glam::{DMat3, DVec2, DVec3};
 
@@ -79,10 +79,9 @@ pub struct Rasteriser {
     lens: Option<Lens>,
 }
 
-/// What drawing through a distorted lens takes: the region of normalised coordinates whose
-/// image covers the frame and its guard, and the distortion itself.
+/// What drawing through a distorted lens takes beside the camera: the region of normalised
+/// coordinates whose image covers the frame and its guard.
 struct Lens {
-    camera: CameraConfig,
     /// The convex hull of the guard's preimage, as half-planes `n·p + d ≥ 0`.
     planes: Vec<(DVec2, f64)>,
 }
@@ -124,14 +123,13 @@ impl Lens {
             (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
             |(lo, hi), p| (lo.min(*p), hi.max(*p)),
         );
-        let e = 1e-6;
         for i in 0..=16 {
             for j in 0..=16 {
                 let p = lo + (hi - lo) * DVec2::new(f64::from(i) / 16.0, f64::from(j) / 16.0);
-                let d = camera.distort_normalized(p);
-                let dx = camera.distort_normalized(p + DVec2::X * e) - d;
-                let dy = camera.distort_normalized(p + DVec2::Y * e) - d;
-                if p.length_squared() < max_r2 && dx.perp_dot(dy) <= 0.0 {
+                let jac = camera.distort_jacobian(p);
+                if p.length_squared() < max_r2
+                    && jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0] <= 0.0
+                {
                     return None;
                 }
             }
@@ -147,32 +145,20 @@ impl Lens {
                 (n, -n.dot(a))
             })
             .collect();
-        Some(Self {
-            camera: camera.clone(),
-            planes,
-        })
+        Some(Self { planes })
     }
 
     /// The polygon `norm` (normalised coordinates) clipped to the lens's region, its edges cut
     /// into pieces and distorted, into `screen` (pixels).
-    fn project(&self, norm: &mut Vec<DVec2>, tmp: &mut Vec<DVec2>, screen: &mut Vec<DVec2>) {
+    fn project(
+        &self,
+        cam: &CameraConfig,
+        norm: &mut Vec<DVec2>,
+        tmp: &mut Vec<DVec2>,
+        screen: &mut Vec<DVec2>,
+    ) {
         for &(n, d) in &self.planes {
-            let side = |p: DVec2| n.dot(p) + d;
-            if norm.iter().all(|&p| side(p) >= 0.0) {
-                continue;
-            }
-            tmp.clear();
-            for k in 0..norm.len() {
-                let (p, q) = (norm[k], norm[(k + 1) % norm.len()]);
-                let (sp, sq) = (side(p), side(q));
-                if sp >= 0.0 {
-                    tmp.push(p);
-                }
-                if (sp >= 0.0) != (sq >= 0.0) {
-                    tmp.push(p + (q - p) * (sp / (sp - sq)));
-                }
-            }
-            std::mem::swap(norm, tmp);
+            clip_plane(norm, |p: DVec2| n.dot(p) + d, tmp);
             if norm.len() < 3 {
                 norm.clear();
                 return;
@@ -182,7 +168,6 @@ impl Lens {
         let Some(&first) = norm.first() else {
             return;
         };
-        let cam = &self.camera;
         let mut pa = cam.distort_normalized(first);
         for k in 0..norm.len() {
             let (a, b) = (norm[k], norm[(k + 1) % norm.len()]);
@@ -200,7 +185,7 @@ impl Lens {
                     let q = a + (b - a) * t;
                     (q, cam.distort_normalized(q))
                 };
-                self.halve(a0, a1, MAX_HALVINGS, screen);
+                halve(cam, a0, a1, MAX_HALVINGS, screen);
                 if i < pieces {
                     screen.push(a1.1);
                 }
@@ -209,19 +194,25 @@ impl Lens {
             pa = pb;
         }
     }
+}
 
-    /// The points strictly between `a` and `b` (normalised, pixels) that keep every chord's
-    /// middle within [`CHORD_TOLERANCE`] of the bent edge, into `screen`.
-    fn halve(&self, a: (DVec2, DVec2), b: (DVec2, DVec2), depth: u32, screen: &mut Vec<DVec2>) {
-        let m = (a.0 + b.0) * 0.5;
-        let pm = self.camera.distort_normalized(m);
-        if depth == 0 || (pm - (a.1 + b.1) * 0.5).length_squared() <= CHORD_TOLERANCE.powi(2) {
-            return;
-        }
-        self.halve(a, (m, pm), depth - 1, screen);
-        screen.push(pm);
-        self.halve((m, pm), b, depth - 1, screen);
+/// The points strictly between `a` and `b` (normalised, pixels) that keep every chord's middle
+/// within [`CHORD_TOLERANCE`] of the bent edge, into `screen`.
+fn halve(
+    cam: &CameraConfig,
+    a: (DVec2, DVec2),
+    b: (DVec2, DVec2),
+    depth: u32,
+    screen: &mut Vec<DVec2>,
+) {
+    let m = (a.0 + b.0) * 0.5;
+    let pm = cam.distort_normalized(m);
+    if depth == 0 || (pm - (a.1 + b.1) * 0.5).length_squared() <= CHORD_TOLERANCE.powi(2) {
+        return;
     }
+    halve(cam, a, (m, pm), depth - 1, screen);
+    screen.push(pm);
+    halve(cam, (m, pm), b, depth - 1, screen);
 }
 
 /// One polygon of the frame, in the world, with its value.
@@ -397,7 +388,7 @@ impl Rasteriser {
                 s.norm.clear();
                 s.norm
                     .extend(s.cam.iter().map(|p| DVec2::new(p.x / p.z, p.y / p.z)));
-                lens.project(&mut s.norm, &mut s.a2, &mut s.screen);
+                lens.project(&self.camera, &mut s.norm, &mut s.a2, &mut s.screen);
             }
         }
         if s.screen.len() < 3 {
@@ -763,8 +754,15 @@ fn in_front(
     best.map(|(_, f)| f)
 }
 
-/// Sutherland–Hodgman against the half-space `side(p) ≥ 0`, in place.
-fn clip_plane(pts: &mut Vec<DVec3>, side: impl Fn(DVec3) -> f64, out: &mut Vec<DVec3>) {
+/// Sutherland–Hodgman against the half-space `side(p) ≥ 0`, in place (`out` is scratch); points
+/// in 2D or 3D.
+fn clip_plane<P>(pts: &mut Vec<P>, side: impl Fn(P) -> f64, out: &mut Vec<P>)
+where
+    P: Copy
+        + std::ops::Add<Output = P>
+        + std::ops::Sub<Output = P>
+        + std::ops::Mul<f64, Output = P>,
+{
     if pts.iter().all(|&p| side(p) >= 0.0) {
         return;
     }
@@ -807,19 +805,7 @@ fn clip_rect<'a>(
         (-DVec2::Y, y1),
     ];
     for (n, d) in planes {
-        tmp.clear();
-        let side = |p: DVec2| p.dot(n) + d;
-        for k in 0..out.len() {
-            let (p, q) = (out[k], out[(k + 1) % out.len()]);
-            let (sp, sq) = (side(p), side(q));
-            if sp >= 0.0 {
-                tmp.push(p);
-            }
-            if (sp >= 0.0) != (sq >= 0.0) {
-                tmp.push(p + (q - p) * (sp / (sp - sq)));
-            }
-        }
-        std::mem::swap(out, &mut tmp);
+        clip_plane(out, |p: DVec2| p.dot(n) + d, &mut tmp);
         if out.is_empty() {
             break;
         }
@@ -1053,7 +1039,7 @@ mod tests {
         );
         let mut norm = vec![a, b, c];
         let (mut tmp, mut screen) = (Vec::new(), Vec::new());
-        lens.project(&mut norm, &mut tmp, &mut screen);
+        lens.project(&cam, &mut norm, &mut tmp, &mut screen);
         assert!(screen.len() > 20, "{} points", screen.len());
         assert!(norm.iter().all(|p| p.y < 2.0), "not clipped: {norm:?}");
         // The pieces of the edge a b (those whose preimage lies on it), in order along it:

@@ -36,11 +36,16 @@ if ! [ -x "$bindgen" ] || [ "$("$bindgen" --version | awk '{print $2}')" != "$bi
   cargo install -q wasm-bindgen-cli --version "$bindgen_version" --root "$tools"
 fi
 
-say "the game for wasm32 (profile web: release, no debug info)"
+say "the game for wasm32 (profile web: release, no debug info; rafsim with SIMD)"
 # Its own target folder: another compiler's artefacts (the same one CI's wasm check uses).
+# rafsim's own code (the renderer, the detector) with wasm's 128-bit SIMD, which every current
+# browser runs (Chrome 91, Firefox 89, Safari 16.4): detect + pose 1.7x, render 1.2x faster
+# in the page (docs/benchmarks.md). For this package only (profile-rustflags), so that
+# turning it on or off rebuilds rafsim alone, not the 350 crates below it.
 CARGO_TARGET_DIR="$target-wasm32" RUSTC_BOOTSTRAP=1 PATH="/usr/bin:$PATH" \
   /usr/bin/cargo build --profile web --bin rafsim --no-default-features --features web \
-  --target wasm32-unknown-unknown -Zbuild-std=std,panic_abort
+  --target wasm32-unknown-unknown -Zbuild-std=std,panic_abort \
+  -Zprofile-rustflags --config 'profile.web.package.rafsim.rustflags=["-C", "target-feature=+simd128"]'
 
 say "the default ML model (trained natively at first use, then cached)"
 CARGO_TARGET_DIR="$target" cargo run -q --release -- level model levels/robotatfactory4.ron --out "$target/model.bin"
@@ -48,7 +53,7 @@ CARGO_TARGET_DIR="$target" cargo run -q --release -- level model levels/robotatf
 say "web/dist"
 rm -rf "$dist.new"
 mkdir -p "$dist.new"
-"$bindgen" --target web --no-typescript --out-dir "$dist.new" --out-name rafsim \
+"$bindgen" --target web --no-typescript --remove-name-section --out-dir "$dist.new" --out-name rafsim \
   "$target-wasm32/wasm32-unknown-unknown/web/rafsim.wasm"
 cp web/index.html "$dist.new/"
 cp "$target/model.bin" "$dist.new/model.bin"

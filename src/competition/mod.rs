@@ -20,6 +20,7 @@ pub mod report;
 pub mod rules;
 pub mod run;
 pub mod scenario;
+pub mod speed;
 pub mod sweep;
 pub mod takeover;
 #[cfg(not(target_arch = "wasm32"))]

@@ -44,6 +44,11 @@ impl FrameStats {
         self.frames >= Self::WARMUP
     }
 
+    /// The frames counted (after the warm-up).
+    pub fn counted(&self) -> u64 {
+        self.frames.saturating_sub(Self::WARMUP)
+    }
+
     /// A one-line summary, per counted frame.
     pub fn summary(&self) -> String {
         let n = self.frames.saturating_sub(Self::WARMUP).max(1) as f64;

@@ -28,6 +28,9 @@ pub enum GuiError {
     /// An export that could not be written.
     #[error(transparent)]
     Write(#[from] WriteError),
+    /// A download the browser refused.
+    #[error("download: {0}")]
+    Download(String),
     /// A captured frame that could not be encoded.
     #[error("screenshot: {0}")]
     Screenshot(String),

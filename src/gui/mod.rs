@@ -14,13 +14,14 @@
 //! the run), [`view`] (cameras, the camera panel's images, the field following the run),
 //! [`panels`] (egui: camera frame, localizers, map, plots, HUD, help), [`timeline`] (looking
 //! back, "what if"), [`jobs`] (a model trained in the background), [`script`] (the scripted
-//! exit), [`exports`] (files, native only), [`dev_tools`] (frame statistics, CPU spans); plain
+//! exit), [`exports`] (files natively, downloads in the page), [`dev_tools`] (frame statistics, CPU spans); plain
 //! data beside them: [`controls`] (keys → commands and the window's state), [`scene`] (the 3D
 //! field from the level), [`session`] (what is played, restarts), [`display`] (the X probe,
 //! native only).
-//! Nothing here reads files or starts threads on its own (the browser build will run it): the
-//! command line's `--screenshot` and `--report` outputs, the exports, a "what if" model file and
-//! the jobs panel's thread are native-only.
+//! Nothing here reads files or starts threads on its own (the browser runs it too): the command
+//! line's `--screenshot` and `--report` outputs, a "what if" model file and the jobs panel's
+//! thread are native-only; the exports are downloads in the page ([`web`]: the page's URL, its
+//! files and its JS hook, `window.rafsim`).
 #![allow(clippy::disallowed_methods)]
 
 pub mod controls;
@@ -28,7 +29,6 @@ mod dev_tools;
 #[cfg(not(target_arch = "wasm32"))]
 mod display;
 mod error;
-#[cfg(not(target_arch = "wasm32"))]
 mod exports;
 mod input;
 pub mod jobs;
@@ -250,8 +250,9 @@ impl Plugin for GuiPlugin {
             jobs::plugin,
             panels::plugin,
             script::plugin,
+            exports::plugin,
         ));
-        #[cfg(not(target_arch = "wasm32"))]
-        app.add_plugins(exports::plugin);
+        #[cfg(target_arch = "wasm32")]
+        app.add_plugins(web::plugin);
     }
 }

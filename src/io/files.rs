@@ -2,7 +2,10 @@
 //! reads. The browser has no file system: there the files under `levels/` are compiled in
 //! ([`EMBEDDED`], the same bytes: a native test compares them with the folder); a path is looked
 //! up after resolving its `.` and `..` (the scenario's `level: "../robotatfactory4.ron"` from
-//! `levels/scenarios/`). Files opened from the page are not there yet (docs/window.md).
+//! `levels/scenarios/`). A file the user opens in the page ([`open`]) is kept beside them, in
+//! the folder its kind's shipped files live in (a scenario under `levels/scenarios/`, a level
+//! under `levels/`), so that its relative paths resolve as a shipped file's do; it shadows a
+//! shipped file of the same name (an edited copy of `round1_analytic.ron`, say).
 
 use std::path::{Component, Path};
 
@@ -103,15 +106,42 @@ pub fn embedded(path: &Path) -> Option<&'static str> {
     EMBEDDED.iter().find(|(p, _)| *p == key).map(|(_, t)| *t)
 }
 
+/// Files opened in the page, by their normalised path (read before the embedded ones).
+static OPENED: std::sync::Mutex<Vec<(String, String)>> = std::sync::Mutex::new(Vec::new());
+
+/// Keeps `text` as the file at `path` for the page's reads ([`lookup`]), replacing what was
+/// opened there before; the path it is found at.
+pub fn open(path: &Path, text: String) -> String {
+    let key = normalise(path);
+    let mut opened = OPENED
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    opened.retain(|(p, _)| *p != key);
+    opened.push((key.clone(), text));
+    key
+}
+
+/// The page's file at `path`: one opened there ([`open`]), else the embedded one.
+pub fn lookup(path: &Path) -> Option<String> {
+    let key = normalise(path);
+    let opened = OPENED
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some((_, t)) = opened.iter().find(|(p, _)| *p == key) {
+        return Some(t.clone());
+    }
+    embedded(path).map(str::to_owned)
+}
+
 #[cfg(target_arch = "wasm32")]
 mod web {
     use std::path::Path;
 
     pub(super) fn read(path: &Path) -> std::io::Result<String> {
-        super::embedded(path).map(str::to_owned).ok_or_else(|| {
+        super::lookup(path).ok_or_else(|| {
             std::io::Error::new(
                 std::io::ErrorKind::NotFound,
-                "not in the page (its files are those under levels/)",
+                "not in the page (its files are those under levels/ and the one opened)",
             )
         })
     }
@@ -161,5 +191,28 @@ mod tests {
         );
         assert!(embedded(Path::new("levels/scenarios/../robotatfactory4.ron")).is_some());
         assert!(embedded(Path::new("levels/nothing.ron")).is_none());
+    }
+
+    /// A file opened in the page is found by its path, `..` and all, before a shipped file of
+    /// the same name; opening it again replaces it.
+    #[test]
+    fn an_opened_file_shadows_the_shipped_one() {
+        let shipped = Path::new("levels/scenarios/round2_truth.ron");
+        assert_eq!(
+            open(
+                Path::new("levels/scenarios/./round2_truth.ron"),
+                "mine".into()
+            ),
+            "levels/scenarios/round2_truth.ron"
+        );
+        assert_eq!(lookup(shipped).as_deref(), Some("mine"));
+        open(shipped, "mine again".into());
+        assert_eq!(
+            lookup(Path::new("levels/cameras/../scenarios/round2_truth.ron")).as_deref(),
+            Some("mine again")
+        );
+        assert_eq!(embedded(shipped).map(|t| t.len() > 10), Some(true));
+        assert!(lookup(Path::new("levels/robotatfactory4.ron")).is_some());
+        assert!(lookup(Path::new("levels/nothing.ron")).is_none());
     }
 }

@@ -538,99 +538,20 @@ fn score_table(
     Ok((out, scores))
 }
 
-/// The scenario as `bench match` runs it: every localizer on, the driver as the file says.
-fn every_localizer(
-    prep: &crate::competition::scenario::Prepared,
-) -> crate::competition::scenario::Prepared {
-    let mut all = prep.clone();
-    all.localizers = crate::competition::scenario::LOCALIZERS.to_vec();
-    all
-}
-
-/// `rafsim bench match`: the scenario's first attempt, driven as the scenario says, with every
-/// localizer (truth, odometry, analytic EKF, ML approach 2, ML approach 2 fused) on, for `secs`
-/// simulated seconds; beside it the same run with the camera off (baseline); phase by phase.
+/// `rafsim bench match`: [`crate::competition::speed::match_speed`] with the default ML model
+/// from the store.
 pub fn match_speed(
     prep: &crate::competition::scenario::Prepared,
     secs: f64,
     models: &crate::model_store::ModelStore,
     log: &dyn Fn(&str),
 ) -> Result<String, crate::ml::MlError> {
-    use crate::competition::{attempt_setup, localizer_specs};
-    let all = every_localizer(prep);
-    let specs = localizer_specs(&all, || models.default_ml2(&all.level, log).map(Arc::new))?;
-    let mut out = String::new();
-    let threads = rayon::current_num_threads();
-    out += &format!(
-        "match {} ({}), {secs} s simulated, {threads} rayon threads\n",
-        prep.scenario.name,
-        prep.path.display()
-    );
-    out += "                                              wall s   sim s / wall s\n";
-    let mut rows = Vec::new();
-    for camera in [false, true] {
-        let mut setup = attempt_setup(&all, &specs, 0, secs, None);
-        if !camera {
-            setup.config.camera_hz = 0;
-            setup.vision = None;
-            // The autopilot cannot drive on a localizer that gets no frames.
-            setup.localizers = vec![crate::localization::LocalizerSpec::Truth];
-            setup.controller = crate::control::ControllerSetup::Custom(std::sync::Arc::new(
-                crate::competition::autopilot::AutopilotSetup {
-                    localizer: crate::localization::LocalizerId::Truth,
-                    ..Default::default()
-                },
-            ));
-        }
-        let ticks = (secs * f64::from(setup.config.tick_hz)).round() as u64;
-        let mut sim = crate::sim::Sim::new(&setup);
-        sim.profile = Some(Default::default());
-        let t0 = Instant::now();
-        for _ in 0..ticks {
-            sim.step();
-        }
-        let wall = t0.elapsed().as_secs_f64();
-        let label = if camera {
-            format!(
-                "rafsim: camera {} Hz, detector, {} localizers",
-                setup.config.camera_hz,
-                specs.len()
-            )
-        } else {
-            "baseline: camera off, ground truth".to_string()
-        };
-        out += &format!("  {label:<44} {wall:>7.2} {:>11.1}x\n", secs / wall);
-        let frames = sim.camera_frames();
-        rows.push((wall, sim.profile.unwrap_or_default(), frames));
-    }
-    let (base, full) = (&rows[0], &rows[1]);
-    out += &format!(
-        "  ratio sim speed full / baseline   {:.3}x\n",
-        base.0 / full.0
-    );
-    out += &format!(
-        "  ratio sim speed full / 30x target {:.3}x\n",
-        secs / full.0 / 30.0
-    );
-    out += &format!(
-        "where the time goes with the camera on ({} frames), ms per simulated second:\n",
-        full.2
-    );
-    for (name, t) in full.1.phases() {
-        out += &format!(
-            "  {name:<18} {:>8.1} ms  {:>5.1} %\n",
-            1000.0 * t / secs,
-            100.0 * t / full.1.total().max(1e-12)
-        );
-    }
-    if full.2 > 0 {
-        out += &format!(
-            "  per frame: render {:.2} ms, detect + pose {:.2} ms\n",
-            1000.0 * full.1.sensors / full.2 as f64,
-            1000.0 * full.1.perception / full.2 as f64
-        );
-    }
-    Ok(out)
+    use crate::competition::speed;
+    let all = speed::every_localizer(prep);
+    let specs = crate::competition::localizer_specs(&all, || {
+        models.default_ml2(&all.level, log).map(Arc::new)
+    })?;
+    Ok(speed::match_speed(&all, &specs, secs))
 }
 
 /// Resident memory of this process (MiB), where the OS says (Linux).
@@ -677,25 +598,4 @@ pub fn soak(
         out += &format!("  RSS from run 2 to run {runs}: {:+.1} MiB\n", b - a);
     }
     Ok(out)
-}
-
-#[cfg(test)]
-mod tests {
-    use crate::competition::scenario::{LOCALIZERS, Overrides, load};
-
-    /// `bench match` runs every localizer, whatever the scenario compares (it had run only the
-    /// scenario's own three once the localizers were parsed into `Prepared`).
-    #[test]
-    fn bench_match_runs_every_localizer() {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-        let prep = load(
-            &root.join("levels/scenarios/round3_analytic.ron"),
-            &Overrides::default(),
-        )
-        .unwrap();
-        assert!(prep.localizers.len() < LOCALIZERS.len(), "the case is moot");
-        let all = super::every_localizer(&prep);
-        assert_eq!(all.localizers, LOCALIZERS.to_vec());
-        assert_eq!(all.driver, prep.driver);
-    }
 }

@@ -597,7 +597,7 @@ pub fn status_phase(
 }
 
 /// Wall-clock seconds spent in each phase of [`Sim::step`], when profiling (benchmarks only: no
-/// phase reads it). Not kept in the browser build, which has no clock to read.
+/// phase reads it).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PhaseTimes {
     pub input: f64,
@@ -632,21 +632,17 @@ impl PhaseTimes {
     }
 }
 
-/// Stopwatch between phases (nothing on wasm32).
-struct Lap(#[cfg(not(target_arch = "wasm32"))] Option<std::time::Instant>);
+/// Stopwatch between phases (bevy's `Instant`: the browser's clock in the page).
+struct Lap(Option<bevy::platform::time::Instant>);
 
 impl Lap {
-    fn new(_on: bool) -> Self {
-        Self(
-            #[cfg(not(target_arch = "wasm32"))]
-            _on.then(std::time::Instant::now),
-        )
+    fn new(on: bool) -> Self {
+        Self(on.then(bevy::platform::time::Instant::now))
     }
 
-    fn lap(&mut self, _into: Option<&mut f64>) {
-        #[cfg(not(target_arch = "wasm32"))]
-        if let (Some(t), Some(into)) = (&mut self.0, _into) {
-            let now = std::time::Instant::now();
+    fn lap(&mut self, into: Option<&mut f64>) {
+        if let (Some(t), Some(into)) = (&mut self.0, into) {
+            let now = bevy::platform::time::Instant::now();
             *into += (now - *t).as_secs_f64();
             *t = now;
         }

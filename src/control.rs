@@ -40,8 +40,45 @@ pub struct ControlInput<'a> {
     pub teleop: DriveCommand,
     /// Whether the magnet holds a part (the real magnet's current sense).
     pub holding: bool,
+    /// The wheel encoders' counts (left, right), as the real robot's microcontroller reads them.
+    pub encoders: (i64, i64),
+    /// The camera's latest frame and, where the run has a detector, its markers.
+    pub camera: Option<Sight<'a>>,
+    /// The camera's frames a second (0: the run has no camera).
+    pub camera_hz: u32,
     /// The factory server, in a match.
     pub factory: Option<&'a dyn Factory>,
+}
+
+/// The camera's latest frame, as the robot's own computer would have it.
+#[derive(Clone, Copy)]
+pub struct Sight<'a> {
+    /// The tick it was taken in, and its time (s).
+    pub tick: u64,
+    pub time: f64,
+    pub frame: &'a crate::camera::render::Frame,
+    /// The built-in detector's markers in it (`None`: the run has no detector).
+    pub markers: Option<&'a [crate::vision::Observation]>,
+}
+
+/// What an external program that drove the robot did (the report's `program`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProgramReport {
+    /// Its hello: name and version.
+    pub name: String,
+    pub version: String,
+    /// How it was reached (`stdio: python3 my_robot.py`, `tcp:127.0.0.1:7000`).
+    pub link: String,
+    /// Control periods exchanged.
+    pub periods: u64,
+    /// Wall time from a period's message to its answer (ms): what the program and the link
+    /// took (the one part of a report that varies from run to run).
+    pub round_trip_ms_mean: f64,
+    pub round_trip_ms_max: f64,
+    /// Wheel commands out of the motors' range (clamped) or not numbers (the wheel stopped).
+    pub clamped: u64,
+    /// Why it stopped driving before the run ended (`None`: it drove to the end).
+    pub failure: Option<String>,
 }
 
 /// The factory server as a controller asks it in-process (the rules' protocol: `IWP`, `OWP`,
@@ -66,6 +103,14 @@ pub trait Controller: Send + Sync {
     /// What it has done, one line per decision.
     fn journal(&self) -> &[String] {
         &[]
+    }
+    /// Why it can drive no more (an external program gone or silent): the run ends.
+    fn failure(&self) -> Option<String> {
+        None
+    }
+    /// What the external program behind it did, for one that has one.
+    fn program(&self) -> Option<ProgramReport> {
+        None
     }
 }
 

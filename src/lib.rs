@@ -10,6 +10,9 @@
 //! benchmarks); nothing in the simulation uses it. See `docs/architecture.md`.
 
 pub mod aruco;
+/// A team's own program driving the robot over JSON lines (native only: processes, sockets).
+#[cfg(not(target_arch = "wasm32"))]
+pub mod bridge;
 pub mod camera;
 // The command line and the lab (benchmarks, the paper's tables, files everywhere) are native
 // only: the browser build is the window and the simulation under it.

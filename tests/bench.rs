@@ -103,6 +103,27 @@ fn match_and_soak_print_their_baseline_and_ratio() {
 }
 
 #[test]
+fn bridge_prints_the_in_process_controller_beside_it() {
+    let out = bench(&["bridge", "--secs", "1", "--rounds", "1"]);
+    for line in [
+        "camera off:",
+        "in-process controller",
+        "bridge (stdio, rafsim peer)",
+        "every frame sent:",
+        "base64 of a 640 x 480 frame",
+    ] {
+        assert!(out.contains(line), "{line}: {out}");
+    }
+    // 1 s at 0.04 s a period: 25 exchanges, each run.
+    assert_eq!(out.matches("       25\n").count(), 2, "{out}");
+    assert_eq!(
+        out.matches("bridge overhead per period").count(),
+        2,
+        "{out}"
+    );
+}
+
+#[test]
 fn rf_and_mlp_train_ours_and_say_what_became_of_scikit_learn() {
     let dir = common::tmp();
     let data = dir.path().join("a");

@@ -1,5 +1,6 @@
 //! A deterministic, seeded mutation test over every input the CLI and the library read: levels,
-//! routes, camera files (RON and OpenCV YAML), PNG images, model files and dataset folders. Each
+//! routes, camera files (RON and OpenCV YAML), PNG images, model files and dataset folders,
+//! scenarios, match records and the robot bridge's messages. Each
 //! kind gets 1,000 mutants of a valid file (byte flips, truncation, line deletion and duplication,
 //! huge and non-finite numbers, deep nesting, inserted bytes); every one must load or be refused
 //! with a message, never panic, and the whole kind must finish within a time bound (no hang).
@@ -308,6 +309,26 @@ fn mutated_dataset_folders_load_or_are_refused() {
             Ok(())
         });
     }
+}
+
+/// What a team's program sends over the robot bridge: its hello and its commands.
+#[test]
+fn mutated_bridge_messages_parse_or_are_refused() {
+    use rafsim::bridge::protocol::{parse_command, parse_hello};
+    let command =
+        br#"{"type":"command","left":0.1,"right":-0.2,"magnet":true,"factory":"IWP","done":false}"#;
+    fuzz("bridge command", command.to_vec(), 20, |b| {
+        parse_command(&String::from_utf8_lossy(b))
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+    let hello =
+        br#"{"type":"hello","name":"team","version":"1.0","subscribe":["markers","frames"]}"#;
+    fuzz("bridge hello", hello.to_vec(), 21, |b| {
+        parse_hello(&String::from_utf8_lossy(b))
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
 }
 
 #[test]

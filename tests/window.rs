@@ -265,3 +265,44 @@ fn keys_typed_into_the_window_drive_the_robot() {
         start.y
     );
 }
+
+/// A team's program drives in the window as it does headless (`--bridge`): the square's first
+/// 400 ticks, the program named in the report and every period exchanged.
+#[test]
+fn a_program_drives_the_window_over_the_bridge() {
+    if !have_xvfb() {
+        return;
+    }
+    if Command::new("python3").arg("--version").output().is_err() {
+        assert!(std::env::var_os("CI").is_none(), "CI must have python3");
+        eprintln!("python3 not found: the window's bridge test is skipped");
+        return;
+    }
+    let dir = common::tmp();
+    let report = dir.path().join("bridge.json");
+    let out = windowed(&[
+        "play",
+        "--scenario",
+        "examples/bridge/round1.ron",
+        "--exit-after-ticks",
+        "400",
+        "--report",
+        common::p(&report),
+        "--bridge",
+        "stdio",
+        "--",
+        "python3",
+        "examples/bridge/python/square.py",
+    ]);
+    ok(&out);
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let a = &r["attempts"][0];
+    assert_eq!(a["ticks"], 400);
+    assert_eq!(a["program"]["name"], "square");
+    assert_eq!(a["program"]["periods"], 100, "{}", a["program"]);
+    assert!(a["program"]["failure"].is_null());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("square: t=3.00 s encoders"),
+        "the program's stderr passes through"
+    );
+}

@@ -56,6 +56,25 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 120.0)]
         secs: f64,
     },
+    /// The robot bridge's cost per control period: the scenario's first attempt driven by a
+    /// program over `--bridge stdio` (rafsim itself, answering at once) beside the same
+    /// commands from an in-process controller; without the camera, and with its frames sent.
+    Bridge {
+        #[arg(long, default_value = "levels/scenarios/round1_analytic.ron")]
+        scenario: PathBuf,
+        /// Simulated seconds of each run.
+        #[arg(long, default_value_t = 20.0)]
+        secs: f64,
+        /// Runs of each kind, alternated; the best counts.
+        #[arg(long, default_value_t = 3)]
+        rounds: u32,
+    },
+    /// `bench bridge`'s other end (not for people): answers every sense at once.
+    #[command(hide = true)]
+    BridgePeer {
+        #[arg(long)]
+        frames: bool,
+    },
     /// Soak: the scenario's match played `runs` times in one app (each a restart), with the
     /// process's resident memory after each; memory must stay flat.
     Soak {
@@ -137,6 +156,24 @@ pub fn run(c: BenchCommand) -> CliResult {
                 .map_err(|e| super::CliError::failed(e.to_string()))?;
             println!("{report}");
             Ok(())
+        }
+        BenchCommand::Bridge {
+            scenario,
+            secs,
+            rounds,
+        } => {
+            if !(secs.is_finite() && secs > 0.0 && secs <= 600.0) {
+                return Err(super::CliError::input("--secs must be in (0, 600]"));
+            }
+            let prep = crate::competition::scenario::load(&scenario, &Default::default())
+                .map_err(super::CliError::input)?;
+            let report = crate::lab::bench::bridge_speed(&prep, secs, rounds.max(1))
+                .map_err(super::CliError::failed)?;
+            println!("{report}");
+            Ok(())
+        }
+        BenchCommand::BridgePeer { frames } => {
+            crate::bridge::peer(frames).map_err(|e| super::CliError::failed(e.to_string()))
         }
         BenchCommand::Soak {
             scenario,

@@ -60,6 +60,52 @@ pub struct MatchArgs {
     /// Real-time factor (1: real time); as fast as possible when absent.
     #[arg(long)]
     pub speed: Option<f64>,
+    #[command(flatten)]
+    pub bridge: BridgeArgs,
+}
+
+/// `--bridge` and its settings (`rafsim match` and `rafsim play`).
+#[derive(clap::Args, Debug, Default)]
+pub struct BridgeArgs {
+    /// Your own program drives the robot instead of the autopilot, over the robot bridge's
+    /// JSON lines (docs/formats.md): `stdio` starts the program given after `--` and talks over
+    /// its stdin and stdout; `tcp:HOST:PORT` waits for it to connect. Lock-step: the
+    /// simulation waits for each answer.
+    #[arg(long, value_name = "stdio|tcp:HOST:PORT")]
+    pub bridge: Option<String>,
+    /// The bridge's control period (s): a `sense` message and a command every period.
+    #[arg(long, requires = "bridge", default_value_t = 0.04)]
+    pub control_period: f64,
+    /// How long the bridge waits for each answer (s); past it the run ends (exit 1).
+    #[arg(long, requires = "bridge", default_value_t = 10.0)]
+    pub bridge_timeout: f64,
+    /// The program `--bridge stdio` starts, and its arguments.
+    #[arg(last = true, value_name = "PROGRAM")]
+    pub program: Vec<String>,
+}
+
+impl BridgeArgs {
+    /// The controller `--bridge` names (driving every attempt), if it names one.
+    pub fn controller(&self) -> Result<Option<crate::control::ControllerSetup>, CliError> {
+        use crate::bridge::{BridgeOptions, BridgeSetup, LinkSpec};
+        let Some(spec) = &self.bridge else {
+            if !self.program.is_empty() {
+                return Err(CliError::input(format!(
+                    "`{}` after `--`: a program to drive goes with --bridge stdio",
+                    self.program.join(" ")
+                )));
+            }
+            return Ok(None);
+        };
+        let link = LinkSpec::parse(spec, &self.program).map_err(CliError::input)?;
+        let mut options = BridgeOptions::new(link);
+        options.period = self.control_period;
+        options.timeout = self.bridge_timeout;
+        options.check().map_err(CliError::input)?;
+        Ok(Some(crate::control::ControllerSetup::Custom(Arc::new(
+            BridgeSetup::new(options),
+        ))))
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -105,6 +151,11 @@ fn udp_addr(text: &str) -> Result<std::net::SocketAddr, CliError> {
 
 pub fn run_match(a: MatchArgs) -> CliResult {
     if a.seeds.is_some() {
+        if a.bridge.bridge.is_some() {
+            return Err(CliError::input(
+                "--bridge plays one match: not with --seeds",
+            ));
+        }
         return run_sweep(a);
     }
     let overrides = Overrides {
@@ -132,13 +183,64 @@ pub fn run_match(a: MatchArgs) -> CliResult {
         }
         None => None,
     };
-    let outcome = play(&prep, udp, a.speed, a.trajectories.is_some(), None)?;
-    finish(
+    let controller = a.bridge.controller()?;
+    let bridged = controller.is_some();
+    let outcome = play(
+        &prep,
+        udp,
+        a.speed,
+        a.trajectories.is_some(),
+        None,
+        controller,
+    )?;
+    if bridged {
+        bridge_summary(&outcome.report);
+    }
+    let failed = outcome
+        .report
+        .attempts
+        .iter()
+        .find_map(|t| t.program.as_ref()?.failure.clone());
+    let finished = finish(
         &outcome,
         a.report.as_deref(),
         a.trajectories.as_deref(),
         a.record.as_deref(),
-    )
+    );
+    match failed {
+        // The report and the record are written: they say what the program did.
+        Some(why) => Err(CliError::failed(format!("bridge: {why}"))),
+        None => finished,
+    }
+}
+
+/// What the program did, per attempt.
+fn bridge_summary(r: &MatchReport) {
+    for (k, p) in r
+        .attempts
+        .iter()
+        .enumerate()
+        .filter_map(|(k, a)| Some((k, a.program.as_ref()?)))
+    {
+        println!(
+            "  attempt {}: {} {} over {}: {} periods, round trip {:.2} ms mean, {:.2} ms max, {} clamped{}",
+            k + 1,
+            if p.name.is_empty() {
+                "(no name)"
+            } else {
+                &p.name
+            },
+            p.version,
+            p.link,
+            p.periods,
+            p.round_trip_ms_mean,
+            p.round_trip_ms_max,
+            p.clamped,
+            p.failure
+                .as_ref()
+                .map_or(String::new(), |f| format!("; failed: {f}"))
+        );
+    }
 }
 
 /// `rafsim match SCENARIO --seeds … [--localizer A,B] [--csv F] [--shard K/N | --merge …]`.
@@ -300,7 +402,14 @@ fn play_pairs(
 pub fn run_replay(a: ReplayArgs) -> CliResult {
     let rec = competition::read_record(&a.record).map_err(CliError::input)?;
     let prep = competition::prepare_replay(&rec).map_err(CliError::input)?;
-    let outcome = play(&prep, None, None, a.trajectories.is_some(), Some(&rec))?;
+    let outcome = play(
+        &prep,
+        None,
+        None,
+        a.trajectories.is_some(),
+        Some(&rec),
+        None,
+    )?;
     finish(
         &outcome,
         a.report.as_deref(),
@@ -315,6 +424,7 @@ fn play(
     speed: Option<f64>,
     trajectories: bool,
     replay: Option<&Record>,
+    controller: Option<crate::control::ControllerSetup>,
 ) -> Result<Outcome, CliError> {
     let log = |s: &str| eprintln!("{s}");
     let bar = indicatif::ProgressBar::new_spinner();
@@ -344,6 +454,7 @@ fn play(
             progress: &progress,
             trajectories,
             replay,
+            controller,
         },
         |app| {
             if let Some(u) = udp {
@@ -365,10 +476,12 @@ fn play(
 
 fn summary(r: &MatchReport, simulated: f64, wall: f64) {
     let s = &r.scenario;
-    println!(
-        "{} — round {}, seed {}, driven on {}",
-        s.name, s.round, s.seed, s.driver
-    );
+    let driver = if r.attempts.iter().any(|a| a.program.is_some()) {
+        "driven by a program over the bridge".to_string()
+    } else {
+        format!("driven on {}", s.driver)
+    };
+    println!("{} — round {}, seed {}, {driver}", s.name, s.round, s.seed);
     for a in &r.attempts {
         println!(
             "  attempt {}: incoming {}, score {}/{} in {:.2} s{} ({} in the outgoing warehouse, {})",

@@ -49,6 +49,8 @@ pub struct PlayArgs {
     /// Print where the frames' time went (simulation, our systems and UI, the whole frame).
     #[arg(long)]
     pub frame_stats: bool,
+    #[command(flatten)]
+    pub bridge: super::game::BridgeArgs,
 }
 
 #[cfg(feature = "window")]
@@ -93,6 +95,7 @@ pub fn run(a: PlayArgs, replay: Option<crate::competition::Record>) -> CliResult
         width: a.width,
         height: a.height,
         frame_stats: a.frame_stats,
+        controller: a.bridge.controller()?,
     };
     play(opts).map_err(|e| match e {
         PlayError::Input(m) => CliError::input(m),
@@ -125,6 +128,7 @@ impl Default for PlayArgs {
             height: 720,
             view: "orbit".into(),
             frame_stats: false,
+            bridge: Default::default(),
         }
     }
 }

@@ -141,7 +141,8 @@ pub struct AttemptReport {
     pub parts_in_outgoing: usize,
     /// The robot's true pose at the end.
     pub robot_final: FinalPose,
-    /// `MatchComplete`, `TimeLimit`, `ControllerDone` or `TickLimit` (`none`: a report taken
+    /// `MatchComplete`, `TimeLimit`, `ControllerDone`, `ControllerFailed` (the program that
+    /// drove is gone: `program.failure` says why) or `TickLimit` (`none`: a report taken
     /// while the attempt was still running, e.g. by the window's `--exit-after-ticks`).
     pub end: String,
     pub ticks: u64,
@@ -153,6 +154,9 @@ pub struct AttemptReport {
     pub localizers: Vec<LocalizerError>,
     /// FNV-1a of the exact final poses of the robot and the parts, their types and the score.
     pub final_state_hash: String,
+    /// The external program that drove (`rafsim match --bridge`); absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub program: Option<crate::control::ProgramReport>,
 }
 
 /// One expectation of the scenario and whether it held.
@@ -253,6 +257,7 @@ mod tests {
             parts: vec![],
             localizers: vec![],
             final_state_hash: String::new(),
+            program: None,
         }
     }
 

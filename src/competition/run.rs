@@ -40,6 +40,9 @@ pub struct Options<'a> {
     pub trajectories: bool,
     /// Play these recorded attempts back instead of the autopilot.
     pub replay: Option<&'a Record>,
+    /// Every attempt driven by this instead of the scenario's autopilot (a team's program over
+    /// the bridge).
+    pub controller: Option<crate::control::ControllerSetup>,
 }
 
 impl Default for Options<'_> {
@@ -50,6 +53,7 @@ impl Default for Options<'_> {
             progress: &|_, _, _| {},
             trajectories: false,
             replay: None,
+            controller: None,
         }
     }
 }
@@ -458,12 +462,15 @@ pub fn play(
 /// judges: the [`MatchRun`] driven one update (one tick) at a time.
 pub fn play_in(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &Options) -> Outcome {
     install_judge(app);
-    let (run, setup) = MatchRun::new(
+    let (mut run, mut setup) = MatchRun::new(
         Arc::new(prep.clone()),
         specs.to_vec(),
         opts.replay.map(|r| Arc::new(r.clone())),
         opts.trajectories,
     );
+    if let Some(c) = &opts.controller {
+        run = run.with_controller(c.clone(), &mut setup);
+    }
     let mut dt = setup.config.dt();
     app.world_mut().insert_resource(run);
     // A new setup restarts the run; the update that does so also runs its first tick.
@@ -646,6 +653,9 @@ impl AttemptWatch {
             parts,
             localizers: sums.iter().map(ErrorSums::finish).collect(),
             final_state_hash: format!("{:016x}", crate::io::fnv1a(state.bytes())),
+            program: w
+                .get_resource::<crate::sim::Driver>()
+                .and_then(|d| d.controller.program()),
         };
         let rec = RecordedAttempt {
             seed,

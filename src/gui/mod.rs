@@ -84,6 +84,9 @@ pub struct PlayOptions {
     /// Print where the frames' time went at exit.
     pub frame_stats: bool,
     pub view: ViewMode,
+    /// Every attempt driven by this instead of the keyboard and the autopilot (a team's
+    /// program over the bridge, `--bridge`).
+    pub controller: Option<crate::control::ControllerSetup>,
 }
 
 impl PlayOptions {

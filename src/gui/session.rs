@@ -38,6 +38,8 @@ pub struct Session {
     pub switch: Arc<TakeoverSwitch>,
     /// The localizers the autopilot can steer on, in the roster's order.
     pub steerable: Vec<LocalizerId>,
+    /// What drives every attempt instead of the keyboard and the autopilot (`--bridge`).
+    controller: Option<ControllerSetup>,
 }
 
 impl Session {
@@ -88,6 +90,7 @@ impl Session {
             replay: opts.replay.clone().map(Arc::new),
             switch,
             steerable,
+            controller: opts.controller.clone(),
         })
     }
 
@@ -148,6 +151,10 @@ impl Session {
             false,
         );
         if self.replay.is_some() {
+            return (run, setup);
+        }
+        if let Some(c) = &self.controller {
+            let run = run.with_controller(c.clone(), &mut setup);
             return (run, setup);
         }
         let takeover = TakeoverSetup {

@@ -599,3 +599,106 @@ pub fn soak(
     }
     Ok(out)
 }
+
+/// `rafsim bench bridge`: the scenario's first attempt, `secs` simulated, driven by the same
+/// command each period from an in-process controller and from a program over `--bridge stdio`
+/// (this executable's `bench bridge-peer`, which answers at once), alternated `rounds` times,
+/// the best of each; camera off (the bridge alone), then camera on with every frame sent.
+pub fn bridge_speed(
+    prep: &crate::competition::scenario::Prepared,
+    secs: f64,
+    rounds: u32,
+) -> Result<String, String> {
+    use crate::bridge::{BridgeOptions, BridgeSetup, LinkSpec, SameCommand};
+    use crate::control::ControllerSetup;
+    let exe = std::env::current_exe().map_err(|e| format!("this executable: {e}"))?;
+    let mut all = prep.clone();
+    all.localizers = vec![crate::localization::LocalizerId::Truth];
+    let specs = [crate::localization::LocalizerSpec::Truth];
+    let mut out = format!(
+        "bridge: {} ({}), {secs} s simulated a run, best of {rounds}\n",
+        prep.scenario.name,
+        prep.path.display()
+    );
+    out += "                                   wall s   periods   ms per period\n";
+    for frames in [false, true] {
+        let run = |controller: ControllerSetup| -> Result<(f64, u64, u64), String> {
+            let mut setup = crate::competition::attempt_setup(&all, &specs, 0, secs, None);
+            if !frames {
+                setup.config.camera_hz = 0;
+                setup.vision = None;
+            }
+            setup.controller = controller;
+            let ticks = (secs * f64::from(setup.config.tick_hz)).round() as u64;
+            let mut sim = crate::sim::Sim::new(&setup);
+            let t0 = Instant::now();
+            for _ in 0..ticks {
+                sim.step();
+                if let Some(f) = sim.driver.controller.failure() {
+                    return Err(format!("the bridge failed: {f}"));
+                }
+            }
+            let wall = t0.elapsed().as_secs_f64();
+            let periods = sim.driver.controller.program().map_or(ticks, |p| p.periods);
+            Ok((wall, periods, sim.camera_frames()))
+        };
+        let mut args = vec![
+            exe.display().to_string(),
+            "bench".into(),
+            "bridge-peer".into(),
+        ];
+        if frames {
+            args.push("--frames".into());
+        }
+        let options = BridgeOptions::new(LinkSpec::Stdio(args));
+        let (mut inproc, mut bridged) = ((f64::MAX, 0, 0), (f64::MAX, 0, 0));
+        for _ in 0..rounds {
+            let a = run(ControllerSetup::Custom(Arc::new(SameCommand)))?;
+            let b = run(ControllerSetup::Custom(Arc::new(BridgeSetup::new(
+                options.clone(),
+            ))))?;
+            if a.0 < inproc.0 {
+                inproc = a;
+            }
+            if b.0 < bridged.0 {
+                bridged = b;
+            }
+        }
+        let what = if frames {
+            format!("camera {} Hz, every frame sent", prep.scenario.camera_hz)
+        } else {
+            "camera off".into()
+        };
+        let periods = bridged.1.max(1) as f64;
+        out += &format!(
+            "  {what}:\n    in-process controller      {:>8.3}\n    bridge (stdio, rafsim peer) {:>7.3} {:>9}\n    bridge overhead per period {:>23.3}  (target {} ms){}\n",
+            inproc.0,
+            bridged.0,
+            bridged.1,
+            1000.0 * (bridged.0 - inproc.0) / periods,
+            if frames { "1" } else { "0.2" },
+            if frames {
+                format!(", {} frames", bridged.2)
+            } else {
+                String::new()
+            }
+        );
+    }
+    // What base64 adds over a raw block: the encoding, and a third more bytes down the pipe.
+    let frame = vec![128u8; 640 * 480];
+    let t = Instant::now();
+    let mut len = 0;
+    for _ in 0..200 {
+        use base64::Engine;
+        len += base64::engine::general_purpose::STANDARD
+            .encode(&frame)
+            .len();
+    }
+    out += &format!(
+        "  base64 of a 640 x 480 frame: {:.3} ms to encode, {} bytes for {} (a raw block's)\n",
+        1000.0 * t.elapsed().as_secs_f64() / 200.0,
+        len / 200,
+        frame.len()
+    );
+    Ok(out)
+}

@@ -233,6 +233,9 @@ pub enum RunEnd {
     MatchComplete,
     /// The match's time limit passed.
     TimeLimit,
+    /// The controller can drive no more: an external program exited, broke the protocol or
+    /// stopped answering ([`crate::control::Controller::failure`]).
+    ControllerFailed,
 }
 
 /// Whether the run has ended, checked after each tick.
@@ -314,7 +317,9 @@ pub fn input_phase(
     clock: &Clock,
     log: &mut CommandLog,
     referee: Option<&mut Referee>,
+    sight: (&CameraSensor, &Perception),
 ) {
+    let (camera, perception) = sight;
     let answered = {
         let desk = referee.as_deref().map(|r| FactoryDesk::new(r, clock.tick));
         let input = ControlInput {
@@ -331,6 +336,18 @@ pub fn input_phase(
             },
             teleop: teleop.0,
             holding: robot.holding,
+            encoders: (robot.encoders.left_ticks, robot.encoders.right_ticks),
+            camera_hz: camera.camera_hz,
+            camera: camera.latest.as_deref().map(|f| crate::control::Sight {
+                tick: f.tick,
+                time: f.time,
+                frame: &f.frame,
+                markers: perception
+                    .latest
+                    .as_deref()
+                    .filter(|o| o.tick == f.tick)
+                    .map(|o| o.observations.as_slice()),
+            }),
             factory: desk.as_ref().map(|d| d as &dyn crate::control::Factory),
         };
         robot.command = driver.controller.command(&input);
@@ -587,6 +604,8 @@ pub fn status_phase(
             Finish::Complete => RunEnd::MatchComplete,
             Finish::TimeLimit => RunEnd::TimeLimit,
         })
+    } else if driver.controller.failure().is_some() {
+        Some(RunEnd::ControllerFailed)
     } else if driver.controller.finished() && at_rest {
         Some(RunEnd::ControllerDone)
     } else if max_ticks.is_some_and(|m| clock.tick >= m) {
@@ -741,6 +760,7 @@ impl Sim {
             &self.clock,
             &mut self.commands,
             self.referee.as_mut(),
+            (&self.camera, &self.perception),
         );
         lap.lap(self.profile.as_mut().map(|p| &mut p.input));
         drive_phase(&mut self.robot, &mut self.physics, dt);

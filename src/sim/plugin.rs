@@ -207,6 +207,7 @@ fn input_system(
     clock: Res<Clock>,
     mut log: ResMut<CommandLog>,
     mut referee: Option<ResMut<Referee>>,
+    (camera, perception): (Res<CameraSensor>, Res<Perception>),
 ) {
     input_phase(
         &mut driver,
@@ -217,6 +218,7 @@ fn input_system(
         &clock,
         &mut log,
         referee.as_deref_mut(),
+        (&camera, &perception),
     );
 }
 

@@ -1,0 +1,204 @@
+//! The pipe to the program: its stdin and stdout (a child rafsim starts; its stderr passes
+//! through), or a TCP connection it makes. Lines from the program are read on a thread of
+//! their own and handed over through a channel, so that waiting for one can time out on any
+//! link; a line over [`MAX_LINE`] or not UTF-8 ends the link.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, sync_channel};
+use std::time::{Duration, Instant};
+
+use super::protocol::MAX_LINE;
+
+/// Why no line came.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Silence {
+    /// Nothing within the time given.
+    TimedOut,
+    /// The program closed the link (exited), or sent what cannot be a line.
+    Closed(String),
+}
+
+pub struct Link {
+    out: Box<dyn Write + Send>,
+    lines: Receiver<Result<String, String>>,
+    child: Option<Child>,
+    /// Lines received so far (for the report's "line 12 from the program").
+    pub received: u64,
+    /// What it is, for the report: `stdio: python3 robot.py`, `tcp:127.0.0.1:7000`.
+    pub describe: String,
+}
+
+impl Link {
+    /// Starts `program` (its arguments after it) with its stdin and stdout piped to rafsim.
+    pub fn stdio(program: &[String]) -> Result<Self, String> {
+        let (exe, args) = program
+            .split_first()
+            .ok_or("--bridge stdio needs the program after `--`: `-- python3 my_robot.py`")?;
+        let mut child = Command::new(exe)
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|e| format!("cannot start `{exe}`: {e}"))?;
+        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
+            let _ = child.kill();
+            return Err(format!("`{exe}`: no pipes to its stdin and stdout"));
+        };
+        Ok(Self {
+            out: Box::new(stdin),
+            lines: reader(stdout),
+            child: Some(child),
+            received: 0,
+            describe: format!("stdio: {}", program.join(" ")),
+        })
+    }
+
+    /// Waits up to `wait` for a program to connect to `addr` (printed on stderr).
+    pub fn tcp(addr: SocketAddr, wait: Duration) -> Result<Self, String> {
+        let listener = TcpListener::bind(addr).map_err(|e| format!("--bridge tcp:{addr}: {e}"))?;
+        let at = listener.local_addr().unwrap_or(addr);
+        eprintln!(
+            "bridge: waiting {:.0} s for a program to connect to tcp:{at}",
+            wait.as_secs_f64()
+        );
+        listener
+            .set_nonblocking(true)
+            .map_err(|e| format!("tcp:{at}: {e}"))?;
+        let deadline = Instant::now() + wait;
+        let stream = loop {
+            match listener.accept() {
+                Ok((s, _)) => break s,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    if Instant::now() >= deadline {
+                        return Err(format!(
+                            "no program connected to tcp:{at} within {:.0} s",
+                            wait.as_secs_f64()
+                        ));
+                    }
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                Err(e) => return Err(format!("tcp:{at}: {e}")),
+            }
+        };
+        let setup = |s: &TcpStream| -> std::io::Result<TcpStream> {
+            s.set_nonblocking(false)?;
+            s.set_nodelay(true)?;
+            s.try_clone()
+        };
+        let read = setup(&stream).map_err(|e| format!("tcp:{at}: {e}"))?;
+        Ok(Self {
+            out: Box::new(stream),
+            lines: reader(read),
+            child: None,
+            received: 0,
+            describe: format!("tcp:{at}"),
+        })
+    }
+
+    /// Sends one line (a newline is added).
+    pub fn send(&mut self, line: &str) -> Result<(), String> {
+        let sent = self
+            .out
+            .write_all(line.as_bytes())
+            .and_then(|()| self.out.write_all(b"\n"))
+            .and_then(|()| self.out.flush());
+        sent.map_err(|e| match e.kind() {
+            std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset => {
+                format!("the program closed the link{}", self.exit_status())
+            }
+            _ => format!("cannot write to the program: {e}"),
+        })
+    }
+
+    /// The program's next line, waiting up to `timeout`.
+    pub fn recv(&mut self, timeout: Duration) -> Result<String, Silence> {
+        match self.lines.recv_timeout(timeout) {
+            Ok(Ok(line)) => {
+                self.received += 1;
+                Ok(line)
+            }
+            Ok(Err(why)) => Err(Silence::Closed(format!("{why}{}", self.exit_status()))),
+            Err(RecvTimeoutError::Timeout) => Err(Silence::TimedOut),
+            Err(RecvTimeoutError::Disconnected) => Err(Silence::Closed(format!(
+                "the program closed the link{}",
+                self.exit_status()
+            ))),
+        }
+    }
+
+    /// `" (it exited with status 3)"` once the child has exited (waiting a moment for it).
+    fn exit_status(&mut self) -> String {
+        let Some(child) = &mut self.child else {
+            return String::new();
+        };
+        for _ in 0..50 {
+            if let Ok(Some(status)) = child.try_wait() {
+                return format!(" (it exited: {status})");
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        String::new()
+    }
+}
+
+impl Drop for Link {
+    /// The program's stdin closes (it may stop on its own); a child still running a moment
+    /// later is killed, and reaped either way.
+    fn drop(&mut self) {
+        self.out = Box::new(std::io::sink());
+        if let Some(mut child) = self.child.take() {
+            for _ in 0..50 {
+                if matches!(child.try_wait(), Ok(Some(_))) {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// Reads lines of at most [`MAX_LINE`] bytes on a thread; an error ends the stream.
+fn reader(from: impl Read + Send + 'static) -> Receiver<Result<String, String>> {
+    let (tx, rx) = sync_channel(16);
+    let spawned = std::thread::Builder::new()
+        .name("bridge-reader".into())
+        .spawn(move || {
+            let mut r = BufReader::new(from);
+            let mut buf = Vec::new();
+            loop {
+                buf.clear();
+                let read = (&mut r)
+                    .take(MAX_LINE as u64 + 1)
+                    .read_until(b'\n', &mut buf);
+                let line = match read {
+                    Ok(0) => Err("the program closed the link".to_string()),
+                    Ok(_) if buf.last() != Some(&b'\n') && buf.len() > MAX_LINE => {
+                        Err(format!("the program sent a line over {MAX_LINE} bytes"))
+                    }
+                    Ok(_) => {
+                        while matches!(buf.last(), Some(b'\n' | b'\r')) {
+                            buf.pop();
+                        }
+                        String::from_utf8(std::mem::take(&mut buf))
+                            .map_err(|_| "the program sent a line that is not UTF-8".to_string())
+                    }
+                    Err(e) => Err(format!("cannot read from the program: {e}")),
+                };
+                let end = line.is_err();
+                if tx.send(line).is_err() || end {
+                    return;
+                }
+            }
+        });
+    if spawned.is_err() {
+        let (tx, rx) = sync_channel(1);
+        let _ = tx.send(Err("cannot start the thread that reads the program".into()));
+        return rx;
+    }
+    rx
+}

@@ -1,0 +1,378 @@
+//! The robot bridge for real: `rafsim match --bridge` driving the robot from another process
+//! (the Python hello world over stdio, a Rust client over TCP), what its report and record say,
+//! the replay without the program, and every fault a program can commit ending the run with
+//! exit 1 and a report that says why, never a hang.
+
+mod common;
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use common::OutputWithin;
+use serde_json::Value;
+
+const LIMIT: Duration = Duration::from_secs(300);
+
+/// Whether python3 runs here (CI installs it: there a missing one fails).
+fn python() -> bool {
+    let found = Command::new("python3").arg("--version").output().is_ok();
+    if !found {
+        assert!(std::env::var_os("CI").is_none(), "CI must have python3");
+        eprintln!("python3 not found: the bridge's Python tests are skipped");
+    }
+    found
+}
+
+/// `rafsim match examples/bridge/round1.ron --report R ARGS…`: the output and the report.
+fn bridged(dir: &Path, args: &[&str]) -> (std::process::Output, Option<Value>) {
+    let report = dir.join("report.json");
+    let _ = std::fs::remove_file(&report);
+    let out = Command::new(common::bin())
+        .current_dir(common::root())
+        .args(["match", "examples/bridge/round1.ron", "--report"])
+        .arg(&report)
+        .args(args)
+        .output_within(LIMIT);
+    let json = std::fs::read_to_string(&report)
+        .ok()
+        .map(|t| serde_json::from_str(&t).unwrap());
+    (out, json)
+}
+
+/// Where the robot starts in examples/bridge/round1.ron.
+fn start_pose() -> rafsim::math::Pose2 {
+    let prep = rafsim::competition::scenario::load(
+        &common::root().join("examples/bridge/round1.ron"),
+        &Default::default(),
+    )
+    .unwrap();
+    rafsim::competition::attempt_setup(&prep, &[], 0, 1.0, None).start_pose()
+}
+
+fn program(report: &Value) -> &Value {
+    &report["attempts"][0]["program"]
+}
+
+fn stderr(out: &std::process::Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// The report without what varies from run to run (the round trips' wall time).
+fn steady(mut report: Value) -> Value {
+    for a in report["attempts"].as_array_mut().unwrap() {
+        if let Some(p) = a.get_mut("program").and_then(Value::as_object_mut) {
+            p.remove("round_trip_ms_mean");
+            p.remove("round_trip_ms_max");
+        }
+    }
+    report
+}
+
+#[test]
+fn a_python_program_drives_a_square_and_the_replay_needs_no_program() {
+    if !python() {
+        return;
+    }
+    let dir = common::tmp();
+    let record = dir.path().join("square.record.json");
+    let args = [
+        "--record",
+        common::p(&record),
+        "--bridge",
+        "stdio",
+        "--",
+        "python3",
+        "examples/bridge/python/square.py",
+    ];
+    let (out, report) = bridged(dir.path(), &args);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report = report.unwrap();
+    let a = &report["attempts"][0];
+    assert_eq!(a["end"], "ControllerDone", "the program said done");
+    let p = program(&report);
+    assert_eq!(
+        (p["name"].as_str(), p["version"].as_str()),
+        (Some("square"), Some("1.0"))
+    );
+    assert_eq!(p["link"], "stdio: python3 examples/bridge/python/square.py");
+    assert_eq!(p["clamped"], 0);
+    assert!(p["failure"].is_null());
+    // A period is 4 ticks: every one exchanged, to the end.
+    let periods = p["periods"].as_u64().unwrap();
+    assert_eq!(periods, a["ticks"].as_u64().unwrap().div_ceil(4), "{p}");
+    assert!(periods > 100, "the square takes seconds: {periods} periods");
+    // Its stderr passes through; it saw the encoders count.
+    let err = stderr(&out);
+    assert!(err.contains("square: t=0.00 s encoders 0 0"), "{err}");
+    assert!(err.contains("square: t=5.00 s encoders"), "{err}");
+    // The wheels turned as it asked (0.3 m of each wheel on the first side), and the robot
+    // moved. (It does not come back to its start: a square on the encoders alone meets the
+    // robot's wheel slip in the turns, as a real robot's does.)
+    let at5 = err
+        .lines()
+        .find_map(|l| l.strip_prefix("square: t=5.00 s encoders "))
+        .unwrap();
+    let counts: Vec<i64> = at5.split(' ').map(|c| c.parse().unwrap()).collect();
+    assert!(counts[0] + counts[1] > 800, "{at5}");
+    let end = &a["robot_final"];
+    let s = start_pose();
+    let moved = ((end["x"].as_f64().unwrap() - s.x).powi(2)
+        + (end["y"].as_f64().unwrap() - s.y).powi(2))
+    .sqrt();
+    assert!(moved > 0.05, "the robot moved from its start: {moved} m");
+    assert!(out.stdout.starts_with(b"Round 1, your program"));
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("square 1.0 over stdio"),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+
+    // The same program, the same report (lock-step), but for the wall time of its answers.
+    let (_, again) = bridged(dir.path(), &args[2..]);
+    assert_eq!(steady(again.unwrap()), steady(report.clone()));
+
+    // The record replays the run without the program: the same final state.
+    let replayed = dir.path().join("replay.json");
+    let out = Command::new(common::bin())
+        .current_dir(common::root())
+        .args([
+            "replay",
+            common::p(&record),
+            "--report",
+            common::p(&replayed),
+        ])
+        .output_within(LIMIT);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let r: Value = serde_json::from_str(&std::fs::read_to_string(&replayed).unwrap()).unwrap();
+    for key in ["final_state_hash", "ticks", "robot_final"] {
+        assert_eq!(r["attempts"][0][key], a[key], "{key}");
+    }
+    assert!(r["attempts"][0].get("program").is_none());
+}
+
+/// A program that connects over TCP (here a Rust client on a thread): it is told the robot,
+/// the camera and the map, subscribes to the markers, and gets the detector's markers.
+#[test]
+fn a_program_connects_over_tcp_and_reads_the_detectors_markers() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let client = std::thread::spawn(move || {
+        let stream = (0..500)
+            .find_map(|_| {
+                std::thread::sleep(Duration::from_millis(20));
+                std::net::TcpStream::connect(("127.0.0.1", port)).ok()
+            })
+            .expect("rafsim listens");
+        let mut out = stream.try_clone().unwrap();
+        let mut lines = BufReader::new(stream).lines();
+        let hello: Value = serde_json::from_str(&lines.next().unwrap().unwrap()).unwrap();
+        writeln!(
+            out,
+            r#"{{"type":"hello","name":"tcp client","version":"0","subscribe":["markers"]}}"#
+        )
+        .unwrap();
+        let (mut markers_seen, mut senses, mut factory) = (0, 0, Vec::new());
+        for line in lines {
+            let sense: Value = serde_json::from_str(&line.unwrap()).unwrap();
+            senses += 1;
+            if let Some(d) = sense["markers"]["detections"].as_array() {
+                markers_seen += d.len();
+            }
+            if let Some(answer) = sense["factory"].as_str() {
+                factory.push((senses, answer.to_string()));
+            }
+            // Ahead for 50 periods, then stop and say done; the incoming warehouse asked of
+            // the factory server until it answers (`STOP` before the referee's go).
+            let (done, v) = if senses >= 50 {
+                (true, 0.0)
+            } else {
+                (false, 0.05)
+            };
+            let answered = factory.iter().any(|(_, a): &(u32, String)| a != "STOP");
+            let ask = if answered { "" } else { r#","factory":"IWP""# };
+            writeln!(
+                out,
+                r#"{{"type":"command","left":{v},"right":{v},"done":{done}{ask}}}"#
+            )
+            .unwrap();
+        }
+        (hello, markers_seen, senses, factory)
+    });
+    let dir = common::tmp();
+    let (out, report) = bridged(dir.path(), &["--bridge", &format!("tcp:127.0.0.1:{port}")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let (hello, markers_seen, senses, factory) = client.join().unwrap();
+    // Each answer comes in the next sense: `STOP` until the go, then round 1's four Blue.
+    let (last, stops) = factory.split_last().expect("the factory server answered");
+    assert_eq!(last.1, "BBBB", "{factory:?}");
+    assert!(stops.iter().all(|(_, a)| a == "STOP"), "{factory:?}");
+    assert_eq!(
+        factory[0].0, 2,
+        "the first request is answered in the second sense"
+    );
+    assert_eq!(hello["protocol"], "rafsim-bridge");
+    assert_eq!(hello["version"], 1);
+    assert_eq!(hello["control_period"], 0.04);
+    assert_eq!(hello["tick_hz"], 100);
+    assert_eq!(hello["camera"]["rate_hz"], 30);
+    assert_eq!(hello["camera"]["width"], 640);
+    assert_eq!(hello["dictionary"], "DICT_5X5_100");
+    assert!(hello["robot"]["encoder_counts_per_turn"].as_u64().unwrap() > 0);
+    let map = hello["markers"].as_array().unwrap();
+    assert!(
+        map.len() > 30,
+        "the official field's markers: {}",
+        map.len()
+    );
+    assert!(
+        markers_seen > 50,
+        "the detector's markers reached the program: {markers_seen}"
+    );
+    let report = report.unwrap();
+    assert_eq!(report["attempts"][0]["end"], "ControllerDone");
+    assert_eq!(program(&report)["name"], "tcp client");
+    assert!(senses >= 50);
+    assert!(stderr(&out).contains(&format!(
+        "waiting 60 s for a program to connect to tcp:127.0.0.1:{port}"
+    )));
+}
+
+/// Each way a program can fail ends the run at once, exit 1, the report written and saying
+/// why; none hangs.
+#[test]
+fn a_program_that_fails_ends_the_run_and_the_report_says_why() {
+    if !python() {
+        return;
+    }
+    let hello = r#"import sys, json, time
+def send(m): sys.stdout.write(m + "\n"); sys.stdout.flush()
+sys.stdin.readline()
+send('{"type":"hello","name":"faulty"}')
+"#;
+    let cases: [(&str, String, &str); 6] = [
+        ("exits at once", "pass".into(), "closed the link"),
+        (
+            "exits after its hello",
+            format!("{hello}sys.exit(3)"),
+            "exited: exit status: 3",
+        ),
+        (
+            "sends garbage",
+            format!("{hello}sys.stdin.readline(); send('garbage')"),
+            "line 2 from the program: not JSON",
+        ),
+        (
+            "sends a line over 64 KiB",
+            format!("{hello}sys.stdin.readline(); send('x' * 70000)"),
+            "over 65536 bytes",
+        ),
+        (
+            "stops answering",
+            format!("{hello}sys.stdin.readline(); time.sleep(60)"),
+            "no answer to the sense of tick 0 within 0.5 s",
+        ),
+        (
+            "misspells a field",
+            format!(
+                "{hello}sys.stdin.readline(); send('{{\"type\":\"command\",\"lefft\":1,\"right\":1}}')"
+            ),
+            "`command` has no field \"lefft\"",
+        ),
+    ];
+    let dir = common::tmp();
+    for (what, code, says) in cases {
+        let started = std::time::Instant::now();
+        let (out, report) = bridged(
+            dir.path(),
+            &[
+                "--bridge",
+                "stdio",
+                "--bridge-timeout",
+                "0.5",
+                "--",
+                "python3",
+                "-c",
+                &code,
+            ],
+        );
+        assert_eq!(out.status.code(), Some(1), "{what}: {}", stderr(&out));
+        assert!(stderr(&out).contains(says), "{what}: {}", stderr(&out));
+        let report = report.unwrap_or_else(|| panic!("{what}: no report"));
+        assert_eq!(report["attempts"][0]["end"], "ControllerFailed", "{what}");
+        let failure = program(&report)["failure"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string();
+        assert!(failure.contains(says), "{what}: {failure}");
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "{what}: took {:?}",
+            started.elapsed()
+        );
+    }
+}
+
+/// Speeds that are not numbers stop their wheel, speeds beyond the motors' are clamped, each
+/// counted; the run goes on.
+#[test]
+fn absurd_wheel_speeds_are_clamped_and_counted() {
+    if !python() {
+        return;
+    }
+    let code = r#"import sys, json
+sys.stdin.readline()
+print(json.dumps({"type": "hello", "name": "absurd"}), flush=True)
+for line in sys.stdin:
+    print(json.dumps({"type": "command", "left": float("nan"), "right": 1e9}), flush=True)
+"#;
+    let dir = common::tmp();
+    let (out, report) = bridged(
+        dir.path(),
+        &[
+            "--time-limit",
+            "2",
+            "--bridge",
+            "stdio",
+            "--",
+            "python3",
+            "-c",
+            code,
+        ],
+    );
+    let report = report.unwrap_or_else(|| panic!("no report: {}", stderr(&out)));
+    let a = &report["attempts"][0];
+    let p = &a["program"];
+    assert!(p["failure"].is_null(), "{p}");
+    assert_eq!(
+        p["clamped"].as_u64(),
+        Some(2 * p["periods"].as_u64().unwrap())
+    );
+    // The left wheel stood, the right ran at the motors' top speed: the robot turned.
+    let turned = a["robot_final"]["theta_deg"].as_f64().unwrap() - start_pose().theta.to_degrees();
+    assert!(turned.rem_euclid(360.0) > 10.0, "turned {turned}°");
+}
+
+#[test]
+fn bad_bridge_arguments_are_refused_with_exit_2() {
+    for (args, says) in [
+        (vec!["--bridge", "stdio"], "after `--`"),
+        (vec!["--bridge", "serial"], "tcp:HOST:PORT"),
+        (vec!["--bridge", "tcp:nowhere"], "not an address"),
+        (
+            vec!["--bridge", "stdio", "--control-period", "0", "--", "true"],
+            "--control-period",
+        ),
+        (vec!["--", "python3", "x.py"], "goes with --bridge stdio"),
+    ] {
+        let dir = common::tmp();
+        let (out, report) = bridged(dir.path(), &args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", stderr(&out));
+        assert!(stderr(&out).contains(says), "{args:?}: {}", stderr(&out));
+        assert!(report.is_none());
+    }
+}

@@ -69,12 +69,17 @@ pub struct ProgramReport {
     pub version: String,
     /// How it was reached (`stdio: python3 my_robot.py`, `tcp:127.0.0.1:7000`).
     pub link: String,
-    /// Control periods exchanged.
+    /// Control periods answered.
     pub periods: u64,
     /// Wall time from a period's message to its answer (ms): what the program and the link
     /// took (the one part of a report that varies from run to run).
     pub round_trip_ms_mean: f64,
     pub round_trip_ms_max: f64,
+    /// Whether the simulation ran in real time, the last command holding until the next came
+    /// (`--speed`), instead of waiting for each answer (lock-step).
+    pub real_time: bool,
+    /// Real time only: the periods that passed with the program's answer still to come.
+    pub late: u64,
     /// Wheel commands out of the motors' range (clamped) or not numbers (the wheel stopped).
     pub clamped: u64,
     /// Why it stopped driving before the run ended (`None`: it drove to the end).

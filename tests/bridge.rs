@@ -25,6 +25,30 @@ fn python() -> bool {
     found
 }
 
+/// A Python with NumPy and OpenCV's aruco module (Debian's python3-opencv is for
+/// /usr/bin/python3, which need not be the first python3 in PATH); CI installs it.
+fn python_with_opencv() -> Option<&'static str> {
+    let works = |p: &str| {
+        Command::new(p)
+            .args(["-c", "import numpy, cv2; cv2.aruco.detectMarkers"])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    let found = ["python3", "/usr/bin/python3"]
+        .into_iter()
+        .find(|p| works(p));
+    if found.is_none() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install python3-opencv"
+        );
+        eprintln!(
+            "no python3 with OpenCV's aruco: the round-1 example is skipped (apt-get install python3-opencv)"
+        );
+    }
+    found
+}
+
 /// `rafsim match examples/bridge/round1.ron --report R ARGS…`: the output and the report.
 fn bridged(dir: &Path, args: &[&str]) -> (std::process::Output, Option<Value>) {
     let report = dir.join("report.json");
@@ -152,6 +176,83 @@ fn a_python_program_drives_a_square_and_the_replay_needs_no_program() {
     assert!(r["attempts"][0].get("program").is_none());
 }
 
+/// With `--speed` the simulation keeps to the clock instead of waiting: each period the last
+/// command that has come holds, and the report says so.
+#[test]
+fn with_speed_the_bridge_runs_in_real_time() {
+    if !python() {
+        return;
+    }
+    let dir = common::tmp();
+    let started = std::time::Instant::now();
+    let (out, report) = bridged(
+        dir.path(),
+        &[
+            "--speed",
+            "8",
+            "--bridge",
+            "stdio",
+            "--",
+            "python3",
+            "examples/bridge/python/square.py",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report = report.unwrap();
+    let a = &report["attempts"][0];
+    let p = &a["program"];
+    assert_eq!(p["real_time"], true);
+    assert_eq!(a["end"], "ControllerDone", "{p}");
+    // Every period but the ones waiting for an answer got one.
+    let periods = a["ticks"].as_u64().unwrap().div_ceil(4);
+    let (answered, late) = (p["periods"].as_u64().unwrap(), p["late"].as_u64().unwrap());
+    assert!(
+        answered + late <= periods && answered > periods / 2,
+        "{p} of {periods}"
+    );
+    // 8x real time: the square's ~17 s in about 2 s, not flat out.
+    let simulated = a["ticks"].as_f64().unwrap() / 100.0;
+    assert!(
+        started.elapsed().as_secs_f64() > simulated / 8.0 * 0.8,
+        "paced: {simulated} s simulated in {:?}",
+        started.elapsed()
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("in real time"));
+}
+
+/// The example team program plays round 1: its own OpenCV detection on the frames it is sent,
+/// localized against the hello's map, the factory server asked in-band, a part carried from
+/// the incoming warehouse to the outgoing one: it scores.
+#[test]
+fn the_python_round1_example_scores_a_part_with_its_own_opencv_detection() {
+    let Some(python) = python_with_opencv() else {
+        return;
+    };
+    let dir = common::tmp();
+    let (out, report) = bridged(
+        dir.path(),
+        &[
+            "--bridge",
+            "stdio",
+            "--",
+            python,
+            "examples/bridge/python/round1.py",
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report = report.unwrap();
+    assert!(report["score"].as_u64().unwrap() >= 1, "{}", stderr(&out));
+    let a = &report["attempts"][0];
+    assert_eq!(a["end"], "ControllerDone");
+    assert_eq!(a["program"]["name"], "round1 example");
+    let err = stderr(&out);
+    assert!(
+        err.contains("the factory server says the incoming warehouse is BBBB"),
+        "{err}"
+    );
+    assert!(err.contains("holding the part from IW1"), "{err}");
+}
+
 /// A program that connects over TCP (here a Rust client on a thread): it is told the robot,
 /// the camera and the map, subscribes to the markers, and gets the detector's markers.
 #[test]
@@ -254,7 +355,7 @@ def send(m): sys.stdout.write(m + "\n"); sys.stdout.flush()
 sys.stdin.readline()
 send('{"type":"hello","name":"faulty"}')
 "#;
-    let cases: [(&str, String, &str); 6] = [
+    let cases: [(&str, String, &str); 7] = [
         ("exits at once", "pass".into(), "closed the link"),
         (
             "exits after its hello",
@@ -275,6 +376,14 @@ send('{"type":"hello","name":"faulty"}')
             "stops answering",
             format!("{hello}sys.stdin.readline(); time.sleep(60)"),
             "no answer to the sense of tick 0 within 0.5 s",
+        ),
+        (
+            "answers each sense twice",
+            format!(
+                "{hello}c = '{{\"type\":\"command\",\"left\":0,\"right\":0}}'\n\
+                 for line in sys.stdin:\n    send(c); send(c)"
+            ),
+            "(one command answers each sense)",
         ),
         (
             "misspells a field",

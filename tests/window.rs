@@ -32,16 +32,29 @@ fn in_xvfb(program: &str, args: &[&str]) -> Output {
     let _one = XVFB
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
-    let mut cmd = Command::new("xvfb-run");
-    cmd.args(["-a", "-s", "-screen 0 1280x800x24", program])
-        .args(args)
-        .current_dir(common::root());
-    let lvp = Path::new("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json");
-    if lvp.exists() {
-        cmd.env("VK_ICD_FILENAMES", lvp);
+    // A display xvfb-run did not bring up (`XOpenDisplayFailed` before any of ours ran: seen
+    // again in CI on 2026-12-24 with the lock held, the server not yet accepting) is tried
+    // again, twice at most; anything else is the test's to judge.
+    let mut tries = 0;
+    loop {
+        let mut cmd = Command::new("xvfb-run");
+        cmd.args(["-a", "-s", "-screen 0 1280x800x24", program])
+            .args(args)
+            .current_dir(common::root());
+        let lvp = Path::new("/usr/share/vulkan/icd.d/lvp_icd.x86_64.json");
+        if lvp.exists() {
+            cmd.env("VK_ICD_FILENAMES", lvp);
+        }
+        // A window that hangs fails the test with the command instead of holding CI.
+        let out = common::output_within(&mut cmd, std::time::Duration::from_secs(300));
+        tries += 1;
+        let no_display = String::from_utf8_lossy(&out.stderr).contains("XOpenDisplayFailed");
+        if !no_display || tries == 3 {
+            return out;
+        }
+        eprintln!("xvfb-run's display did not open: trying again");
+        std::thread::sleep(std::time::Duration::from_secs(1));
     }
-    // A window that hangs fails the test with the command instead of holding CI.
-    common::output_within(&mut cmd, std::time::Duration::from_secs(300))
 }
 
 /// `rafsim ARGS` in a fresh virtual display.

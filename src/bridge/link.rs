@@ -24,6 +24,8 @@ pub struct Link {
     out: Box<dyn Write + Send>,
     lines: Receiver<Result<String, String>>,
     child: Option<Child>,
+    /// The TCP connection, shut down on drop so that its reader thread ends.
+    socket: Option<TcpStream>,
     /// Lines received so far (for the report's "line 12 from the program").
     pub received: u64,
     /// What it is, for the report: `stdio: python3 robot.py`, `tcp:127.0.0.1:7000`.
@@ -51,6 +53,7 @@ impl Link {
             out: Box::new(stdin),
             lines: reader(stdout),
             child: Some(child),
+            socket: None,
             received: 0,
             describe: format!("stdio: {}", program.join(" ")),
         })
@@ -89,10 +92,12 @@ impl Link {
             s.try_clone()
         };
         let read = setup(&stream).map_err(|e| format!("tcp:{at}: {e}"))?;
+        let socket = stream.try_clone().ok();
         Ok(Self {
             out: Box::new(stream),
             lines: reader(read),
             child: None,
+            socket,
             received: 0,
             describe: format!("tcp:{at}"),
         })
@@ -149,6 +154,9 @@ impl Drop for Link {
     /// later is killed, and reaped either way.
     fn drop(&mut self) {
         self.out = Box::new(std::io::sink());
+        if let Some(s) = self.socket.take() {
+            let _ = s.shutdown(std::net::Shutdown::Both);
+        }
         if let Some(mut child) = self.child.take() {
             for _ in 0..50 {
                 if matches!(child.try_wait(), Ok(Some(_))) {

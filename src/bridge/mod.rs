@@ -8,7 +8,8 @@
 //! detector's markers), and **the simulation waits for the answer** (lock-step): a run is the
 //! same whatever the program's speed, and `--record` keeps its commands like any run's, so
 //! `rafsim replay` plays it again without the program. Between two periods the last command
-//! holds. A program runs one attempt: each attempt starts it again (stdio) or waits for a new
+//! holds. Paced at real time (`--speed`), it does not wait: the last command that has come holds,
+//! as on a real robot. A program runs one attempt: each attempt starts it again (stdio) or waits for a new
 //! connection (TCP).
 //!
 //! A program that exits, closes the link, breaks the protocol or is silent past the time-out
@@ -79,6 +80,9 @@ pub struct BridgeOptions {
     pub timeout: f64,
     /// How long a TCP bridge waits for the program to connect (s).
     pub connect: f64,
+    /// Real time (`--speed`): the simulation does not wait; each period the last command that
+    /// has come holds (lock-step otherwise: the simulation waits for each answer).
+    pub real_time: bool,
 }
 
 impl BridgeOptions {
@@ -88,6 +92,7 @@ impl BridgeOptions {
             period: 0.04,
             timeout: 10.0,
             connect: 60.0,
+            real_time: false,
         }
     }
 
@@ -145,6 +150,10 @@ pub struct Bridge {
     factory_answer: Option<String>,
     periods: u64,
     round_trip: (f64, f64),
+    /// Real time: the sense waiting for its answer (when sent, its tick), and the periods that
+    /// went by without one.
+    pending: Option<(Instant, u64)>,
+    late: u64,
     clamped: u64,
     failure: Option<String>,
     done: bool,
@@ -178,6 +187,8 @@ impl Bridge {
             factory_answer: None,
             periods: 0,
             round_trip: (0.0, 0.0),
+            pending: None,
+            late: 0,
             clamped: 0,
             failure,
             done: false,
@@ -289,14 +300,71 @@ impl Bridge {
                 });
             }
         }
-        let started = Instant::now();
-        self.link()?.send(&sense.to_string())?;
-        let what = format!("the sense of tick {}", input.tick);
-        let line = self.answer(&what)?;
-        let rtt = 1000.0 * started.elapsed().as_secs_f64();
+        let sense = sense.to_string();
+        if !self.options.real_time {
+            // A line already waiting answers nothing asked: the program is out of step.
+            match self.link()?.recv(Duration::ZERO) {
+                Ok(line) => {
+                    let shown: String = line.chars().take(60).collect();
+                    return Err(format!(
+                        "line {} from the program: `{shown}` before the sense of tick {} \
+                         (one command answers each sense)",
+                        self.line_no(),
+                        input.tick
+                    ));
+                }
+                Err(Silence::Closed(why)) => return Err(why),
+                Err(Silence::TimedOut) => {}
+            }
+            let started = Instant::now();
+            self.link()?.send(&sense)?;
+            let line = self.answer(&format!("the sense of tick {}", input.tick))?;
+            self.answered(started);
+            return self.apply(&line, input);
+        }
+        // Real time: the answer to the last sense if it has come (else the last command holds,
+        // as on a real robot), then this period's sense if none is waiting for its answer.
+        let mut drive = self.last;
+        if let Some((sent, tick)) = self.pending {
+            match self.link()?.recv(Duration::ZERO) {
+                Ok(line) => {
+                    self.answered(sent);
+                    self.pending = None;
+                    drive = self.apply(&line, input)?;
+                }
+                Err(Silence::TimedOut) => {
+                    self.late += 1;
+                    if sent.elapsed().as_secs_f64() > self.options.timeout {
+                        return Err(format!(
+                            "no answer to the sense of tick {tick} within {} s (--bridge-timeout)",
+                            self.options.timeout
+                        ));
+                    }
+                }
+                Err(Silence::Closed(why)) => {
+                    return Err(format!(
+                        "{why}, waiting for the answer to the sense of tick {tick}"
+                    ));
+                }
+            }
+        }
+        if self.pending.is_none() {
+            self.link()?.send(&sense)?;
+            self.pending = Some((Instant::now(), input.tick));
+        }
+        Ok(drive)
+    }
+
+    fn answered(&mut self, sent: Instant) {
+        let rtt = 1000.0 * sent.elapsed().as_secs_f64();
         self.periods += 1;
         self.round_trip = (self.round_trip.0 + rtt, self.round_trip.1.max(rtt));
-        let command: Command = protocol::parse_command(&line)
+    }
+
+    /// The program's command line, applied: the wheels within the motors' range, the factory
+    /// request asked (its answer goes out in the next sense), done.
+    fn apply(&mut self, line: &str, input: &ControlInput) -> Result<DriveCommand, String> {
+        let command: Command = protocol::parse_command(line)
             .map_err(|e| format!("line {} from the program: {e}", self.line_no()))?;
         let (drive, clamped) = command.drive(input.robot.max_wheel_speed);
         self.clamped += clamped;
@@ -360,6 +428,8 @@ impl Controller for Bridge {
             periods: self.periods,
             round_trip_ms_mean: self.round_trip.0 / self.periods.max(1) as f64,
             round_trip_ms_max: self.round_trip.1,
+            real_time: self.options.real_time,
+            late: self.late,
             clamped: self.clamped,
             failure: self.failure.clone(),
         })

@@ -86,7 +86,11 @@ pub struct BridgeArgs {
 
 impl BridgeArgs {
     /// The controller `--bridge` names (driving every attempt), if it names one.
-    pub fn controller(&self) -> Result<Option<crate::control::ControllerSetup>, CliError> {
+    /// `real_time`: the run is paced (`--speed`), so the bridge does not wait for answers.
+    pub fn controller(
+        &self,
+        real_time: bool,
+    ) -> Result<Option<crate::control::ControllerSetup>, CliError> {
         use crate::bridge::{BridgeOptions, BridgeSetup, LinkSpec};
         let Some(spec) = &self.bridge else {
             if !self.program.is_empty() {
@@ -101,6 +105,7 @@ impl BridgeArgs {
         let mut options = BridgeOptions::new(link);
         options.period = self.control_period;
         options.timeout = self.bridge_timeout;
+        options.real_time = real_time;
         options.check().map_err(CliError::input)?;
         Ok(Some(crate::control::ControllerSetup::Custom(Arc::new(
             BridgeSetup::new(options),
@@ -183,7 +188,7 @@ pub fn run_match(a: MatchArgs) -> CliResult {
         }
         None => None,
     };
-    let controller = a.bridge.controller()?;
+    let controller = a.bridge.controller(a.speed.is_some())?;
     let bridged = controller.is_some();
     let outcome = play(
         &prep,
@@ -223,7 +228,7 @@ fn bridge_summary(r: &MatchReport) {
         .filter_map(|(k, a)| Some((k, a.program.as_ref()?)))
     {
         println!(
-            "  attempt {}: {} {} over {}: {} periods, round trip {:.2} ms mean, {:.2} ms max, {} clamped{}",
+            "  attempt {}: {} {} over {}: {} periods{}, round trip {:.2} ms mean, {:.2} ms max, {} clamped{}",
             k + 1,
             if p.name.is_empty() {
                 "(no name)"
@@ -233,6 +238,11 @@ fn bridge_summary(r: &MatchReport) {
             p.version,
             p.link,
             p.periods,
+            if p.real_time {
+                format!(" in real time ({} passed waiting for an answer)", p.late)
+            } else {
+                " lock-step".into()
+            },
             p.round_trip_ms_mean,
             p.round_trip_ms_max,
             p.clamped,

@@ -95,7 +95,7 @@ pub fn run(a: PlayArgs, replay: Option<crate::competition::Record>) -> CliResult
         width: a.width,
         height: a.height,
         frame_stats: a.frame_stats,
-        controller: a.bridge.controller()?,
+        controller: a.bridge.controller(false)?,
     };
     play(opts).map_err(|e| match e {
         PlayError::Input(m) => CliError::input(m),

@@ -337,7 +337,7 @@ fn a_program_connects_over_tcp_and_reads_the_detectors_markers() {
     let report = report.unwrap();
     assert_eq!(report["attempts"][0]["end"], "ControllerDone");
     assert_eq!(program(&report)["name"], "tcp client");
-    assert!(senses >= 50);
+    assert_eq!(senses, 50, "after `done` nothing more is sent");
     assert!(stderr(&out).contains(&format!(
         "waiting 60 s for a program to connect to tcp:127.0.0.1:{port}"
     )));
@@ -355,7 +355,7 @@ def send(m): sys.stdout.write(m + "\n"); sys.stdout.flush()
 sys.stdin.readline()
 send('{"type":"hello","name":"faulty"}')
 "#;
-    let cases: [(&str, String, &str); 7] = [
+    let cases: [(&str, String, &str); 8] = [
         ("exits at once", "pass".into(), "closed the link"),
         (
             "exits after its hello",
@@ -384,6 +384,19 @@ send('{"type":"hello","name":"faulty"}')
                  for line in sys.stdin:\n    send(c); send(c)"
             ),
             "(one command answers each sense)",
+        ),
+        (
+            "stops reading the frames it subscribed to",
+            r#"import os, sys, time
+sys.stdin.buffer.readline()
+sys.stdout.write('{"type":"hello","subscribe":["frames"]}\n'); sys.stdout.flush()
+while True:
+    os.read(0, 100)
+    sys.stdout.write('{"type":"command","left":0,"right":0}\n'); sys.stdout.flush()
+    time.sleep(0.05)
+"#
+            .into(),
+            "the program stopped reading",
         ),
         (
             "misspells a field",
@@ -461,9 +474,14 @@ for line in sys.stdin:
         p["clamped"].as_u64(),
         Some(2 * p["periods"].as_u64().unwrap())
     );
-    // The left wheel stood, the right ran at the motors' top speed: the robot turned.
-    let turned = a["robot_final"]["theta_deg"].as_f64().unwrap() - start_pose().theta.to_degrees();
-    assert!(turned.rem_euclid(360.0) > 10.0, "turned {turned}°");
+    // The left wheel stood (its speed was no number) and the right ran at the motors' top
+    // speed (clamped): the robot pivoted about its left wheel, never farther from its start
+    // than the wheel base; both at full speed would have taken it metres away.
+    let (end, s) = (&a["robot_final"], start_pose());
+    let moved = ((end["x"].as_f64().unwrap() - s.x).powi(2)
+        + (end["y"].as_f64().unwrap() - s.y).powi(2))
+    .sqrt();
+    assert!(moved < 0.2, "pivoted in place: {moved} m from the start");
 }
 
 #[test]
@@ -484,4 +502,106 @@ fn bad_bridge_arguments_are_refused_with_exit_2() {
         assert!(stderr(&out).contains(says), "{args:?}: {}", stderr(&out));
         assert!(report.is_none());
     }
+}
+
+/// A program may exit once it has said `done`: the wheels stop, nothing more is sent, and the
+/// run ends as the program's own (ControllerDone, exit 0), not as a failure.
+#[test]
+fn a_program_that_says_done_may_exit() {
+    if !python() {
+        return;
+    }
+    let code = r#"import sys, json
+sys.stdin.readline()
+print(json.dumps({"type": "hello", "name": "brief"}), flush=True)
+sys.stdin.readline()
+print(json.dumps({"type": "command", "left": 0.2, "right": 0.2, "done": True}), flush=True)
+"#;
+    let dir = common::tmp();
+    let (out, report) = bridged(
+        dir.path(),
+        &["--bridge", "stdio", "--", "python3", "-c", code],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report = report.unwrap();
+    assert_eq!(report["attempts"][0]["end"], "ControllerDone");
+    assert_eq!(program(&report)["periods"], 1);
+    assert!(program(&report)["failure"].is_null());
+}
+
+/// A TCP program that hangs up ends the run (exit 1), said as such.
+#[test]
+fn a_tcp_program_that_hangs_up_ends_the_run() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let client = std::thread::spawn(move || {
+        let stream = (0..500)
+            .find_map(|_| {
+                std::thread::sleep(Duration::from_millis(20));
+                std::net::TcpStream::connect(("127.0.0.1", port)).ok()
+            })
+            .expect("rafsim listens");
+        let mut lines = BufReader::new(stream).lines();
+        lines.next().unwrap().unwrap()
+    });
+    let dir = common::tmp();
+    let (out, report) = bridged(dir.path(), &["--bridge", &format!("tcp:127.0.0.1:{port}")]);
+    let hello = client.join().unwrap();
+    assert!(hello.contains("\"rafsim-bridge\""));
+    assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
+    let failure = program(&report.unwrap())["failure"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    assert!(failure.contains("closed the link"), "{failure}");
+}
+
+/// In real time a program slower than the period does not slow the simulation: its periods
+/// pass with the last command (counted late), and the run keeps to the clock.
+#[test]
+fn in_real_time_a_slow_program_is_late_not_waited_for() {
+    if !python() {
+        return;
+    }
+    // 25 ms an answer, at 4x real time a period is 10 ms.
+    let code = r#"import sys, json, time
+sys.stdin.readline()
+print(json.dumps({"type": "hello", "name": "slow"}), flush=True)
+for line in sys.stdin:
+    time.sleep(0.025)
+    print(json.dumps({"type": "command", "left": 0.1, "right": 0.1}), flush=True)
+"#;
+    let dir = common::tmp();
+    let started = std::time::Instant::now();
+    let (out, report) = bridged(
+        dir.path(),
+        &[
+            "--time-limit",
+            "3",
+            "--speed",
+            "4",
+            "--bridge",
+            "stdio",
+            "--",
+            "python3",
+            "-c",
+            code,
+        ],
+    );
+    let wall = started.elapsed().as_secs_f64();
+    let report = report.unwrap_or_else(|| panic!("no report: {}", stderr(&out)));
+    let a = &report["attempts"][0];
+    let p = &a["program"];
+    assert!(p["failure"].is_null(), "{p}");
+    let late = p["late"].as_u64().unwrap();
+    let answered = p["periods"].as_u64().unwrap();
+    assert!(late > answered, "most periods pass waiting: {p}");
+    let simulated = a["ticks"].as_f64().unwrap() / 100.0;
+    assert!(
+        wall < simulated / 4.0 + 2.0,
+        "the simulation kept to the clock: {simulated} s simulated in {wall} s"
+    );
 }

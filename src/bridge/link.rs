@@ -1,12 +1,14 @@
 //! The pipe to the program: its stdin and stdout (a child rafsim starts; its stderr passes
 //! through), or a TCP connection it makes. Lines from the program are read on a thread of
 //! their own and handed over through a channel, so that waiting for one can time out on any
-//! link; a line over [`MAX_LINE`] or not UTF-8 ends the link.
+//! link; a line over [`MAX_LINE`] or not UTF-8 ends the link. Lines to it are written on a
+//! thread too: a program that stops reading (a frame is 400 kB, a pipe holds 64) fails its
+//! write within the time-out instead of blocking the simulation.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, sync_channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
 use std::time::{Duration, Instant};
 
 use super::protocol::MAX_LINE;
@@ -21,7 +23,9 @@ pub enum Silence {
 }
 
 pub struct Link {
-    out: Box<dyn Write + Send>,
+    /// Lines for the writer thread, and its word on each (written, or why not).
+    out: Option<SyncSender<String>>,
+    written: Receiver<Result<(), std::io::Error>>,
     lines: Receiver<Result<String, String>>,
     child: Option<Child>,
     /// The TCP connection, shut down on drop so that its reader thread ends.
@@ -49,8 +53,10 @@ impl Link {
             let _ = child.kill();
             return Err(format!("`{exe}`: no pipes to its stdin and stdout"));
         };
+        let (out, written) = writer(stdin);
         Ok(Self {
-            out: Box::new(stdin),
+            out: Some(out),
+            written,
             lines: reader(stdout),
             child: Some(child),
             socket: None,
@@ -74,6 +80,11 @@ impl Link {
         let stream = loop {
             match listener.accept() {
                 Ok((s, _)) => break s,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::Interrupted | std::io::ErrorKind::ConnectionAborted
+                    ) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                     if Instant::now() >= deadline {
                         return Err(format!(
@@ -93,8 +104,10 @@ impl Link {
         };
         let read = setup(&stream).map_err(|e| format!("tcp:{at}: {e}"))?;
         let socket = stream.try_clone().ok();
+        let (out, written) = writer(stream);
         Ok(Self {
-            out: Box::new(stream),
+            out: Some(out),
+            written,
             lines: reader(read),
             child: None,
             socket,
@@ -103,19 +116,37 @@ impl Link {
         })
     }
 
-    /// Sends one line (a newline is added).
-    pub fn send(&mut self, line: &str) -> Result<(), String> {
+    /// Sends one line (a newline is added), waiting up to `timeout` for it to be written.
+    pub fn send(&mut self, line: &str, timeout: Duration) -> Result<(), String> {
         let sent = self
             .out
-            .write_all(line.as_bytes())
-            .and_then(|()| self.out.write_all(b"\n"))
-            .and_then(|()| self.out.flush());
-        sent.map_err(|e| match e.kind() {
-            std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset => {
-                format!("the program closed the link{}", self.exit_status())
+            .as_ref()
+            .is_some_and(|o| o.send(line.to_string()).is_ok());
+        let written = if sent {
+            self.written.recv_timeout(timeout)
+        } else {
+            Err(RecvTimeoutError::Disconnected)
+        };
+        match written {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::BrokenPipe | std::io::ErrorKind::ConnectionReset
+                ) =>
+            {
+                Err(format!("the program closed the link{}", self.exit_status()))
             }
-            _ => format!("cannot write to the program: {e}"),
-        })
+            Ok(Err(e)) => Err(format!("cannot write to the program: {e}")),
+            Err(RecvTimeoutError::Timeout) => Err(format!(
+                "the program stopped reading: a line to it was not taken within {} s \
+                 (--bridge-timeout)",
+                timeout.as_secs_f64()
+            )),
+            Err(RecvTimeoutError::Disconnected) => {
+                Err(format!("the program closed the link{}", self.exit_status()))
+            }
+        }
     }
 
     /// The program's next line, waiting up to `timeout`.
@@ -134,12 +165,12 @@ impl Link {
         }
     }
 
-    /// `" (it exited with status 3)"` once the child has exited (waiting a moment for it).
+    /// `" (it exited: exit status: 3)"` once the child has exited (waiting up to a second).
     fn exit_status(&mut self) -> String {
         let Some(child) = &mut self.child else {
             return String::new();
         };
-        for _ in 0..50 {
+        for _ in 0..500 {
             if let Ok(Some(status)) = child.try_wait() {
                 return format!(" (it exited: {status})");
             }
@@ -153,7 +184,8 @@ impl Drop for Link {
     /// The program's stdin closes (it may stop on its own); a child still running a moment
     /// later is killed, and reaped either way.
     fn drop(&mut self) {
-        self.out = Box::new(std::io::sink());
+        // The writer thread ends with its channel and drops the program's stdin.
+        self.out = None;
         if let Some(s) = self.socket.take() {
             let _ = s.shutdown(std::net::Shutdown::Both);
         }
@@ -168,6 +200,38 @@ impl Drop for Link {
             let _ = child.wait();
         }
     }
+}
+
+/// Writes each line given (and its newline) on a thread, saying how each went; the first
+/// error ends it.
+fn writer(
+    mut to: impl Write + Send + 'static,
+) -> (SyncSender<String>, Receiver<Result<(), std::io::Error>>) {
+    let (tx, lines) = sync_channel::<String>(1);
+    let (done, written) = sync_channel(1);
+    let spawned = std::thread::Builder::new()
+        .name("bridge-writer".into())
+        .spawn(move || {
+            for line in lines {
+                let r = to
+                    .write_all(line.as_bytes())
+                    .and_then(|()| to.write_all(b"\n"))
+                    .and_then(|()| to.flush());
+                let end = r.is_err();
+                if done.send(r).is_err() || end {
+                    return;
+                }
+            }
+        });
+    if spawned.is_err() {
+        let (tx, _) = sync_channel(1);
+        let (done, written) = sync_channel(1);
+        let _ = done.send(Err(std::io::Error::other(
+            "cannot start the thread that writes to the program",
+        )));
+        return (tx, written);
+    }
+    (tx, written)
 }
 
 /// Reads lines of at most [`MAX_LINE`] bytes on a thread; an error ends the stream.

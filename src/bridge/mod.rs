@@ -241,7 +241,8 @@ impl Bridge {
             camera_hz,
         );
         let text = serde_json::to_string(&hello).map_err(|e| e.to_string())?;
-        self.link()?.send(&text)?;
+        let timeout = Duration::from_secs_f64(self.options.timeout);
+        self.link()?.send(&text, timeout)?;
         let line = self.answer("rafsim's hello")?;
         let hello = protocol::parse_hello(&line)
             .map_err(|e| format!("line {} from the program: {e}", self.line_no()))?;
@@ -253,8 +254,9 @@ impl Bridge {
         ((self.options.period / dt).round() as u64).max(1)
     }
 
-    /// One period's exchange: the sense out, the command back.
-    fn exchange(&mut self, input: &ControlInput) -> Result<DriveCommand, String> {
+    /// This period's `sense`: the clock, the encoders, the magnet, the factory server's answer,
+    /// and what the program subscribed to of a frame it has not had yet.
+    fn sense(&mut self, input: &ControlInput) -> String {
         let subscribe = self
             .hello
             .as_ref()
@@ -296,11 +298,29 @@ impl Bridge {
                     "width": sight.frame.width,
                     "height": sight.frame.height,
                     "encoding": "base64",
-                    "data": base64::engine::general_purpose::STANDARD.encode(&sight.frame.pixels),
+                    "data": "",
                 });
+                // The frame's 400 kB of base64 go straight into the line (they need no JSON
+                // escaping), not through a JSON value and its serializer.
+                let text = sense.to_string();
+                let at = text.find(r#""data":"""#).map(|i| i + r#""data":""#.len());
+                if let Some(at) = at {
+                    let pixels = &sight.frame.pixels;
+                    let mut line = String::with_capacity(text.len() + pixels.len() * 4 / 3 + 4);
+                    line.push_str(&text[..at]);
+                    base64::engine::general_purpose::STANDARD.encode_string(pixels, &mut line);
+                    line.push_str(&text[at..]);
+                    return line;
+                }
+                return text;
             }
         }
-        let sense = sense.to_string();
+        sense.to_string()
+    }
+
+    /// One period's exchange: the sense out, the command back (in real time: the answer to
+    /// the last sense if it has come, and a new sense once the last is answered).
+    fn exchange(&mut self, input: &ControlInput) -> Result<DriveCommand, String> {
         if !self.options.real_time {
             // A line already waiting answers nothing asked: the program is out of step.
             match self.link()?.recv(Duration::ZERO) {
@@ -316,8 +336,10 @@ impl Bridge {
                 Err(Silence::Closed(why)) => return Err(why),
                 Err(Silence::TimedOut) => {}
             }
+            let sense = self.sense(input);
             let started = Instant::now();
-            self.link()?.send(&sense)?;
+            let timeout = Duration::from_secs_f64(self.options.timeout);
+            self.link()?.send(&sense, timeout)?;
             let line = self.answer(&format!("the sense of tick {}", input.tick))?;
             self.answered(started);
             return self.apply(&line, input);
@@ -349,7 +371,9 @@ impl Bridge {
             }
         }
         if self.pending.is_none() {
-            self.link()?.send(&sense)?;
+            let sense = self.sense(input);
+            let timeout = Duration::from_secs_f64(self.options.timeout);
+            self.link()?.send(&sense, timeout)?;
             self.pending = Some((Instant::now(), input.tick));
         }
         Ok(drive)
@@ -390,6 +414,10 @@ impl Controller for Bridge {
             && let Err(e) = self.handshake(input)
         {
             return self.fail(e);
+        }
+        if self.done {
+            // The program has nothing left to do: the wheels stop, nothing more is sent.
+            return DriveCommand::STOP;
         }
         if !input.tick.is_multiple_of(self.period_ticks(input.dt)) {
             return self.last;

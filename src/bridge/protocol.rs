@@ -430,5 +430,7 @@ mod tests {
         let e = parse_hello(r#"{"type":"hello","subscribe":["lidar"]}"#).unwrap_err();
         assert!(e.0.contains("\"lidar\""), "{e}");
         assert!(parse_hello(r#"{"type":"hello","subscribe":"markers"}"#).is_err());
+        let e = parse_hello(r#"{"type":"hello","nmae":"x"}"#).unwrap_err();
+        assert!(e.0.contains("no field \"nmae\""), "{e}");
     }
 }

@@ -70,7 +70,8 @@ pub struct BridgeArgs {
     /// Your own program drives the robot instead of the autopilot, over the robot bridge's
     /// JSON lines (docs/formats.md): `stdio` starts the program given after `--` and talks over
     /// its stdin and stdout; `tcp:HOST:PORT` waits for it to connect. Lock-step: the
-    /// simulation waits for each answer.
+    /// simulation waits for each answer (with `rafsim match --speed`: real time, the last
+    /// command holding).
     #[arg(long, value_name = "stdio|tcp:HOST:PORT")]
     pub bridge: Option<String>,
     /// The bridge's control period (s): a `sense` message and a command every period.

@@ -75,6 +75,17 @@ fn start_pose() -> rafsim::math::Pose2 {
     rafsim::competition::attempt_setup(&prep, &[], 0, 1.0, None).start_pose()
 }
 
+/// [`bridged`] with `python3 -c CODE` at the wheel, `before` the bridge's arguments.
+fn python_bridged(
+    dir: &Path,
+    before: &[&str],
+    code: &str,
+) -> (std::process::Output, Option<Value>) {
+    let mut args = before.to_vec();
+    args.extend(["--bridge", "stdio", "--", "python3", "-c", code]);
+    bridged(dir, &args)
+}
+
 fn program(report: &Value) -> &Value {
     &report["attempts"][0]["program"]
 }
@@ -453,19 +464,7 @@ for line in sys.stdin:
     print(json.dumps({"type": "command", "left": float("nan"), "right": 1e9}), flush=True)
 "#;
     let dir = common::tmp();
-    let (out, report) = bridged(
-        dir.path(),
-        &[
-            "--time-limit",
-            "2",
-            "--bridge",
-            "stdio",
-            "--",
-            "python3",
-            "-c",
-            code,
-        ],
-    );
+    let (out, report) = python_bridged(dir.path(), &["--time-limit", "2"], code);
     let report = report.unwrap_or_else(|| panic!("no report: {}", stderr(&out)));
     let a = &report["attempts"][0];
     let p = &a["program"];
@@ -518,10 +517,7 @@ sys.stdin.readline()
 print(json.dumps({"type": "command", "left": 0.2, "right": 0.2, "done": True}), flush=True)
 "#;
     let dir = common::tmp();
-    let (out, report) = bridged(
-        dir.path(),
-        &["--bridge", "stdio", "--", "python3", "-c", code],
-    );
+    let (out, report) = python_bridged(dir.path(), &[], code);
     assert!(out.status.success(), "{}", stderr(&out));
     let report = report.unwrap();
     assert_eq!(report["attempts"][0]["end"], "ControllerDone");
@@ -576,21 +572,7 @@ for line in sys.stdin:
 "#;
     let dir = common::tmp();
     let started = std::time::Instant::now();
-    let (out, report) = bridged(
-        dir.path(),
-        &[
-            "--time-limit",
-            "3",
-            "--speed",
-            "4",
-            "--bridge",
-            "stdio",
-            "--",
-            "python3",
-            "-c",
-            code,
-        ],
-    );
+    let (out, report) = python_bridged(dir.path(), &["--time-limit", "3", "--speed", "4"], code);
     let wall = started.elapsed().as_secs_f64();
     let report = report.unwrap_or_else(|| panic!("no report: {}", stderr(&out)));
     let a = &report["attempts"][0];
@@ -604,4 +586,88 @@ for line in sys.stdin:
         wall < simulated / 4.0 + 2.0,
         "the simulation kept to the clock: {simulated} s simulated in {wall} s"
     );
+}
+
+/// The factory server over UDP, as at the competition (`--factory-udp`), beside the bridge: the
+/// program sends its request in one period and reads the answer in a later one (the server
+/// answers between ticks, never while rafsim waits for the program's command).
+#[test]
+fn the_program_asks_the_factory_server_over_udp() {
+    if !python() {
+        return;
+    }
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+        .to_string();
+    let code = r#"import json, socket, sys
+port = int(sys.argv[1])
+udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+udp.setblocking(False)
+sys.stdin.readline()
+print(json.dumps({"type": "hello", "name": "udp"}), flush=True)
+answer = None
+for line in sys.stdin:
+    try:
+        answer = udp.recvfrom(64)[0].decode()
+    except BlockingIOError:
+        pass
+    done = answer not in (None, "STOP")
+    if done:
+        print(f"udp: {answer}", file=sys.stderr, flush=True)
+    else:
+        udp.sendto(b"IWP", ("127.0.0.1", port))
+    print(json.dumps({"type": "command", "left": 0, "right": 0, "done": done}), flush=True)
+"#;
+    let dir = common::tmp();
+    let addr = format!("127.0.0.1:{port}");
+    let (out, report) = bridged(
+        dir.path(),
+        &[
+            "--factory-udp",
+            &addr,
+            "--bridge",
+            "stdio",
+            "--",
+            "python3",
+            "-c",
+            code,
+            &port,
+        ],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(stderr(&out).contains("udp: BBBB"), "{}", stderr(&out));
+    assert_eq!(report.unwrap()["attempts"][0]["end"], "ControllerDone");
+}
+
+/// PWM duties drive through the motor model: half duty for 1 s is half the top speed (1 m/s)
+/// for about that long, less the ramps.
+#[test]
+fn pwm_duties_drive_the_wheels_through_the_motor_model() {
+    if !python() {
+        return;
+    }
+    let code = r#"import sys, json
+hello = json.loads(sys.stdin.readline())
+assert "PWM duty" in hello["robot"]["motor_model"], hello["robot"]
+print(json.dumps({"type": "hello", "name": "pwm"}), flush=True)
+for line in sys.stdin:
+    t = json.loads(line)["time"]
+    duty = 0.5 if t < 1.0 else 0.0
+    print(json.dumps({"type": "command", "pwm_left": duty, "pwm_right": duty,
+                      "done": t >= 1.0}), flush=True)
+"#;
+    let dir = common::tmp();
+    let (out, report) = python_bridged(dir.path(), &[], code);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let a = &report.unwrap()["attempts"][0];
+    let (end, s) = (&a["robot_final"], start_pose());
+    let ahead = end["y"].as_f64().unwrap() - s.y;
+    assert!(
+        (0.35..0.6).contains(&ahead),
+        "0.5 m/s for 1 s: {ahead} m ahead"
+    );
+    assert_eq!(a["program"]["clamped"], 0);
 }

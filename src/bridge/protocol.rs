@@ -58,6 +58,8 @@ pub struct RobotInfo<'a> {
     /// The motor model: wheel rim speeds (m/s) follow the command within these limits.
     pub max_wheel_speed: f64,
     pub max_wheel_accel: f64,
+    /// The motor model in words (how a speed or a PWM duty becomes a wheel's motion).
+    pub motor_model: &'static str,
 }
 
 #[derive(Debug, Serialize)]
@@ -123,6 +125,9 @@ impl<'a> SimHello<'a> {
                 encoder_counts_per_turn: robot.encoder_ppr,
                 max_wheel_speed: robot.max_wheel_speed,
                 max_wheel_accel: robot.max_wheel_accel,
+                motor_model: "each wheel's rim speed moves toward its command (a speed in m/s, \
+                              or a PWM duty d in -1..1 as d * max_wheel_speed) by at most \
+                              max_wheel_accel; speeds beyond max_wheel_speed are clamped",
             },
             camera: CameraInfo {
                 config: &level.camera,
@@ -154,10 +159,14 @@ pub struct ProgramHello {
 /// The program's answer to a `sense`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Command {
-    /// Wheel rim speeds (m/s); `None` where the program sent something that is not a number
-    /// (`NaN`, `Infinity`, `null`): that wheel stops, and the clamp is counted.
+    /// Wheel rim speeds (m/s), or with `pwm` the motors' duty cycles (-1 to 1); `None` where the
+    /// program sent something that is not a number (`NaN`, `Infinity`, `null`): that wheel
+    /// stops, and the clamp is counted.
     pub left: Option<f64>,
     pub right: Option<f64>,
+    /// `pwm_left`/`pwm_right` were sent: through the motor model, a duty d drives its wheel
+    /// toward d × the top speed, within the motors' acceleration.
+    pub pwm: bool,
     pub magnet: bool,
     /// A factory-server request (`IWP`, `OWP`, `MAP`, `MBP`, `PING`, `CTL…`), answered in the
     /// next `sense`.
@@ -309,18 +318,41 @@ pub fn parse_command(line: &str) -> Result<Command, BadLine> {
     let map = object(line, "command")?;
     unknown_fields(
         &map,
-        &["type", "left", "right", "magnet", "factory", "done"],
+        &[
+            "type",
+            "left",
+            "right",
+            "pwm_left",
+            "pwm_right",
+            "magnet",
+            "factory",
+            "done",
+        ],
         "command",
     )?;
+    let pwm = map.contains_key("pwm_left") || map.contains_key("pwm_right");
+    if pwm && (map.contains_key("left") || map.contains_key("right")) {
+        return Err(BadLine(
+            "`command` has wheel speeds and PWM duties: one or the other".into(),
+        ));
+    }
+    let what = if pwm {
+        "PWM duty (-1 to 1)"
+    } else {
+        "wheel speed (m/s)"
+    };
     let wheel = |key: &str| -> Result<Option<f64>, BadLine> {
-        match map.get(key) {
+        let key = if pwm {
+            format!("pwm_{key}")
+        } else {
+            key.into()
+        };
+        match map.get(&key) {
             Some(Value::Number(n)) => Ok(n.as_f64()),
             Some(Value::Null) => Ok(None),
-            None => Err(BadLine(format!(
-                "`command` has no \"{key}\" wheel speed (m/s)"
-            ))),
+            None => Err(BadLine(format!("`command` has no \"{key}\" {what}"))),
             Some(v) => Err(BadLine(format!(
-                "`command`'s \"{key}\" is {v}, not a wheel speed (m/s)"
+                "`command`'s \"{key}\" is {v}, not a {what}"
             ))),
         }
     };
@@ -336,6 +368,7 @@ pub fn parse_command(line: &str) -> Result<Command, BadLine> {
     Ok(Command {
         left: wheel("left")?,
         right: wheel("right")?,
+        pwm,
         magnet: boolean(&map, "magnet", "command")?,
         factory,
         done: boolean(&map, "done", "command")?,
@@ -343,15 +376,17 @@ pub fn parse_command(line: &str) -> Result<Command, BadLine> {
 }
 
 impl Command {
-    /// The wheel command within the motors' range (`max` m/s): a speed beyond it is clamped, one
-    /// that is not a number stops its wheel; and how many of the two were.
+    /// The wheel command within the motors' range (`max` m/s; a duty, within -1 to 1, times
+    /// `max`): beyond it a value is clamped, one that is not a number stops its wheel; and how
+    /// many of the two were.
     pub fn drive(&self, max: f64) -> (DriveCommand, u64) {
         let mut clamped = 0;
+        let (limit, scale) = if self.pwm { (1.0, max) } else { (max, 1.0) };
         let mut wheel = |v: Option<f64>| match v {
-            Some(v) if v.is_finite() && v.abs() <= max => v,
+            Some(v) if v.is_finite() && v.abs() <= limit => v * scale,
             Some(v) if v.is_finite() => {
                 clamped += 1;
-                v.clamp(-max, max)
+                v.clamp(-limit, limit) * scale
             }
             _ => {
                 clamped += 1;
@@ -415,6 +450,19 @@ mod tests {
             non_numbers_as_null(r#"{"a":"x\"NaN","b":NaN}"#),
             r#"{"a":"x\"NaN","b":null}"#
         );
+    }
+
+    /// PWM duties go through the motor model: a duty times the top speed, within -1 to 1.
+    #[test]
+    fn pwm_duties_drive_through_the_motor_model() {
+        let c = parse_command(r#"{"type":"command","pwm_left":0.5,"pwm_right":-2}"#).unwrap();
+        assert!(c.pwm);
+        let (d, n) = c.drive(0.8);
+        assert_eq!((d.left, d.right, n), (0.4, -0.8, 1));
+        let e = parse_command(r#"{"type":"command","pwm_left":0.5,"right":1}"#).unwrap_err();
+        assert!(e.0.contains("one or the other"), "{e}");
+        let e = parse_command(r#"{"type":"command","pwm_left":0.5}"#).unwrap_err();
+        assert!(e.0.contains("no \"pwm_right\" PWM duty"), "{e}");
     }
 
     #[test]

@@ -15,14 +15,8 @@ use serde_json::Value;
 
 const LIMIT: Duration = Duration::from_secs(300);
 
-/// Whether python3 runs here (CI installs it: there a missing one fails).
 fn python() -> bool {
-    let found = Command::new("python3").arg("--version").output().is_ok();
-    if !found {
-        assert!(std::env::var_os("CI").is_none(), "CI must have python3");
-        eprintln!("python3 not found: the bridge's Python tests are skipped");
-    }
-    found
+    common::python3("the bridge's Python tests are")
 }
 
 /// A Python with NumPy and OpenCV's aruco module (Debian's python3-opencv is for
@@ -73,6 +67,31 @@ fn start_pose() -> rafsim::math::Pose2 {
     )
     .unwrap();
     rafsim::competition::attempt_setup(&prep, &[], 0, 1.0, None).start_pose()
+}
+
+/// How far (m) an attempt's robot ended from its start.
+fn distance_from_start(attempt: &Value) -> f64 {
+    let (end, s) = (&attempt["robot_final"], start_pose());
+    ((end["x"].as_f64().unwrap() - s.x).powi(2) + (end["y"].as_f64().unwrap() - s.y).powi(2)).sqrt()
+}
+
+/// A free TCP port on 127.0.0.1 (free when asked: rafsim binds it next).
+fn free_tcp_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Connects to rafsim's bridge on `port`, trying for 10 s while it starts.
+fn connect(port: u16) -> std::net::TcpStream {
+    (0..500)
+        .find_map(|_| {
+            std::thread::sleep(Duration::from_millis(20));
+            std::net::TcpStream::connect(("127.0.0.1", port)).ok()
+        })
+        .expect("rafsim listens")
 }
 
 /// [`bridged`] with `python3 -c CODE` at the wheel, `before` the bridge's arguments.
@@ -151,11 +170,7 @@ fn a_python_program_drives_a_square_and_the_replay_needs_no_program() {
         .unwrap();
     let counts: Vec<i64> = at5.split(' ').map(|c| c.parse().unwrap()).collect();
     assert!(counts[0] + counts[1] > 800, "{at5}");
-    let end = &a["robot_final"];
-    let s = start_pose();
-    let moved = ((end["x"].as_f64().unwrap() - s.x).powi(2)
-        + (end["y"].as_f64().unwrap() - s.y).powi(2))
-    .sqrt();
+    let moved = distance_from_start(a);
     assert!(moved > 0.05, "the robot moved from its start: {moved} m");
     assert!(out.stdout.starts_with(b"Round 1, your program"));
     assert!(
@@ -268,18 +283,9 @@ fn the_python_round1_example_scores_a_part_with_its_own_opencv_detection() {
 /// the camera and the map, subscribes to the markers, and gets the detector's markers.
 #[test]
 fn a_program_connects_over_tcp_and_reads_the_detectors_markers() {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_tcp_port();
     let client = std::thread::spawn(move || {
-        let stream = (0..500)
-            .find_map(|_| {
-                std::thread::sleep(Duration::from_millis(20));
-                std::net::TcpStream::connect(("127.0.0.1", port)).ok()
-            })
-            .expect("rafsim listens");
+        let stream = connect(port);
         let mut out = stream.try_clone().unwrap();
         let mut lines = BufReader::new(stream).lines();
         let hello: Value = serde_json::from_str(&lines.next().unwrap().unwrap()).unwrap();
@@ -476,10 +482,7 @@ for line in sys.stdin:
     // The left wheel stood (its speed was no number) and the right ran at the motors' top
     // speed (clamped): the robot pivoted about its left wheel, never farther from its start
     // than the wheel base; both at full speed would have taken it metres away.
-    let (end, s) = (&a["robot_final"], start_pose());
-    let moved = ((end["x"].as_f64().unwrap() - s.x).powi(2)
-        + (end["y"].as_f64().unwrap() - s.y).powi(2))
-    .sqrt();
+    let moved = distance_from_start(a);
     assert!(moved < 0.2, "pivoted in place: {moved} m from the start");
 }
 
@@ -528,18 +531,9 @@ print(json.dumps({"type": "command", "left": 0.2, "right": 0.2, "done": True}), 
 /// A TCP program that hangs up ends the run (exit 1), said as such.
 #[test]
 fn a_tcp_program_that_hangs_up_ends_the_run() {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = free_tcp_port();
     let client = std::thread::spawn(move || {
-        let stream = (0..500)
-            .find_map(|_| {
-                std::thread::sleep(Duration::from_millis(20));
-                std::net::TcpStream::connect(("127.0.0.1", port)).ok()
-            })
-            .expect("rafsim listens");
+        let stream = connect(port);
         let mut lines = BufReader::new(stream).lines();
         lines.next().unwrap().unwrap()
     });

@@ -180,3 +180,17 @@ pub fn tmp() -> rafsim::io::TempDir {
 pub fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
+
+/// Whether python3 runs here (the bridge's tests drive the robot from Python). Without it the
+/// tests that need it say so and pass, except under CI (`CI` set), which must have it.
+pub fn python3(what: &str) -> bool {
+    let found = std::process::Command::new("python3")
+        .arg("--version")
+        .output()
+        .is_ok();
+    if !found {
+        assert!(std::env::var_os("CI").is_none(), "CI must have python3");
+        eprintln!("python3 not found: {what} skipped");
+    }
+    found
+}

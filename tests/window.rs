@@ -286,9 +286,7 @@ fn a_program_drives_the_window_over_the_bridge() {
     if !have_xvfb() {
         return;
     }
-    if Command::new("python3").arg("--version").output().is_err() {
-        assert!(std::env::var_os("CI").is_none(), "CI must have python3");
-        eprintln!("python3 not found: the window's bridge test is skipped");
+    if !common::python3("the window's bridge test is") {
         return;
     }
     let dir = common::tmp();

@@ -233,6 +233,8 @@ async function picker(context, base) {
   const s = await state(page);
   console.log(`  picked round3_analytic: the page plays "${s.scenario}"`);
   if (s.scenario !== 'Round 3, analytic EKF') fail(`picker: plays "${s.scenario}"`);
+  const shown = await page.$eval('#scenarios', (x) => x.value);
+  if (shown !== 'round3_analytic') fail(`picker: shows "${shown}" after round3_analytic opened`);
   const options = await page.$$eval('#scenarios option', (o) => o.map((x) => x.value).filter(Boolean));
   const shipped = fs.readdirSync(path.join(ROOT, 'levels', 'scenarios')).filter((f) => f.endsWith('.ron')).map((f) => f.slice(0, -4)).sort();
   if (options.join() !== shipped.join()) fail(`picker offers [${options}], shipped [${shipped}]`);

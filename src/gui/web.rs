@@ -216,8 +216,14 @@ pub fn start() {
     let query = web_sys::window()
         .and_then(|w| w.location().search().ok())
         .unwrap_or_default();
-    fill_picker(&query);
-    let mut page = match options(&query) {
+    let page = options(&query);
+    // The picker shows the scenario the URL opened (reading it as `options` did).
+    fill_picker(
+        page.as_ref()
+            .ok()
+            .and_then(|p| p.play.scenario.as_deref()?.file_stem()?.to_str()),
+    );
+    let mut page = match page {
         Ok(o) => o,
         Err(e) => return show_error(&e),
     };
@@ -314,19 +320,15 @@ fn show_output(text: &str) {
 }
 
 /// Fills the page's scenario picker (`<select id="scenarios">`) with the shipped scenarios,
-/// the one the URL names selected.
+/// `current` (the one the URL opened) selected.
 #[cfg(target_arch = "wasm32")]
-fn fill_picker(query: &str) {
+fn fill_picker(current: Option<&str>) {
     let Some(doc) = web_sys::window().and_then(|w| w.document()) else {
         return;
     };
     let Some(select) = doc.get_element_by_id("scenarios") else {
         return;
     };
-    let current = query
-        .trim_start_matches('?')
-        .split('&')
-        .find_map(|p| p.strip_prefix("scenario="));
     for name in shipped_names() {
         if let Ok(option) = doc.create_element("option") {
             let _ = option.set_attribute("value", name);

@@ -124,6 +124,77 @@ fn steady(mut report: Value) -> Value {
     report
 }
 
+/// The control period is the scenario's (`control_period`), and `--control-period` overrides
+/// it; a period out of range in the file is said with the file and the field (exit 2).
+#[test]
+fn the_control_period_is_the_scenarios_unless_the_flag_says_otherwise() {
+    if !python() {
+        return;
+    }
+    let dir = common::tmp();
+    let text = std::fs::read_to_string(common::root().join("examples/bridge/round1.ron"))
+        .unwrap()
+        .replace(
+            "\"../../levels/robotatfactory4.ron\"",
+            &format!("{:?}", common::root().join("levels/robotatfactory4.ron")),
+        );
+    assert!(text.contains("control_period: Some(0.04),"), "{text}");
+    let scenario = |name: &str, period: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text.replace("control_period: Some(0.04),", period)).unwrap();
+        path
+    };
+    let slow = scenario("slow.ron", "control_period: Some(0.1),");
+    let report = dir.path().join("report.json");
+    let run = |path: &Path, extra: &[&str]| {
+        let out = Command::new(common::bin())
+            .current_dir(common::root())
+            .arg("match")
+            .arg(path)
+            .arg("--report")
+            .arg(&report)
+            .arg("--time-limit")
+            .arg("2")
+            .args(extra)
+            .args([
+                "--bridge",
+                "stdio",
+                "--",
+                "python3",
+                "examples/bridge/python/square.py",
+            ])
+            .output_within(LIMIT);
+        let json: Option<Value> = std::fs::read_to_string(&report)
+            .ok()
+            .map(|t| serde_json::from_str(&t).unwrap());
+        (out, json)
+    };
+    for (extra, ticks_a_period, period) in [
+        (&[][..], 10, 0.1),
+        (&["--control-period", "0.04"][..], 4, 0.04),
+    ] {
+        let (out, json) = run(&slow, extra);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let json = json.unwrap();
+        let p = program(&json);
+        assert_eq!(p["control_period"].as_f64(), Some(period), "{p}");
+        let ticks = json["attempts"][0]["ticks"].as_u64().unwrap();
+        assert_eq!(
+            p["periods"].as_u64().unwrap(),
+            ticks.div_ceil(ticks_a_period),
+            "{p}"
+        );
+    }
+    let bad = scenario("bad.ron", "control_period: Some(0.0),");
+    let (out, _) = run(&bad, &[]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("bad.ron") && err.contains("control_period must be seconds in (0, 1], got 0"),
+        "{err}"
+    );
+}
+
 #[test]
 fn a_python_program_drives_a_square_and_the_replay_needs_no_program() {
     if !python() {

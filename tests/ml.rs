@@ -716,7 +716,8 @@ fn a_job_trains_with_progress_and_the_model_swapped_into_a_roster_is_the_one_it_
 /// fails every kind; in θ every kind was ≤ 0.69× the mean, the forests, neighbours and
 /// boosting ≤ 0.27×. (The example margin, 0.5× in x and y, no regressor reaches on so
 /// coarse a dataset: the forest is 0.53× / 0.56×; the linear models, given per-marker
-/// features, 0.90–0.98×. On the ray caster's frames before, Ridge and Lasso were 0.955× in x.)
+/// features, 0.90–0.98×. On the ray caster's frames before, Ridge and Lasso were 0.955× in x.
+/// The default model's `marker-ridge`, measured 2026-12-24, is 0.24×, 0.14×, 0.05×.)
 #[cfg(feature = "gui")]
 #[test]
 fn every_regressor_the_jobs_panel_offers_localizes_as_well_as_measured() {
@@ -739,6 +740,8 @@ fn every_regressor_the_jobs_panel_offers_localizes_as_well_as_measured() {
     };
     // Held-out RMS over the mean's, x, y, θ, as measured.
     let measured = |kind| match kind {
+        // On the views of markers it has a model for (24 rows or more; the rest predict NaN).
+        ModelKind::MarkerRidge => [0.238, 0.144, 0.053],
         ModelKind::Rf => [0.525, 0.557, 0.267],
         ModelKind::Knn => [0.564, 0.617, 0.232],
         ModelKind::Mlp => [0.949, 0.632, 0.410],
@@ -1121,8 +1124,9 @@ fn dataset_shards_from_an_indexed_job_merge_to_the_unsharded_files() {
 
 /// A new user's first ML match: the default model is trained into the empty cache, the user is
 /// told so (where it goes, and its held-out error), and the file is written there; the second
-/// run reads it back (nothing trained) and reports the same match byte for byte. About 45 s
-/// (the training); once, in the default test run.
+/// run reads it back (nothing trained) and reports the same match byte for byte; a file in its
+/// place made from other inputs is refused and trained again. About 30 s (two trainings); once,
+/// in the default test run.
 #[cfg(not(feature = "opencv"))]
 #[test]
 fn the_default_model_is_trained_at_first_use_and_read_back_after() {
@@ -1148,7 +1152,7 @@ fn the_default_model_is_trained_at_first_use_and_read_back_after() {
     // Three seconds cannot score: the expectations fail (exit 1), the match itself ran.
     assert_eq!(first.status.code(), Some(1), "{err}");
     let said = format!(
-        "training the default ML model (first use; cached as {}/ml2-knn-",
+        "training the default ML model (first use; cached as {}/ml2-marker-ridge-",
         cache.display()
     );
     assert!(err.contains(&said), "{err}");
@@ -1168,5 +1172,27 @@ fn the_default_model_is_trained_at_first_use_and_read_back_after() {
     assert_eq!(
         std::fs::read(report("first.json")).unwrap(),
         std::fs::read(report("second.json")).unwrap()
+    );
+    // A model file made from other inputs under the name the store looks for (copied in, or a
+    // store a build with another renderer wrote): refused with both keys said, trained again,
+    // and the match the same as with the model made for these inputs.
+    let path = std::path::Path::new(&cache).join(&files[0]);
+    let mut m = rafsim::ml::model::Model::load(&path, None).unwrap();
+    let key = m.header.inputs.clone().expect("the store records the key");
+    assert!(files[0].contains(&key), "{} names {key}", files[0]);
+    m.header.inputs = Some("0123456789abcdef".into());
+    m.save(&path).unwrap();
+    let third = play("third.json");
+    let err = String::from_utf8_lossy(&third.stderr);
+    assert_eq!(third.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("made from other inputs (key 0123456789abcdef;")
+            && err.contains(&format!("make {key}): train it again"))
+            && err.contains("training the default ML model again"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(report("first.json")).unwrap(),
+        std::fs::read(report("third.json")).unwrap()
     );
 }

@@ -457,6 +457,7 @@ impl Controller for Bridge {
             round_trip_ms_mean: self.round_trip.0 / self.periods.max(1) as f64,
             round_trip_ms_max: self.round_trip.1,
             real_time: self.options.real_time,
+            control_period: self.options.period,
             late: self.late,
             clamped: self.clamped,
             failure: self.failure.clone(),

@@ -74,9 +74,10 @@ pub struct BridgeArgs {
     /// command holding).
     #[arg(long, value_name = "stdio|tcp:HOST:PORT")]
     pub bridge: Option<String>,
-    /// The bridge's control period (s): a `sense` message and a command every period.
-    #[arg(long, requires = "bridge", default_value_t = 0.04)]
-    pub control_period: f64,
+    /// The bridge's control period (s): a `sense` message and a command every period. The
+    /// scenario's `control_period` when not given, else 0.04.
+    #[arg(long, requires = "bridge")]
+    pub control_period: Option<f64>,
     /// How long the bridge waits for each answer (s); past it the run ends (exit 1).
     #[arg(long, requires = "bridge", default_value_t = 10.0)]
     pub bridge_timeout: f64,
@@ -88,9 +89,11 @@ pub struct BridgeArgs {
 impl BridgeArgs {
     /// The controller `--bridge` names (driving every attempt), if it names one.
     /// `real_time`: the run is paced (`--speed`), so the bridge does not wait for answers.
+    /// `scenario_period`: the scenario's control period, which `--control-period` overrides.
     pub fn controller(
         &self,
         real_time: bool,
+        scenario_period: Option<f64>,
     ) -> Result<Option<crate::control::ControllerSetup>, CliError> {
         use crate::bridge::{BridgeOptions, BridgeSetup, LinkSpec};
         let Some(spec) = &self.bridge else {
@@ -104,7 +107,9 @@ impl BridgeArgs {
         };
         let link = LinkSpec::parse(spec, &self.program).map_err(CliError::input)?;
         let mut options = BridgeOptions::new(link);
-        options.period = self.control_period;
+        if let Some(p) = self.control_period.or(scenario_period) {
+            options.period = p;
+        }
         options.timeout = self.bridge_timeout;
         options.real_time = real_time;
         options.check().map_err(CliError::input)?;
@@ -189,7 +194,9 @@ pub fn run_match(a: MatchArgs) -> CliResult {
         }
         None => None,
     };
-    let controller = a.bridge.controller(a.speed.is_some())?;
+    let controller = a
+        .bridge
+        .controller(a.speed.is_some(), prep.scenario.control_period)?;
     let bridged = controller.is_some();
     let outcome = play(
         &prep,

@@ -27,7 +27,7 @@ pub fn run(c: LevelCommand) -> CliResult {
             store
                 .default_ml2(&l, &|s| eprintln!("{s}"))
                 .map_err(|e| CliError::failed(e.to_string()))?;
-            let from = store.dir().join(crate::model_store::default_key(&l));
+            let from = store.dir().join(crate::model_store::default_file_name(&l));
             let bytes = std::fs::read(&from)
                 .map_err(|e| CliError::failed(format!("{}: {e}", from.display())))?;
             crate::io::write_atomic(&out, &bytes)

@@ -79,6 +79,15 @@ pub fn run(a: PlayArgs, replay: Option<crate::competition::Record>) -> CliResult
             a.view
         )));
     };
+    // A bridge's control period is the scenario's unless --control-period says it (the scenario
+    // is read again when the window starts; an error in it is said then, as without a bridge).
+    let scenario_period = match (&a.bridge.bridge, &a.scenario) {
+        (Some(_), Some(path)) => crate::competition::scenario::load(path, &Default::default())
+            .ok()
+            .and_then(|p| p.scenario.control_period),
+        _ => None,
+    };
+    let controller = a.bridge.controller(false, scenario_period)?;
     let opts = PlayOptions {
         view,
         scenario: a.scenario,
@@ -95,7 +104,7 @@ pub fn run(a: PlayArgs, replay: Option<crate::competition::Record>) -> CliResult
         width: a.width,
         height: a.height,
         frame_stats: a.frame_stats,
-        controller: a.bridge.controller(false)?,
+        controller,
     };
     play(opts).map_err(|e| match e {
         PlayError::Input(m) => CliError::input(m),

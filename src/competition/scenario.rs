@@ -78,6 +78,11 @@ pub struct Scenario {
     pub attempts: u32,
     #[serde(default)]
     pub autopilot: Tuning,
+    /// The control period (s) of a program driving over the robot bridge (`--bridge`): a
+    /// `sense` and a command each period. The real robot's 40 ms when absent;
+    /// `--control-period` overrides it.
+    #[serde(default)]
+    pub control_period: Option<f64>,
     #[serde(default)]
     pub expect: Expect,
 }
@@ -238,6 +243,14 @@ impl Scenario {
                 return Err(("odometry", "wheel scales must be in [0.5, 1.5]".into()));
             }
             probe.validate().map_err(|e| ("odometry", e.0))?;
+        }
+        if let Some(p) = self.control_period
+            && !(p.is_finite() && p > 0.0 && p <= 1.0)
+        {
+            return Err((
+                "control_period",
+                format!("control_period must be seconds in (0, 1], got {p}"),
+            ));
         }
         if self.camera_hz > 120 {
             return Err(("camera_hz", "camera_hz must be at most 120".into()));

@@ -117,9 +117,11 @@ impl Jobs {
         self.job.as_ref().map(Background::progress)
     }
 
-    /// The regressors a job may train: the paper's four and smartcore's (the SVR on at most
-    /// `ml::extra::SVR_MAX_ROWS` of the rows, a seeded subset; the status line says how many).
-    pub const KINDS: [ModelKind; 8] = [
+    /// The regressors a job may train: the default model's (one linear model per marker), the
+    /// paper's four and smartcore's (the SVR on at most `ml::extra::SVR_MAX_ROWS` of the rows,
+    /// a seeded subset; the status line says how many).
+    pub const KINDS: [ModelKind; 9] = [
+        ModelKind::MarkerRidge,
         ModelKind::Rf,
         ModelKind::Knn,
         ModelKind::Mlp,

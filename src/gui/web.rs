@@ -193,7 +193,13 @@ pub fn model(level: &LoadedLevel) -> Result<Model, MlError> {
                     .into(),
             )
         })?;
-    Model::from_bytes(&bytes, Some(level.marker_set_hash()))
+    let m = Model::from_bytes(&bytes, Some(level.marker_set_hash()))?;
+    // Made from this level, camera, renderer, detector and recipe, or refused: a page built
+    // before a change to any of them must not steer with it.
+    let key = crate::model_store::key::key(level, &crate::model_store::ML2_DEFAULT);
+    m.check_inputs(&key)
+        .map_err(|e| MlError::NoModel(format!("model.bin: {e} (web/build.sh makes it again)")))?;
+    Ok(m)
 }
 
 #[cfg(target_arch = "wasm32")]

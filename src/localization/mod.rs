@@ -10,9 +10,10 @@
 //!   (known marker map + camera extrinsics → a robot pose per marker, Mahalanobis gating, an EKF
 //!   predicting with odometry, measurement noise growing with distance and viewing angle);
 //! - [`MlPerImage`]: ML approach 1 (one estimate per frame from the 49 × 7 matrix);
-//! - [`MlPerMarker`]: ML approach 2 (one estimate per marker, averaged);
+//! - [`MlPerMarker`]: ML approach 2 (one estimate per marker, averaged, weighted by the model's
+//!   noise by distance where it has one);
 //! - [`Ekf`] with [`MlMarkers`] measurements: ML approach 2 fused into the EKF (the paper's stated
-//!   next step).
+//!   next step), each view's noise the model's at its distance.
 
 // Numeric loops over parallel arrays read better indexed.
 #![allow(clippy::needless_range_loop)]
@@ -256,7 +257,9 @@ impl Measurer for MarkerMap {
     }
 }
 
-/// ML approach 2 as a measurement: each marker's predicted robot pose, with a fixed noise. With
+/// ML approach 2 as a measurement: each marker's predicted robot pose, its noise the model's at
+/// that marker's distance where the model measured it by distance, else the model's one
+/// held-out σ. With
 /// `flips`, each view is first checked for IPPE's flip ([`Flips`]) and the model is given the
 /// upright solution (implausible views are dropped).
 pub struct MlMarkers {
@@ -327,15 +330,29 @@ impl Measurer for MlMarkers {
         let Ok(pred) = self.model.predict(&feats) else {
             return Vec::new();
         };
-        let pose = |(x, y, th): (f64, f64, f64)| Pose2::new(x, y, wrap_angle(th.to_radians()));
+        // A marker the model has no answer for (NaN: `marker-ridge` never saw it) is no
+        // measurement.
+        let pose = |&(x, y, th): &(f64, f64, f64)| {
+            (x.is_finite() && y.is_finite() && th.is_finite())
+                .then(|| Pose2::new(x, y, wrap_angle(th.to_radians())))
+        };
         let mut others = pred.get(views.len()..).unwrap_or_default().iter();
         views
             .iter()
             .zip(&pred)
-            .map(|(v, p)| Measurement {
-                pose: pose(*p),
-                variance: self.sigma.map(|s| s * s),
-                alternative: v.1.and_then(|_| others.next()).map(|q| pose(*q)),
+            .filter_map(|(v, p)| {
+                let alternative = v.1.and_then(|_| others.next()).and_then(pose);
+                // The model's noise at this view's distance where it measured it, else its one
+                // held-out σ.
+                let sigma = self
+                    .model
+                    .noise_at(DVec3::from(v.0.tvec).length())
+                    .unwrap_or(self.sigma);
+                Some(Measurement {
+                    pose: pose(p)?,
+                    variance: sigma.map(|s| s * s),
+                    alternative,
+                })
             })
             .collect()
     }
@@ -576,6 +593,22 @@ pub fn average(poses: &[Pose2]) -> Option<Pose2> {
     Some(Pose2::new(sx / n, sy / n, ss.det_atan2(sc)))
 }
 
+/// Mean of poses weighted by `w` (θ by the weighted circular mean); `None` for none or no
+/// weight.
+pub fn weighted_average(poses: &[(Pose2, f64)]) -> Option<Pose2> {
+    let w: f64 = poses.iter().map(|(_, w)| w).sum();
+    if poses.is_empty() || w.is_nan() || w <= 0.0 {
+        return None;
+    }
+    let (sx, sy) = poses
+        .iter()
+        .fold((0.0, 0.0), |a, (p, k)| (a.0 + k * p.x, a.1 + k * p.y));
+    let (ss, sc) = poses.iter().fold((0.0, 0.0), |a, (p, k)| {
+        (a.0 + k * p.theta.det_sin(), a.1 + k * p.theta.det_cos())
+    });
+    Some(Pose2::new(sx / w, sy / w, ss.det_atan2(sc)))
+}
+
 /// The last fix of a per-frame estimator, carried forward by dead reckoning between frames.
 #[derive(Debug, Clone, Copy, Default)]
 struct Held {
@@ -644,7 +677,8 @@ impl Localizer for MlPerImage {
     }
 }
 
-/// ML approach 2: one estimate per marker, averaged; dead reckoning in between frames. With
+/// ML approach 2: one estimate per marker, averaged (weighted by the model's noise at each
+/// marker's distance where it has one); dead reckoning in between frames. With
 /// `flips`, the model is given each view's upright solution ([`Flips`]).
 pub struct MlPerMarker {
     pub model: Arc<Model>,
@@ -672,15 +706,46 @@ impl MlPerMarker {
 
     /// The per-marker estimates of one frame.
     pub fn per_marker(model: &Model, markers: &[MarkerPose]) -> Vec<Pose2> {
+        Self::answers(model, markers)
+            .into_iter()
+            .map(|(_, p)| p)
+            .collect()
+    }
+
+    /// Each marker's estimate with the marker's index in `markers`; a marker the model has no
+    /// answer for (NaN: `marker-ridge` never saw it) gives none.
+    fn answers(model: &Model, markers: &[MarkerPose]) -> Vec<(usize, Pose2)> {
         let feats: Vec<f64> = markers.iter().flat_map(approach2).collect();
         model
             .predict(&feats)
             .map(|p| {
                 p.into_iter()
-                    .map(|(x, y, th)| Pose2::new(x, y, wrap_angle(th.to_radians())))
+                    .enumerate()
+                    .filter(|(_, (x, y, th))| x.is_finite() && y.is_finite() && th.is_finite())
+                    .map(|(i, (x, y, th))| (i, Pose2::new(x, y, wrap_angle(th.to_radians()))))
                     .collect()
             })
             .unwrap_or_default()
+    }
+
+    /// The frame's estimate: the mean of its markers' estimates, each weighted by the inverse
+    /// of the model's position variance at that marker's distance where the model measured its
+    /// noise by distance (a near marker's estimate counts for more), else all alike.
+    fn estimate_of(model: &Model, markers: &[MarkerPose]) -> Option<Pose2> {
+        let answers = Self::answers(model, markers);
+        if model.header.noise_by_distance.is_none() {
+            return average(&answers.iter().map(|(_, p)| *p).collect::<Vec<_>>());
+        }
+        let weighted: Vec<(Pose2, f64)> = answers
+            .iter()
+            .map(|&(i, p)| {
+                let s = model
+                    .noise_at(DVec3::from(markers[i].tvec).length())
+                    .map_or(1.0, |s| s[0] * s[0] + s[1] * s[1]);
+                (p, 1.0 / s.max(1e-12))
+            })
+            .collect();
+        weighted_average(&weighted)
     }
 }
 
@@ -694,10 +759,7 @@ impl Localizer for MlPerMarker {
     fn update(&mut self, i: &TickInput) {
         self.held.advance(i.odometry);
         if let Some(markers) = i.markers
-            && let Some(avg) = average(&Self::per_marker(
-                &self.model,
-                &checked(&self.flips, markers),
-            ))
+            && let Some(avg) = Self::estimate_of(&self.model, &checked(&self.flips, markers))
         {
             self.held.set(avg);
         }
@@ -732,5 +794,30 @@ pub fn pose_error(estimate: &Pose2, truth: &Pose2) -> PoseError {
     PoseError {
         position: position_error(estimate, truth),
         heading_deg: wrap_angle(estimate.theta - truth.theta).to_degrees(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A near marker's estimate counts for more: weights 3 and 1 put the mean a quarter of the
+    /// way from the first to the second, in position and heading; equal weights are the plain
+    /// mean; nothing, or no weight, is no estimate.
+    #[test]
+    fn the_weighted_mean_leans_to_the_heavier_estimate() {
+        let a = Pose2::new(0.0, 0.0, 0.0);
+        let b = Pose2::new(0.4, -0.8, 0.4);
+        let m = weighted_average(&[(a, 3.0), (b, 1.0)]).unwrap();
+        assert!(
+            (m.x - 0.1).abs() < 1e-12 && (m.y + 0.2).abs() < 1e-12,
+            "{m:?}"
+        );
+        assert!(m.theta > 0.05 && m.theta < 0.15, "{m:?}");
+        let even = weighted_average(&[(a, 2.0), (b, 2.0)]).unwrap();
+        let plain = average(&[a, b]).unwrap();
+        assert!((even.x - plain.x).abs() < 1e-15 && (even.theta - plain.theta).abs() < 1e-15);
+        assert!(weighted_average(&[]).is_none());
+        assert!(weighted_average(&[(a, 0.0)]).is_none());
     }
 }

@@ -268,6 +268,60 @@ fn shard_poses(level: &LoadedLevel, spec: &Spec) -> Vec<(u64, Pose2)> {
         .collect()
 }
 
+/// What renders and reads a dataset's images: the level's scene with its parts at rest, and
+/// the Rust detector.
+struct Observer<'a> {
+    level: &'a LoadedLevel,
+    scene: crate::camera::scene::Scene,
+    parts: Vec<crate::camera::scene::PartBox>,
+    vision: Vision,
+}
+
+impl<'a> Observer<'a> {
+    fn new(level: &'a LoadedLevel) -> Self {
+        Self {
+            level,
+            scene: crate::field::render_scene(level),
+            parts: crate::field::parts_at_rest(level),
+            vision: Vision::new(
+                Backend::Rust,
+                level.dictionary,
+                crate::field::marker_sizes(&level.level),
+            ),
+        }
+    }
+
+    /// The image at `pose` as a dataset stores it, or `None` when it shows no marker.
+    fn image(&self, r: &mut Renderer, index: u64, pose: Pose2) -> Option<Image> {
+        let frame = r.render(&self.scene, &self.parts, &pose, &RenderOptions::default());
+        // The Rust backend cannot fail; an error would drop the image.
+        let obs = self
+            .vision
+            .observe(&frame_image(&frame), &self.level.camera)
+            .unwrap_or_default();
+        (!obs.is_empty()).then(|| {
+            Image {
+                index,
+                pose,
+                markers: obs.iter().map(MarkerPose::from).collect(),
+            }
+            .as_stored()
+        })
+    }
+}
+
+/// The images of `poses` as a dataset would store them (`None` where no marker shows), on the
+/// calling thread: what [`crate::model_store::key`] fingerprints the renderer and detector by.
+pub fn observe(level: &LoadedLevel, poses: &[Pose2]) -> Vec<Option<Image>> {
+    let o = Observer::new(level);
+    let mut r = Renderer::new(&level.camera);
+    poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| o.image(&mut r, i as u64, *p))
+        .collect()
+}
+
 /// Renders and detects each pose (rayon); the poses whose image shows no marker are dropped.
 /// `progress` gets `before` plus the images done so far.
 fn render_images(
@@ -276,36 +330,19 @@ fn render_images(
     before: u64,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Vec<Image> {
-    let scene = crate::field::render_scene(level);
-    let parts = crate::field::parts_at_rest(level);
-    let vision = Vision::new(
-        Backend::Rust,
-        level.dictionary,
-        crate::field::marker_sizes(&level.level),
-    );
+    let o = Observer::new(level);
     let done = std::sync::atomic::AtomicU64::new(0);
     let results: Vec<Option<Image>> = poses
         .par_iter()
         .map_init(
             || Renderer::new(&level.camera),
             |r, &(index, pose)| {
-                let frame = r.render(&scene, &parts, &pose, &RenderOptions::default());
-                // The Rust backend cannot fail; an error would drop the image.
-                let obs = vision
-                    .observe(&frame_image(&frame), &level.camera)
-                    .unwrap_or_default();
+                let image = o.image(r, index, pose);
                 let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 if d.is_multiple_of(64) {
                     progress(before + d);
                 }
-                (!obs.is_empty()).then(|| {
-                    Image {
-                        index,
-                        pose,
-                        markers: obs.iter().map(MarkerPose::from).collect(),
-                    }
-                    .as_stored()
-                })
+                image
             },
         )
         .collect();

@@ -9,6 +9,7 @@ pub mod extra;
 pub mod features;
 pub mod forest;
 pub mod knn;
+pub mod marker_ridge;
 pub mod metrics;
 pub mod mlp;
 pub mod model;
@@ -34,6 +35,13 @@ pub enum MlError {
         "trained for marker set {model}, but this level's is {level:016x}: retrain on this level"
     )]
     MarkerSet { model: String, level: u64 },
+    /// A model made from other inputs than the ones it is asked for (another level, camera,
+    /// renderer, detector or recipe: [`crate::model_store::key`]): make it again.
+    #[error(
+        "made from other inputs (key {model}; this level, camera, renderer, detector and \
+         recipe make {expected}): train it again"
+    )]
+    Inputs { model: String, expected: String },
     /// A dataset whose files do not belong together (another run's, cut short, other shards):
     /// generate it again.
     #[error("{0}")]
@@ -100,7 +108,11 @@ impl MlError {
     pub fn mended_by_making_again(&self) -> bool {
         matches!(
             self.cause(),
-            Self::Corrupt(_) | Self::Format { .. } | Self::MarkerSet { .. } | Self::Stale(_)
+            Self::Corrupt(_)
+                | Self::Format { .. }
+                | Self::MarkerSet { .. }
+                | Self::Inputs { .. }
+                | Self::Stale(_)
         ) || matches!(
             self,
             Self::Io {

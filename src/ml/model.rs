@@ -42,10 +42,11 @@ use super::dataset::Rows;
 use super::extra::{Branches, Kernel, Linear};
 use super::forest::{self, Forest, TrainData};
 use super::knn::Knn;
+use super::marker_ridge::MarkerRidge;
 use super::mlp::Mlp;
 use super::regressor::{
-    Boosted, Fit, GbFit, KnnFit, LassoFit, Mean, MeanFit, MlpFit, Predict, RfFit, RidgeFit, SvrFit,
-    TrainSet, TreeFit,
+    Boosted, Fit, GbFit, KnnFit, LassoFit, MarkerRidgeFit, Mean, MeanFit, MlpFit, Predict, RfFit,
+    RidgeFit, SvrFit, TrainSet, TreeFit,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -68,6 +69,9 @@ pub enum ModelKind {
     Tree,
     /// Beyond the paper: smartcore's ε-SVR (RBF kernel).
     Svr,
+    /// One ridge regression per marker id on the camera's pose in the marker's frame (ML
+    /// approach 2 only; [`super::marker_ridge`]): the default model's.
+    MarkerRidge,
 }
 
 impl ModelKind {
@@ -120,6 +124,7 @@ enum Regressor {
     Linear(Linear),
     Branches(Branches),
     Kernel(Kernel),
+    Markers(MarkerRidge),
 }
 
 /// The header line of a model file.
@@ -142,7 +147,32 @@ pub struct Header {
     /// The rows held out from training (`rafsim train --holdout`), which `eval` scores.
     #[serde(default)]
     pub holdout: Option<Holdout>,
+    /// An approach 2 model's noise by the camera-to-marker distance, measured on held-out rows
+    /// ([`Model::measure_noise_by_distance`]): what a filter should take as one view's noise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_by_distance: Option<Vec<NoiseBin>>,
+    /// The key of what the model was made from, where a store made it
+    /// ([`crate::model_store::key`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inputs: Option<String>,
 }
+
+/// The noise of an approach 2 model's predictions from markers up to `up_to` m away (and
+/// farther than the bin before): σ of x (m), y (m), θ (rad), robust (1.4826 × the median
+/// absolute residual), measured on `rows` held-out rows.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NoiseBin {
+    /// The bin's farthest distance (m); `None` for the last bin, open.
+    pub up_to: Option<f64>,
+    pub sigma: [f64; 3],
+    pub rows: usize,
+}
+
+/// The distance bins' upper edges (m); the last bin is open.
+/// (The frames' markers are 0.1–1.5 m away; the near bins are where docking happens.)
+pub const NOISE_BIN_EDGES: [f64; 9] = [0.2, 0.3, 0.4, 0.5, 0.6, 0.75, 0.9, 1.1, 1.4];
+/// Fewest held-out rows a bin is measured on; a bin with fewer takes the nearer bin's noise.
+const NOISE_BIN_MIN_ROWS: usize = 20;
 
 /// Which rows of which dataset a model was not trained on: the split is
 /// `dataset::split_percent(rows, seed, percent)`, its held-out indices hashed to check it.
@@ -280,6 +310,7 @@ impl Regressor {
             ModelKind::Lasso => each(LassoFit, &data, seed, Regressor::Linear),
             ModelKind::Tree => each(TreeFit, &data, seed, Regressor::Branches),
             ModelKind::Svr => each(SvrFit, &data, seed, Regressor::Kernel),
+            ModelKind::MarkerRidge => each(MarkerRidgeFit, &data, seed, Regressor::Markers),
         }
     }
 
@@ -294,6 +325,7 @@ impl Regressor {
             Regressor::Linear(l) => l,
             Regressor::Branches(t) => t,
             Regressor::Kernel(k) => k,
+            Regressor::Markers(m) => m,
         }
     }
 
@@ -438,6 +470,8 @@ impl Model {
                 checksum: String::new(),
                 residual_sigma: None,
                 holdout: None,
+                noise_by_distance: None,
+                inputs: None,
             },
             targets,
         }
@@ -504,7 +538,8 @@ impl Model {
             .collect())
     }
 
-    /// Measures the RMS residuals on held-out rows and records them in the header.
+    /// Measures the RMS residuals on held-out rows (those it has an answer for) and records
+    /// them in the header.
     pub fn measure_residuals(&mut self, rows: &Rows) -> Result<[f64; 3], MlError> {
         let pred = self.predict(&rows.features)?;
         if pred.len() != rows.len() {
@@ -514,9 +549,18 @@ impl Model {
                 rows.len()
             )));
         }
-        let n = pred.len().max(1) as f64;
+        // Rows the model has no answer for (NaN: a marker `marker-ridge` never saw) are left
+        // out; the localizers drop them too.
+        let answered = |p: &&(f64, f64, f64)| p.0.is_finite() && p.1.is_finite() && p.2.is_finite();
+        let n = pred.iter().filter(answered).count();
+        if n == 0 && !pred.is_empty() {
+            return Err(MlError::Shape(
+                "the model answers none of the held-out rows (their markers have no model)".into(),
+            ));
+        }
+        let n = n.max(1) as f64;
         let mut sq = [0.0; 3];
-        for (i, p) in pred.iter().enumerate() {
+        for (i, p) in pred.iter().enumerate().filter(|(_, p)| answered(p)) {
             sq[0] += (p.0 - rows.x[i]).powi(2);
             sq[1] += (p.1 - rows.y[i]).powi(2);
             let dth = ((p.2 - rows.theta_deg[i] + 180.0).rem_euclid(360.0) - 180.0).to_radians();
@@ -525,6 +569,89 @@ impl Model {
         let sigma = sq.map(|s| (s / n).sqrt());
         self.header.residual_sigma = Some(sigma);
         Ok(sigma)
+    }
+
+    /// Measures an approach 2 model's noise by the camera-to-marker distance on held-out rows
+    /// and records it in the header ([`NoiseBin`]): robust σ per bin of [`NOISE_BIN_EDGES`],
+    /// never less than a nearer bin's (a farther view is no better), a bin with fewer than 20
+    /// rows taking the nearer bin's. Rows the model has no answer for (NaN) are left out.
+    pub fn measure_noise_by_distance(&mut self, rows: &Rows) -> Result<Vec<NoiseBin>, MlError> {
+        if self.header.approach != Approach::PerMarker {
+            return Err(MlError::Shape(
+                "noise by distance is measured for ML approach 2's models".into(),
+            ));
+        }
+        let pred = self.predict(&rows.features)?;
+        let d = rows.width;
+        let mut bins: Vec<[Vec<f64>; 3]> = vec![Default::default(); NOISE_BIN_EDGES.len() + 1];
+        for (i, p) in pred.iter().enumerate() {
+            if !(p.0.is_finite() && p.1.is_finite() && p.2.is_finite()) {
+                continue;
+            }
+            let dist = super::marker_ridge::distance(&rows.features[i * d..(i + 1) * d]);
+            let b = NOISE_BIN_EDGES.partition_point(|&e| e < dist);
+            let dth = ((p.2 - rows.theta_deg[i] + 180.0).rem_euclid(360.0) - 180.0).to_radians();
+            for (k, r) in [p.0 - rows.x[i], p.1 - rows.y[i], dth]
+                .into_iter()
+                .enumerate()
+            {
+                bins[b][k].push(r.abs());
+            }
+        }
+        let mut out = Vec::with_capacity(bins.len());
+        let mut last: Option<[f64; 3]> = None;
+        for (b, mut res) in bins.into_iter().enumerate() {
+            let n = res[0].len();
+            let measured = (n >= NOISE_BIN_MIN_ROWS).then(|| {
+                std::array::from_fn(|k| {
+                    res[k].sort_by(f64::total_cmp);
+                    1.4826 * res[k][n / 2]
+                })
+            });
+            let sigma: [f64; 3] = match (measured, last) {
+                (Some(m), Some(l)) => std::array::from_fn(|k| f64::max(m[k], l[k])),
+                (Some(m), None) => m,
+                (None, Some(l)) => l,
+                (None, None) => continue,
+            };
+            last = Some(sigma);
+            out.push(NoiseBin {
+                up_to: NOISE_BIN_EDGES.get(b).copied(),
+                sigma,
+                rows: n,
+            });
+        }
+        if out.is_empty() {
+            return Err(MlError::Shape(format!(
+                "too few held-out rows with predictions to measure the noise by distance \
+                 ({NOISE_BIN_MIN_ROWS} a bin)"
+            )));
+        }
+        // Nearer than the first measured bin: that bin's noise (`noise_at` finds it first).
+        self.header.noise_by_distance = Some(out.clone());
+        Ok(out)
+    }
+
+    /// Whether this model was made from the inputs whose key is `expected`: an error naming
+    /// both keys if it was made from others, or from unknown ones (no key recorded).
+    pub fn check_inputs(&self, expected: &str) -> Result<(), MlError> {
+        match &self.header.inputs {
+            Some(k) if k == expected => Ok(()),
+            other => Err(MlError::Inputs {
+                model: other.clone().unwrap_or_else(|| "none".into()),
+                expected: expected.into(),
+            }),
+        }
+    }
+
+    /// The noise of a prediction from a marker `distance` m away, if measured
+    /// ([`Model::measure_noise_by_distance`]).
+    pub fn noise_at(&self, distance: f64) -> Option<[f64; 3]> {
+        let bins = self.header.noise_by_distance.as_ref()?;
+        bins.iter()
+            .find(|b| b.up_to.is_none_or(|u| distance <= u))
+            .or(bins.last())
+            .map(|b| b.sigma)
     }
 
     /// Writes the model file atomically.
@@ -612,6 +739,21 @@ impl Model {
         for r in &targets {
             r.check(header.n_features)?;
         }
+        if let Some(bins) = &header.noise_by_distance {
+            let edges: Vec<f64> = bins.iter().filter_map(|b| b.up_to).collect();
+            let sound = !bins.is_empty()
+                && bins
+                    .iter()
+                    .all(|b| b.sigma.iter().all(|s| s.is_finite() && *s >= 0.0))
+                && edges.iter().all(|e| e.is_finite())
+                && edges.windows(2).all(|w| w[0] < w[1])
+                && bins[..bins.len() - 1].iter().all(|b| b.up_to.is_some());
+            if !sound {
+                return Err(MlError::Corrupt(
+                    "a noise-by-distance table out of order or with a non-finite value".into(),
+                ));
+            }
+        }
         Ok(Model { header, targets })
     }
 }
@@ -655,6 +797,71 @@ mod tests {
             let e = Model::from_bytes(changed.as_bytes(), None).unwrap_err();
             assert!(e.to_string().contains("corrupted"), "{from}: {e}");
         }
+    }
+
+    /// Noise by distance: measured per bin on held-out rows (here the baseline's residuals,
+    /// which grow with the rows' distance), never smaller farther out, found by distance, kept
+    /// in the file; a table out of order is refused even with a good checksum.
+    #[test]
+    fn the_noise_by_distance_is_measured_per_bin_and_kept_in_the_file() {
+        let mut rows = Rows {
+            width: 7,
+            ..Rows::default()
+        };
+        for i in 0..400 {
+            let d = 0.15 + 0.003 * f64::from(i);
+            // A marker `d` m straight ahead; the truth strays from the mean by up to d².
+            let wobble = d * d * if i % 2 == 0 { 1.0 } else { -1.0 };
+            rows.features.extend([3.0, 0.0, 0.0, 0.0, 0.0, 0.0, d]);
+            rows.x.push(wobble);
+            rows.y.push(0.0);
+            rows.theta_deg.push(0.0);
+        }
+        let mut m = Model::train(
+            &TrainParams::new(ModelKind::Baseline, Approach::PerMarker),
+            &rows,
+        )
+        .unwrap();
+        let bins = m.measure_noise_by_distance(&rows).unwrap();
+        assert!(bins.len() >= 6, "{bins:?}");
+        assert!(
+            bins.windows(2).all(|w| w[0].sigma[0] <= w[1].sigma[0]),
+            "{bins:?}"
+        );
+        let near = m.noise_at(0.2).unwrap()[0];
+        let far = m.noise_at(1.3).unwrap()[0];
+        assert!(far > 10.0 * near, "{near} vs {far}");
+        assert_eq!(m.noise_at(9.0), bins.last().map(|b| b.sigma));
+        let dir = crate::io::TempDir::new().unwrap();
+        let path = dir.path().join("noise.model");
+        m.save(&path).unwrap();
+        assert_eq!(
+            Model::load(&path, None).unwrap().header.noise_by_distance,
+            Some(bins.clone())
+        );
+        let mut swapped = bins;
+        swapped.swap(0, 1);
+        m.header.noise_by_distance = Some(swapped);
+        m.save(&path).unwrap();
+        let e = Model::load(&path, None).unwrap_err().to_string();
+        assert!(e.contains("noise-by-distance table out of order"), "{e}");
+    }
+
+    /// A model knows the key of what it was made from; asked for another, or made by no store
+    /// (no key), it says both keys.
+    #[test]
+    fn a_model_made_from_other_inputs_is_said_to_be() {
+        let (mut m, _) = tiny();
+        let e = m.check_inputs("00000000000000aa").unwrap_err();
+        assert!(e.to_string().contains("key none;"), "{e}");
+        assert!(e.mended_by_making_again());
+        m.header.inputs = Some("00000000000000bb".into());
+        let e = m.check_inputs("00000000000000aa").unwrap_err().to_string();
+        assert!(
+            e.contains("key 00000000000000bb;") && e.contains("make 00000000000000aa)"),
+            "{e}"
+        );
+        m.check_inputs("00000000000000bb").unwrap();
     }
 
     #[test]

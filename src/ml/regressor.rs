@@ -14,6 +14,7 @@ use super::MlError;
 use super::extra::{Branches, Kernel, Linear};
 use super::forest::{self, Forest, TrainData, Tree};
 use super::knn::Knn;
+use super::marker_ridge::MarkerRidge;
 use super::mlp::Mlp;
 
 /// What every regressor is trained on: `x`, rows of `d` features, and the target columns `ys`
@@ -364,5 +365,26 @@ mod tests {
             run(SvrFit, &data),
         ];
         assert_eq!(kinds, [2; 9], "every kind predicts both targets");
+    }
+}
+
+/// One ridge regression per marker id, on the camera's pose in its frame
+/// ([`super::marker_ridge`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MarkerRidgeFit;
+
+impl Fit for MarkerRidgeFit {
+    type Object = MarkerRidge;
+    fn fit(&self, data: &TrainSet, seed: u64) -> Result<Vec<MarkerRidge>, MlError> {
+        per_target(data, seed, |y, _| MarkerRidge::fit(data.x, data.d, y))
+    }
+}
+
+impl Predict for MarkerRidge {
+    fn predict(&self, x: &[f64], d: usize) -> Vec<Vec<f64>> {
+        vec![MarkerRidge::predict(self, x, d)]
+    }
+    fn check(&self, n_features: usize) -> Result<(), MlError> {
+        MarkerRidge::check(self, n_features)
     }
 }

@@ -5,8 +5,9 @@
 //! window and the tests each hold a store and hand its models on.
 //!
 //! The default model's recipe (what it is trained on, and why) is [`recipe`]; the store keys its
-//! file by what the model was made from ([`default_key`]).
+//! file by what the model was made from ([`key`]).
 
+pub mod key;
 pub mod recipe;
 
 use std::ffi::OsString;
@@ -17,20 +18,20 @@ use crate::ml::MlError;
 use crate::ml::model::Model;
 pub use recipe::{ML2_DEFAULT, Ml2Training, train_ml2};
 
-/// The default model's file name for `level`: the recipe's version, the level's marker-set hash
-/// and the camera (a model is never used with markers or a camera it was not made for). v11:
-/// the frames drawn by the analytic-coverage rasteriser (issue 26); v12: trained with
-/// `math::det`'s sines (the same model on a fresh machine as the golden hashes were made with).
-pub fn default_key(level: &LoadedLevel) -> String {
-    let cam = &level.camera;
-    format!(
-        "ml2-knn-sincos-v12-{:016x}-{}-{}x{}-{:.1}.model",
-        level.marker_set_hash(),
-        cam.name,
-        cam.width,
-        cam.height,
-        cam.fx
-    )
+/// The default model's file name for `level`: its kind and [`key::key`], the hash of everything
+/// it depends on (the level, the camera, the renderer and the detector by what they make, the
+/// recipe), so a model is never used with inputs it was not made from.
+pub fn default_file_name(level: &LoadedLevel) -> String {
+    default_file_name_for(&key::key(level, &ML2_DEFAULT))
+}
+
+/// The default model's file name for the key `key`.
+fn default_file_name_for(key: &str) -> String {
+    let kind = clap::ValueEnum::to_possible_value(&ML2_DEFAULT.kind).map_or_else(
+        || format!("{:?}", ML2_DEFAULT.kind),
+        |v| v.get_name().to_string(),
+    );
+    format!("ml2-{kind}-{key}.model")
 }
 
 /// A folder of model files: the default ML model is read from it, or trained and saved there at
@@ -73,8 +74,14 @@ impl ModelStore {
     /// The default ML approach 2 model for `level` ([`recipe`]), training it first if this store
     /// has none yet (a progress bar on the terminal; `log` tells the user what happens).
     pub fn default_ml2(&self, level: &LoadedLevel, log: &dyn Fn(&str)) -> Result<Model, MlError> {
-        let path = self.dir.join(default_key(level));
-        match Model::load(&path, Some(level.marker_set_hash())) {
+        let key = key::key(level, &ML2_DEFAULT);
+        let path = self.dir.join(default_file_name_for(&key));
+        let read = |path: &Path| {
+            let m = Model::load(path, Some(level.marker_set_hash()))?;
+            m.check_inputs(&key).map_err(|e| e.in_file(path))?;
+            Ok::<_, MlError>(m)
+        };
+        match read(&path) {
             Ok(m) => return Ok(m),
             Err(MlError::Io {
                 kind: std::io::ErrorKind::NotFound,
@@ -83,7 +90,7 @@ impl ModelStore {
                 "training the default ML model (first use; cached as {})",
                 path.display()
             )),
-            // Another format, another level's markers, a damaged file: train it again.
+            // Another format, other inputs, a damaged file: train it again.
             Err(e) if e.mended_by_making_again() => {
                 log(&format!("{e}: training the default ML model again"))
             }
@@ -101,13 +108,23 @@ impl ModelStore {
             bar.set_position((f * 1000.0) as u64);
         });
         bar.finish_and_clear();
-        let (m, rows, train) = trained?;
+        let (mut m, rows, train) = trained?;
+        m.header.inputs = Some(key.clone());
         let sigma = m.header.residual_sigma.unwrap_or_default();
+        // The noise near (docking) and far, beside the RMS that a few far views rule.
+        let noise = |d: f64| {
+            m.noise_at(d).map_or(String::new(), |s| {
+                format!(", {:.1} mm at {d} m", 1e3 * s[0].max(s[1]))
+            })
+        };
         log(&format!(
-            "default ML model: held-out RMS error {:.1} mm, {:.1} mm, {:.1} deg",
+            "default ML model: held-out RMS error {:.1} mm, {:.1} mm, {:.1} deg; noise by \
+             distance{}{}",
             sigma[0] * 1e3,
             sigma[1] * 1e3,
-            sigma[2].to_degrees()
+            sigma[2].to_degrees(),
+            noise(0.3),
+            noise(1.0)
         ));
         std::fs::create_dir_all(&self.dir).map_err(|e| MlError::io(&self.dir, &e, &e))?;
         m.save(&path)?;
@@ -116,7 +133,7 @@ impl ModelStore {
             m.header.train_seconds,
             started.elapsed().as_secs_f64()
         ));
-        Model::load(&path, Some(level.marker_set_hash()))
+        read(&path)
     }
 }
 
@@ -165,7 +182,7 @@ mod tests {
         .unwrap();
         let dir = crate::io::TempDir::new().unwrap();
         let store = ModelStore::at(dir.path());
-        let entry = dir.path().join(default_key(&level));
+        let entry = dir.path().join(default_file_name(&level));
         std::fs::create_dir_all(&entry).unwrap();
         let said = std::cell::RefCell::new(Vec::new());
         let e = store

@@ -1,20 +1,25 @@
 //! The default ML model's recipe: what [`super::ModelStore`] trains at first use, so the ML
 //! localizers work on the first run without shipping a model in git (a shipped file would go
-//! stale with every change to the renderer, the detector or the level; the store's file name
-//! names what it was made from).
+//! stale with every change to the renderer, the detector or the level; the store's file is named
+//! by the hash of everything it was made from, [`super::key`]).
 //!
-//! ML approach 2 (per marker), k-nearest neighbours, θ by (sin, cos), on 85 % of dataset A at
-//! 10 cm × 63 headings of the given level (each view's IPPE flip resolved, as the localizers
-//! resolve it at run time: [`crate::localization::flips`]), its residuals measured on the other 15 % (the fused
-//! EKF's noise). About 50 s on 2 cores, nearly all of it rendering the dataset (a progress bar
-//! shows it); 3.7 MB, cached by the store, keyed by the level's marker-set hash and the camera.
+//! ML approach 2 (per marker), `marker-ridge` ([`crate::ml::marker_ridge`]: for each marker id, a
+//! robust weighted linear model on the camera's pose in that marker's frame), θ by (sin, cos), on
+//! 85 % of dataset A at 10 cm × 63 headings of the given level (each view's IPPE flip resolved,
+//! as the localizers resolve it at run time: [`crate::localization::flips`]); on the other 15 %
+//! its residuals are measured, overall and by the camera-to-marker distance
+//! ([`Model::measure_noise_by_distance`]: the noise the fused EKF takes for each view, and the
+//! weights of ML approach 2's mean). 7–8 s on 2 cores, nearly all of it rendering the dataset (a
+//! progress bar shows it); 60 kB.
 //!
-//! Why these: measured on the README's tour (`rafsim drive … --route levels/routes/tour.ron
-//! --localize …`, docs/results/README.md has the table), the heading step matters more than the
-//! grid step — 10 cm × 16 headings gave ML approach 2 a 94 mm mean error, 10 cm × 63 gave 29 mm
-//! (RF) and 27 mm (KNN), 5 cm × 16 (as many rows as 10 cm × 63) 61 mm — and at 10 cm × 63 the
-//! KNN model is a tenth of the forest's size (3.7 against 31 MB) and fuses better (16 against
-//! 20 mm mean error in the EKF, both with the EKF's position noise of the time).
+//! Why these (docs/results/README.md, "The default model", has the candidates' table, chosen on
+//! a held-out route and on match seeds apart from the shipped one): the KNN model of before, on
+//! the same dataset, was 30 mm off at the median where the robot docks (it must be within 12 mm)
+//! and its autopilot scored 2/4, 2/6, 0/8; the random forest did worse. With `marker-ridge` and
+//! its noise by distance the autopilot reaches the maximum of rounds 1–3 on every seed tried,
+//! on ML approach 2 alone and fused in the EKF; with one σ for every view the fused EKF lost a
+//! part on one seed of round 2. A quarter of the dataset (20 cm × 32 headings) also drives to the
+//! maximum; 10 cm × 63 was kept for its smaller errors per view.
 
 use crate::level::LoadedLevel;
 use crate::localization::flips::{Flips, resolve_images};
@@ -31,11 +36,11 @@ pub struct Ml2Training {
     pub kind: ModelKind,
 }
 
-/// The default model's: 10 cm × 63 headings, k-nearest neighbours (see the module's doc).
+/// The default model's: 10 cm × 63 headings, `marker-ridge` (see the module's doc).
 pub const ML2_DEFAULT: Ml2Training = Ml2Training {
     grid: 0.10,
     headings: 63,
-    kind: ModelKind::Knn,
+    kind: ModelKind::MarkerRidge,
 };
 
 /// Trains an ML approach 2 model on dataset A of `level` as `how` says: 85 % of the rows, its
@@ -66,5 +71,11 @@ pub fn train_ml2(
         .marker_set_hash(level.marker_set_hash());
     let mut m = Model::train(&params, &rows.subset(&train))?;
     m.measure_residuals(&rows.subset(&test))?;
+    // Its noise by distance, which the fused EKF weighs each view by; a dataset too coarse
+    // to measure it (fewer than 20 held-out views a bin) keeps the one σ above.
+    match m.measure_noise_by_distance(&rows.subset(&test)) {
+        Ok(_) | Err(MlError::Shape(_)) => {}
+        Err(e) => return Err(e),
+    }
     Ok((m, rows.len(), train.len()))
 }

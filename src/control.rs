@@ -78,7 +78,8 @@ pub struct ProgramReport {
     /// Whether the simulation ran in real time, the last command holding until the next came
     /// (`--speed`), instead of waiting for each answer (lock-step).
     pub real_time: bool,
-    /// The control period (s): the scenario's, or `--control-period`.
+    /// The control period (s) in use: the scenario's or `--control-period`'s, in whole ticks
+    /// (the hello's).
     pub control_period: f64,
     /// Real time only: the periods that passed with the program's answer still to come.
     pub late: u64,

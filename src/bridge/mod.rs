@@ -157,6 +157,8 @@ pub struct Bridge {
     clamped: u64,
     failure: Option<String>,
     done: bool,
+    /// The control period in use (s): the one asked for, rounded to whole ticks at the hello.
+    period: f64,
 }
 
 impl Bridge {
@@ -192,6 +194,7 @@ impl Bridge {
             clamped: 0,
             failure,
             done: false,
+            period: options.period,
         }
     }
 
@@ -232,11 +235,12 @@ impl Bridge {
     fn handshake(&mut self, input: &ControlInput) -> Result<(), String> {
         let tick_hz = (1.0 / input.dt).round() as u32;
         let camera_hz = input.camera_hz;
+        self.period = self.period_ticks(input.dt) as f64 * input.dt;
         let hello = SimHello::new(
             &self.level,
             input.robot,
             self.attempt,
-            self.period_ticks(input.dt) as f64 * input.dt,
+            self.period,
             tick_hz,
             camera_hz,
         );
@@ -457,7 +461,7 @@ impl Controller for Bridge {
             round_trip_ms_mean: self.round_trip.0 / self.periods.max(1) as f64,
             round_trip_ms_max: self.round_trip.1,
             real_time: self.options.real_time,
-            control_period: self.options.period,
+            control_period: self.period,
             late: self.late,
             clamped: self.clamped,
             failure: self.failure.clone(),

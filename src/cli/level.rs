@@ -24,10 +24,14 @@ pub fn run(c: LevelCommand) -> CliResult {
         LevelCommand::Model { file, out } => {
             let l = load_level(&file)?;
             let store = crate::model_store::ModelStore::user();
-            store
+            let model = store
                 .default_ml2(&l, &|s| eprintln!("{s}"))
                 .map_err(|e| CliError::failed(e.to_string()))?;
-            let from = store.dir().join(crate::model_store::default_file_name(&l));
+            // The file the store read or wrote: named by the key the model records.
+            let key = model.header.inputs.unwrap_or_default();
+            let from = store
+                .dir()
+                .join(crate::model_store::default_file_name_for(&key));
             let bytes = std::fs::read(&from)
                 .map_err(|e| CliError::failed(format!("{}: {e}", from.display())))?;
             crate::io::write_atomic(&out, &bytes)

@@ -743,9 +743,12 @@ pub fn per_marker(ds: &[Image], keep: &dyn Fn(u32) -> bool) -> Rows {
     rows
 }
 
+/// The paper's share of rows held out (%).
+pub const HELD_OUT_PERCENT: u32 = 15;
+
 /// 85/15 random split of indices, seeded.
 pub fn split(n: usize, seed: u64) -> (Vec<usize>, Vec<usize>) {
-    split_percent(n, seed, 15)
+    split_percent(n, seed, HELD_OUT_PERCENT)
 }
 
 /// [`split`] holding out `percent` % (0–99) instead of the paper's 15 %.

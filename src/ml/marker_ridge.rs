@@ -14,8 +14,8 @@
 //! How it is fitted: the views of one marker are anything but equally good — a pose from a
 //! square's corners degrades with the square of the distance, and a few far views are IPPE's
 //! other solution or worse, metres off — and an ordinary least-squares fit is ruled by them
-//! (measured on a held-out route: 4.9 mm median error within 0.3 m of the marker, against
-//! 1.0 mm fitted on the near views alone; docs/results/README.md). So the fit is weighted,
+//! (measured on a held-out route: 4.9 mm median error within 0.3 m of the marker unweighted,
+//! 1.3 mm weighted and robust; docs/results/README.md). So the fit is weighted,
 //! each view by `1 / (σ₀ + σ₁ d²)²` for its distance `d` (the prior form, [`SIGMA0`],
 //! [`SIGMA1`]), and robust: iteratively reweighted least squares with Tukey's bisquare on the
 //! residuals scaled by their median absolute deviation ([`IRLS_STEPS`] steps), the textbook
@@ -50,7 +50,7 @@ pub const SIGMA1: f64 = 0.02;
 /// Reweighting steps after the first weighted fit.
 pub const IRLS_STEPS: usize = 4;
 /// Tukey's bisquare constant (95 % efficiency under normal noise).
-const TUKEY_C: f64 = 4.685;
+pub const TUKEY_C: f64 = 4.685;
 
 /// The camera's pose in the marker's frame from approach 2's row `(id, rvec, tvec)`: `−Rᵀt`,
 /// then `Rᵀ` (glam is column-major: `Rᵀ`'s row `i` is `R`'s column `i`).
@@ -306,12 +306,7 @@ mod tests {
 
     /// A robot on the floor at (x, y, θ) seeing a marker at `p_wm`, `r_wm` through a camera
     /// mounted at `p_rc`, `r_rc`: approach 2's row.
-    fn view(
-        id: u32,
-        pose: (f64, f64, f64),
-        marker: (DVec3, DMat3),
-        mount: (DVec3, DMat3),
-    ) -> Vec<f64> {
+    fn view(id: u32, pose: (f64, f64, f64), marker: Pose3, mount: Pose3) -> Vec<f64> {
         let (x, y, th) = pose;
         let r_wr = det::rot_z(th);
         let p_wr = DVec3::new(x, y, 0.0);
@@ -324,11 +319,12 @@ mod tests {
         vec![f64::from(id), rv.x, rv.y, rv.z, t.x, t.y, t.z]
     }
 
-    /// Noise-free views of two markers from a grid of poses: the per-marker fit is exact where
-    /// it was trained and between, to well under a millimetre; an id it never saw gives NaN.
-    #[test]
-    fn it_is_exact_on_noise_free_views_and_nan_for_an_unseen_marker() {
-        // A camera looking forward along the robot's x, 0.2 m up (camera z forward, y down).
+    /// A position and a rotation.
+    type Pose3 = (DVec3, DMat3);
+
+    /// A camera looking forward along the robot's x, 0.2 m up (camera z forward, y down), and
+    /// two wall markers: 7 facing −x at x = 1.5, 9 facing +y at y = −0.8.
+    fn scene() -> (Pose3, [(u32, Pose3); 2]) {
         let mount = (
             DVec3::new(0.05, 0.0, 0.2),
             DMat3::from_cols(
@@ -337,27 +333,28 @@ mod tests {
                 DVec3::X,
             ),
         );
-        // A wall marker facing −x at x = 1.5, and one facing +y at y = −0.8.
-        let facing = |n: DVec3| {
-            // Marker z out of the wall (towards the robot), y up.
-            let z = n;
-            let y = DVec3::Z;
-            DMat3::from_cols(y.cross(z), y, z)
-        };
+        // Marker z out of the wall (towards the robot), y up.
+        let facing = |z: DVec3| DMat3::from_cols(DVec3::Z.cross(z), DVec3::Z, z);
         let markers = [
             (7u32, (DVec3::new(1.5, 0.1, 0.1), facing(-DVec3::X))),
             (9u32, (DVec3::new(0.2, -0.8, 0.1), facing(DVec3::Y))),
         ];
+        (mount, markers)
+    }
+
+    /// Views of each marker from a grid of poses facing it: the rows, and the targets x and
+    /// sin θ.
+    fn grid(mount: (DVec3, DMat3), markers: &[(u32, (DVec3, DMat3))]) -> (Vec<f64>, [Vec<f64>; 2]) {
         let mut x = Vec::new();
         let mut ys: [Vec<f64>; 2] = Default::default();
-        for &(id, m) in &markers {
+        for &(id, m) in markers {
+            let th = if id == 7 {
+                0.0
+            } else {
+                -std::f64::consts::FRAC_PI_2
+            };
             for i in 0..8 {
                 for j in 0..8 {
-                    let th = if id == 7 {
-                        0.0
-                    } else {
-                        -std::f64::consts::FRAC_PI_2
-                    };
                     for k in -3..=3 {
                         let pose = (
                             0.1 * f64::from(i),
@@ -371,6 +368,16 @@ mod tests {
                 }
             }
         }
+        (x, ys)
+    }
+
+    /// Noise-free views of two markers from a grid of poses: the per-marker fit is exact where
+    /// it was trained and between (to 0.1 mm, and 10⁻⁴ in sin θ, at a pose off the grid); an
+    /// id it never saw gives NaN; approach 1's rows are refused.
+    #[test]
+    fn it_is_exact_on_noise_free_views_and_nan_for_an_unseen_marker() {
+        let (mount, markers) = scene();
+        let (x, ys) = grid(mount, &markers);
         let fx = MarkerRidge::fit(&x, 7, &ys[0]).unwrap();
         let fs = MarkerRidge::fit(&x, 7, &ys[1]).unwrap();
         assert_eq!(fx.ids(), &[7, 9]);
@@ -381,9 +388,9 @@ mod tests {
             let row = view(id, pose, m, mount);
             let px = fx.predict(&row, 7)[0];
             let ps = fs.predict(&row, 7)[0];
-            assert!((px - pose.0).abs() < 2e-3, "{id}: x {px} vs {}", pose.0);
+            assert!((px - pose.0).abs() < 1e-4, "{id}: x {px} vs {}", pose.0);
             assert!(
-                (ps - th.det_sin()).abs() < 5e-3,
+                (ps - th.det_sin()).abs() < 1e-4,
                 "{id}: sin {ps} vs {}",
                 th.det_sin()
             );
@@ -391,7 +398,38 @@ mod tests {
         let mut unseen = view(7, (0.3, 0.0, 0.0), markers[0].1, mount);
         unseen[0] = 11.0;
         assert!(fx.predict(&unseen, 7)[0].is_nan());
-        // Approach 1's rows are refused, not fitted.
         assert!(MarkerRidge::fit(&x[..14], 14, &ys[0][..1]).is_err());
+    }
+
+    /// One view in ten metres off (as a flipped IPPE solution would put it): the robust fit
+    /// sets them aside and stays within a millimetre, where least squares on the same rows
+    /// (the first, unweighted fit) is pulled centimetres off.
+    #[test]
+    fn views_metres_off_do_not_pull_the_fit() {
+        let (mount, markers) = scene();
+        let (x, mut ys) = grid(mount, &markers[..1]);
+        for (i, y) in ys[0].iter_mut().enumerate() {
+            if i % 10 == 3 {
+                *y += if i % 20 == 3 { 1.5 } else { -0.8 };
+            }
+        }
+        let robust = MarkerRidge::fit(&x, 7, &ys[0]).unwrap();
+        let feats: Vec<[f64; MARKER_FEATURES]> = x.chunks(7).map(camera_in_marker).collect();
+        let d: Vec<f64> = x.chunks(7).map(distance).collect();
+        let mean: Vec<f64> = (0..MARKER_FEATURES)
+            .map(|j| feats.iter().map(|f| f[j]).sum::<f64>() / feats.len() as f64)
+            .collect();
+        let scale = vec![1.0; MARKER_FEATURES];
+        let plain = Affine::solve(&mean, &scale, &feats, &ys[0], &vec![1.0; d.len()]).unwrap();
+        let pose = (0.37, -0.12, 0.03);
+        let row = view(7, pose, markers[0].1, mount);
+        let r = robust.predict(&row, 7)[0];
+        let p = plain.eval(&camera_in_marker(&row));
+        assert!((r - pose.0).abs() < 1e-3, "robust: {r} vs {}", pose.0);
+        assert!(
+            (p - pose.0).abs() > 1e-2,
+            "least squares: {p} vs {}",
+            pose.0
+        );
     }
 }

@@ -158,13 +158,15 @@ pub struct Header {
 }
 
 /// The noise of an approach 2 model's predictions from markers up to `up_to` m away (and
-/// farther than the bin before): σ of x (m), y (m), θ (rad), robust (1.4826 × the median
+/// farther than the bin before): σ of x (m), y (m), θ (rad), robust ([`MAD_TO_SIGMA`] × the median
 /// absolute residual), measured on `rows` held-out rows.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct NoiseBin {
     /// The bin's farthest distance (m); `None` for the last bin, open.
     pub up_to: Option<f64>,
     pub sigma: [f64; 3],
+    /// The held-out rows σ was measured on; 0 for a bin with too few, which took the nearer
+    /// bin's σ.
     pub rows: usize,
 }
 
@@ -172,7 +174,9 @@ pub struct NoiseBin {
 /// (The frames' markers are 0.1–1.5 m away; the near bins are where docking happens.)
 pub const NOISE_BIN_EDGES: [f64; 9] = [0.2, 0.3, 0.4, 0.5, 0.6, 0.75, 0.9, 1.1, 1.4];
 /// Fewest held-out rows a bin is measured on; a bin with fewer takes the nearer bin's noise.
-const NOISE_BIN_MIN_ROWS: usize = 20;
+pub const NOISE_BIN_MIN_ROWS: usize = 20;
+/// σ of normal noise over its median absolute value.
+pub const MAD_TO_SIGMA: f64 = 1.4826;
 
 /// Which rows of which dataset a model was not trained on: the split is
 /// `dataset::split_percent(rows, seed, percent)`, its held-out indices hashed to check it.
@@ -222,6 +226,50 @@ fn blanked(line: &str, sum: &str) -> Option<String> {
     let field = format!("\"checksum\":\"{sum}\"");
     (line.matches(&field).count() == 1)
         .then(|| line.replacen(&field, &format!("\"checksum\":\"{BLANK_CHECKSUM}\""), 1))
+}
+
+/// A noise-by-distance table a filter can take: an approach 2 model's, at least one bin, each
+/// σ finite and positive and never smaller than a nearer bin's, the far edges positive and
+/// ascending, only the last bin open. The error names the first bin at fault.
+fn check_noise_table(bins: &[NoiseBin], approach: Approach) -> Result<(), MlError> {
+    let bad = |i: usize, what: &str| {
+        Err(MlError::Corrupt(format!(
+            "noise-by-distance table, bin {i}: {what}"
+        )))
+    };
+    if approach != Approach::PerMarker {
+        return bad(0, "only ML approach 2's models have one");
+    }
+    if bins.is_empty() {
+        return bad(0, "no bins");
+    }
+    for (i, b) in bins.iter().enumerate() {
+        if !b.sigma.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return bad(i, &format!("σ {:?} is not positive and finite", b.sigma));
+        }
+        match b.up_to {
+            None if i + 1 < bins.len() => return bad(i, "open, but not the last"),
+            Some(e) if !(e.is_finite() && e > 0.0) => {
+                return bad(i, &format!("far edge {e} m"));
+            }
+            _ => {}
+        }
+        if i > 0 {
+            let a = &bins[i - 1];
+            if let (Some(p), Some(e)) = (a.up_to, b.up_to)
+                && e <= p
+            {
+                return bad(
+                    i,
+                    &format!("far edge {e} m not beyond the bin before's {p} m"),
+                );
+            }
+            if (0..3).any(|k| b.sigma[k] < a.sigma[k]) {
+                return bad(i, "σ smaller than the nearer bin's");
+            }
+        }
+    }
+    Ok(())
 }
 
 /// At least one row, and a whole number of rows of features.
@@ -573,9 +621,13 @@ impl Model {
 
     /// Measures an approach 2 model's noise by the camera-to-marker distance on held-out rows
     /// and records it in the header ([`NoiseBin`]): robust σ per bin of [`NOISE_BIN_EDGES`],
-    /// never less than a nearer bin's (a farther view is no better), a bin with fewer than 20
-    /// rows taking the nearer bin's. Rows the model has no answer for (NaN) are left out.
-    pub fn measure_noise_by_distance(&mut self, rows: &Rows) -> Result<Vec<NoiseBin>, MlError> {
+    /// never less than a nearer bin's (a farther view is no better), a bin with fewer than
+    /// [`NOISE_BIN_MIN_ROWS`] rows taking the nearer bin's. Rows the model has no answer for
+    /// (NaN) are left out. `None` (and nothing recorded) when no bin has enough rows.
+    pub fn measure_noise_by_distance(
+        &mut self,
+        rows: &Rows,
+    ) -> Result<Option<Vec<NoiseBin>>, MlError> {
         if self.header.approach != Approach::PerMarker {
             return Err(MlError::Shape(
                 "noise by distance is measured for ML approach 2's models".into(),
@@ -605,9 +657,11 @@ impl Model {
             let measured = (n >= NOISE_BIN_MIN_ROWS).then(|| {
                 std::array::from_fn(|k| {
                     res[k].sort_by(f64::total_cmp);
-                    1.4826 * res[k][n / 2]
+                    // Never zero: a filter must not take a view as exact.
+                    (MAD_TO_SIGMA * res[k][n / 2]).max(1e-6)
                 })
             });
+            let rows = if measured.is_some() { n } else { 0 };
             let sigma: [f64; 3] = match (measured, last) {
                 (Some(m), Some(l)) => std::array::from_fn(|k| f64::max(m[k], l[k])),
                 (Some(m), None) => m,
@@ -618,18 +672,15 @@ impl Model {
             out.push(NoiseBin {
                 up_to: NOISE_BIN_EDGES.get(b).copied(),
                 sigma,
-                rows: n,
+                rows,
             });
         }
         if out.is_empty() {
-            return Err(MlError::Shape(format!(
-                "too few held-out rows with predictions to measure the noise by distance \
-                 ({NOISE_BIN_MIN_ROWS} a bin)"
-            )));
+            return Ok(None);
         }
         // Nearer than the first measured bin: that bin's noise (`noise_at` finds it first).
         self.header.noise_by_distance = Some(out.clone());
-        Ok(out)
+        Ok(Some(out))
     }
 
     /// Whether this model was made from the inputs whose key is `expected`: an error naming
@@ -740,19 +791,7 @@ impl Model {
             r.check(header.n_features)?;
         }
         if let Some(bins) = &header.noise_by_distance {
-            let edges: Vec<f64> = bins.iter().filter_map(|b| b.up_to).collect();
-            let sound = !bins.is_empty()
-                && bins
-                    .iter()
-                    .all(|b| b.sigma.iter().all(|s| s.is_finite() && *s >= 0.0))
-                && edges.iter().all(|e| e.is_finite())
-                && edges.windows(2).all(|w| w[0] < w[1])
-                && bins[..bins.len() - 1].iter().all(|b| b.up_to.is_some());
-            if !sound {
-                return Err(MlError::Corrupt(
-                    "a noise-by-distance table out of order or with a non-finite value".into(),
-                ));
-            }
+            check_noise_table(bins, header.approach)?;
         }
         Ok(Model { header, targets })
     }
@@ -822,7 +861,7 @@ mod tests {
             &rows,
         )
         .unwrap();
-        let bins = m.measure_noise_by_distance(&rows).unwrap();
+        let bins = m.measure_noise_by_distance(&rows).unwrap().unwrap();
         assert!(bins.len() >= 6, "{bins:?}");
         assert!(
             bins.windows(2).all(|w| w[0].sigma[0] <= w[1].sigma[0]),
@@ -839,12 +878,34 @@ mod tests {
             Model::load(&path, None).unwrap().header.noise_by_distance,
             Some(bins.clone())
         );
-        let mut swapped = bins;
+        // The bin beyond the last edge (1.4 m) had no rows: it took the nearer bin's σ.
+        assert_eq!(bins.last().map(|b| (b.up_to, b.rows)), Some((None, 0)));
+        let mut swapped = bins.clone();
         swapped.swap(0, 1);
-        m.header.noise_by_distance = Some(swapped);
-        m.save(&path).unwrap();
-        let e = Model::load(&path, None).unwrap_err().to_string();
-        assert!(e.contains("noise-by-distance table out of order"), "{e}");
+        let mut zero = bins.clone();
+        zero[2].sigma[1] = 0.0;
+        let mut open = bins.clone();
+        open[1].up_to = None;
+        for (table, said) in [
+            (
+                swapped,
+                "bin 1: far edge 0.3 m not beyond the bin before's 0.4 m",
+            ),
+            (zero, "bin 2: σ"),
+            (open, "bin 1: open, but not the last"),
+        ] {
+            m.header.noise_by_distance = Some(table);
+            m.save(&path).unwrap();
+            let e = Model::load(&path, None).unwrap_err().to_string();
+            assert!(
+                e.contains("noise-by-distance table") && e.contains(said),
+                "{said}: {e}"
+            );
+        }
+        // Too few held-out rows for any bin: nothing measured, nothing recorded.
+        let mut few = tiny().0;
+        assert_eq!(few.measure_noise_by_distance(&tiny().1).unwrap(), None);
+        assert_eq!(few.header.noise_by_distance, None);
     }
 
     /// A model knows the key of what it was made from; asked for another, or made by no store

@@ -6,15 +6,19 @@
 //!
 //! What is hashed ([`inputs`]):
 //! - the recipe ([`super::Ml2Training`]) and [`TRAINING`]: the dataset's grid and headings, the
-//!   regressor, and the training code's constants (`marker-ridge`'s penalty, prior and
-//!   reweighting, the noise bins); `TRAINING` names the training code itself (bump it when
-//!   `recipe::train_ml2` or a regressor changes what it makes from the same rows);
-//! - the level as parsed, the robot and the camera (every marker, wall, divider and part: the
-//!   renderer draws them all, the robot's footprint decides which poses the dataset holds);
-//! - the renderer and the detector, by what they do, not by a version: [`PROBES`] poses of the
-//!   recipe's own dataset rendered and read now, their observations (as the dataset stores them)
-//!   after the flip check, hashed. A change to either that moves a marker's corners changes the
-//!   key, with no version to forget.
+//!   regressor, θ's encoding, the split, and the training code's constants (`marker-ridge`'s
+//!   penalty, prior, reweighting and fewest rows; the noise bins, their fewest rows and the MAD
+//!   factor; the flip check's gates); `TRAINING` names the training code itself (bump it when
+//!   `recipe::train_ml2` or a regressor changes what it makes from the same rows and constants);
+//! - the level as parsed but its name, the robot and the camera (every marker, wall, divider and
+//!   part: the renderer draws them all, the robot's footprint decides which poses the dataset
+//!   holds);
+//! - the renderer and the detector, by what they do, not by a version: [`PROBES`] poses spread
+//!   over the recipe's own dataset rendered and read now, their observations (as the dataset
+//!   stores them) after the flip check, hashed. A change to either that moves the corners of a
+//!   marker these probes see changes the key, with no version to forget; one that changes only
+//!   views no probe has (a far or grazing view elsewhere) is not seen: bump [`TRAINING`] for
+//!   such a change.
 //!
 //! The model file records its key (`Header::inputs`); the store refuses a file whose key is not
 //! the one it looks for ([`crate::ml::MlError::Inputs`]), and so does the page for its
@@ -35,15 +39,31 @@ pub const PROBES: usize = 12;
 
 /// The text [`key`] hashes (the fingerprint's hash in it): what the model depends on.
 pub fn inputs(level: &LoadedLevel, recipe: &Ml2Training) -> String {
+    use crate::ml::marker_ridge as mr;
+    let flips = Flips::new(level);
+    // The level's name is only a label: renaming a level keeps its model.
+    let mut unnamed = level.level.clone();
+    unnamed.name.clear();
     format!(
-        "training {TRAINING}; recipe {recipe:?}; marker-ridge alpha {} sigma {} {} irls {}; \
-         noise bins {:?}; level {}; robot {}; camera {}; dictionary {}; frames {:016x}",
-        crate::ml::marker_ridge::ALPHA,
-        crate::ml::marker_ridge::SIGMA0,
-        crate::ml::marker_ridge::SIGMA1,
-        crate::ml::marker_ridge::IRLS_STEPS,
+        "training {TRAINING}; recipe {recipe:?}; theta {:?}; split seed {} held out {} %; \
+         marker-ridge alpha {} sigma {} {} irls {} tukey {} min rows {}; noise bins {:?} \
+         min rows {} mad {}; flips {} deg {} m; level {}; robot {}; camera {}; dictionary {}; \
+         frames {:016x}",
+        super::recipe::THETA,
+        super::recipe::SPLIT_SEED,
+        crate::ml::dataset::HELD_OUT_PERCENT,
+        mr::ALPHA,
+        mr::SIGMA0,
+        mr::SIGMA1,
+        mr::IRLS_STEPS,
+        mr::TUKEY_C,
+        mr::MIN_ROWS,
         crate::ml::model::NOISE_BIN_EDGES,
-        json(&level.level),
+        crate::ml::model::NOISE_BIN_MIN_ROWS,
+        crate::ml::model::MAD_TO_SIGMA,
+        flips.max_tilt_deg,
+        flips.max_height_error,
+        json(&unnamed),
         json(&level.robot),
         json(&level.camera),
         level.dictionary.name,
@@ -98,18 +118,24 @@ mod tests {
     }
 
     /// Each input the model depends on changes the key: a marker moved by a millimetre, a wall
-    /// (not a marker: it occludes), the camera, the recipe; the same inputs give the same key.
+    /// (not a marker: it occludes), the camera, the robot, the recipe; the same inputs give the
+    /// same key, and so does the same level renamed.
     #[test]
     fn every_input_changes_the_key_and_the_same_inputs_keep_it() {
         let level = official();
         let k = key(&level, &ML2_DEFAULT);
         assert_eq!(k, key(&official(), &ML2_DEFAULT));
+        let mut renamed = official();
+        renamed.level.name = "my field".into();
+        assert_eq!(k, key(&renamed, &ML2_DEFAULT));
         let mut moved = official();
         moved.level.wall_markers[0].centre.0 += 0.001;
         let mut cam = official();
         cam.camera.fx += 1.0;
         let mut walls = official();
         walls.level.solids[0].max.2 += 0.01;
+        let mut robot = official();
+        robot.robot.body[0] += 0.01;
         let coarser = Ml2Training {
             headings: ML2_DEFAULT.headings + 1,
             ..ML2_DEFAULT
@@ -118,6 +144,7 @@ mod tests {
             key(&moved, &ML2_DEFAULT),
             key(&cam, &ML2_DEFAULT),
             key(&walls, &ML2_DEFAULT),
+            key(&robot, &ML2_DEFAULT),
             key(&level, &coarser),
         ];
         for (i, other) in keys.iter().enumerate() {

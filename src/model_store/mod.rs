@@ -25,8 +25,8 @@ pub fn default_file_name(level: &LoadedLevel) -> String {
     default_file_name_for(&key::key(level, &ML2_DEFAULT))
 }
 
-/// The default model's file name for the key `key`.
-fn default_file_name_for(key: &str) -> String {
+/// The default model's file name for the key `key` ([`key::key`]).
+pub fn default_file_name_for(key: &str) -> String {
     let kind = clap::ValueEnum::to_possible_value(&ML2_DEFAULT.kind).map_or_else(
         || format!("{:?}", ML2_DEFAULT.kind),
         |v| v.get_name().to_string(),

@@ -27,6 +27,11 @@ use crate::ml::MlError;
 use crate::ml::dataset::{Kind, Spec, at_most, generate, per_marker, split};
 use crate::ml::model::{Approach, Model, ModelKind, Theta, TrainParams};
 
+/// θ's encoding in the default recipe's models.
+pub const THETA: Theta = Theta::Sincos;
+/// The seed of the recipe's split into the rows trained on and those held out.
+pub const SPLIT_SEED: u64 = 0;
+
 /// How an ML approach 2 model is trained from dataset A: the grid step (m) and the headings at
 /// each grid point.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,21 +66,18 @@ pub fn train_ml2(
     // Trained on the views as the localizers are given them at run time: flips resolved.
     let (images, _) = resolve_images(&Flips::new(level), &ds.images);
     let rows = per_marker(&images, &|_| true);
-    let (mut train, test) = split(rows.len(), 0);
+    let (mut train, test) = split(rows.len(), SPLIT_SEED);
     if how.kind == ModelKind::Svr {
         // Its training is quadratic in the rows: a seeded subset, as the paper's models table.
         train = at_most(&train, crate::ml::extra::SVR_MAX_ROWS, 0);
     }
     let params = TrainParams::new(how.kind, Approach::PerMarker)
-        .theta(Theta::Sincos)
+        .theta(THETA)
         .marker_set_hash(level.marker_set_hash());
     let mut m = Model::train(&params, &rows.subset(&train))?;
     m.measure_residuals(&rows.subset(&test))?;
     // Its noise by distance, which the fused EKF weighs each view by; a dataset too coarse
-    // to measure it (fewer than 20 held-out views a bin) keeps the one σ above.
-    match m.measure_noise_by_distance(&rows.subset(&test)) {
-        Ok(_) | Err(MlError::Shape(_)) => {}
-        Err(e) => return Err(e),
-    }
+    // to measure it (fewer than 20 held-out views in every bin) keeps the one σ above.
+    m.measure_noise_by_distance(&rows.subset(&test))?;
     Ok((m, rows.len(), train.len()))
 }

@@ -45,11 +45,18 @@ fn python_with_opencv() -> Option<&'static str> {
 
 /// `rafsim match examples/bridge/round1.ron --report R ARGS…`: the output and the report.
 fn bridged(dir: &Path, args: &[&str]) -> (std::process::Output, Option<Value>) {
+    bridged_on(dir, Path::new("examples/bridge/round1.ron"), args)
+}
+
+/// `rafsim match SCENARIO --report R ARGS…`: the output and the report (none if not written).
+fn bridged_on(dir: &Path, scenario: &Path, args: &[&str]) -> (std::process::Output, Option<Value>) {
     let report = dir.join("report.json");
     let _ = std::fs::remove_file(&report);
     let out = Command::new(common::bin())
         .current_dir(common::root())
-        .args(["match", "examples/bridge/round1.ron", "--report"])
+        .arg("match")
+        .arg(scenario)
+        .arg("--report")
         .arg(&report)
         .args(args)
         .output_within(LIMIT);
@@ -145,29 +152,21 @@ fn the_control_period_is_the_scenarios_unless_the_flag_says_otherwise() {
         path
     };
     let slow = scenario("slow.ron", "control_period: Some(0.1),");
-    let report = dir.path().join("report.json");
     let run = |path: &Path, extra: &[&str]| {
-        let out = Command::new(common::bin())
-            .current_dir(common::root())
-            .arg("match")
-            .arg(path)
-            .arg("--report")
-            .arg(&report)
-            .arg("--time-limit")
-            .arg("2")
-            .args(extra)
-            .args([
-                "--bridge",
-                "stdio",
-                "--",
-                "python3",
-                "examples/bridge/python/square.py",
-            ])
-            .output_within(LIMIT);
-        let json: Option<Value> = std::fs::read_to_string(&report)
-            .ok()
-            .map(|t| serde_json::from_str(&t).unwrap());
-        (out, json)
+        let square = [
+            "--bridge",
+            "stdio",
+            "--",
+            "python3",
+            "examples/bridge/python/square.py",
+        ];
+        let args: Vec<&str> = ["--time-limit", "2"]
+            .iter()
+            .chain(extra)
+            .chain(&square)
+            .copied()
+            .collect();
+        bridged_on(dir.path(), path, &args)
     };
     for (extra, ticks_a_period, period) in [
         (&[][..], 10, 0.1),

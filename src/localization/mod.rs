@@ -287,6 +287,12 @@ impl MlMarkers {
     }
 }
 
+/// A model's prediction (x m, y m, θ deg) as a pose; `None` where the model has no answer (a
+/// marker `marker-ridge` never saw: [`crate::ml::model::answered`]).
+fn predicted_pose(p: &(f64, f64, f64)) -> Option<Pose2> {
+    crate::ml::model::answered(p).then(|| Pose2::new(p.0, p.1, wrap_angle(p.2.to_radians())))
+}
+
 /// One view as a localizer with `flips` takes it ([`Flips::check`]); without, as detected.
 fn checked_view(flips: &Option<Flips>, m: &MarkerPose) -> Option<(MarkerPose, Option<MarkerPose>)> {
     match flips {
@@ -330,12 +336,7 @@ impl Measurer for MlMarkers {
         let Ok(pred) = self.model.predict(&feats) else {
             return Vec::new();
         };
-        // A marker the model has no answer for (NaN: `marker-ridge` never saw it) is no
-        // measurement.
-        let pose = |&(x, y, th): &(f64, f64, f64)| {
-            (x.is_finite() && y.is_finite() && th.is_finite())
-                .then(|| Pose2::new(x, y, wrap_angle(th.to_radians())))
-        };
+        let pose = predicted_pose;
         let mut others = pred.get(views.len()..).unwrap_or_default().iter();
         views
             .iter()
@@ -582,15 +583,8 @@ fn consensus(ms: &[Measurement]) -> Option<(Pose2, [[f64; 3]; 3])> {
 
 /// Mean of poses (θ by the circular mean).
 pub fn average(poses: &[Pose2]) -> Option<Pose2> {
-    if poses.is_empty() {
-        return None;
-    }
-    let n = poses.len() as f64;
-    let (sx, sy) = poses.iter().fold((0.0, 0.0), |a, p| (a.0 + p.x, a.1 + p.y));
-    let (ss, sc) = poses.iter().fold((0.0, 0.0), |a, p| {
-        (a.0 + p.theta.det_sin(), a.1 + p.theta.det_cos())
-    });
-    Some(Pose2::new(sx / n, sy / n, ss.det_atan2(sc)))
+    // Weights of 1 sum and multiply exactly: the same bits as the plain mean's sums.
+    weighted_average(&poses.iter().map(|p| (*p, 1.0)).collect::<Vec<_>>())
 }
 
 /// Mean of poses weighted by `w` (θ by the weighted circular mean); `None` for none or no
@@ -719,10 +713,9 @@ impl MlPerMarker {
         model
             .predict(&feats)
             .map(|p| {
-                p.into_iter()
+                p.iter()
                     .enumerate()
-                    .filter(|(_, (x, y, th))| x.is_finite() && y.is_finite() && th.is_finite())
-                    .map(|(i, (x, y, th))| (i, Pose2::new(x, y, wrap_angle(th.to_radians()))))
+                    .filter_map(|(i, p)| Some((i, predicted_pose(p)?)))
                     .collect()
             })
             .unwrap_or_default()
@@ -732,17 +725,13 @@ impl MlPerMarker {
     /// of the model's position variance at that marker's distance where the model measured its
     /// noise by distance (a near marker's estimate counts for more), else all alike.
     fn estimate_of(model: &Model, markers: &[MarkerPose]) -> Option<Pose2> {
-        let answers = Self::answers(model, markers);
-        if model.header.noise_by_distance.is_none() {
-            return average(&answers.iter().map(|(_, p)| *p).collect::<Vec<_>>());
-        }
-        let weighted: Vec<(Pose2, f64)> = answers
-            .iter()
-            .map(|&(i, p)| {
-                let s = model
+        let weighted: Vec<(Pose2, f64)> = Self::answers(model, markers)
+            .into_iter()
+            .map(|(i, p)| {
+                let w = model
                     .noise_at(DVec3::from(markers[i].tvec).length())
-                    .map_or(1.0, |s| s[0] * s[0] + s[1] * s[1]);
-                (p, 1.0 / s.max(1e-12))
+                    .map_or(1.0, |s| 1.0 / (s[0] * s[0] + s[1] * s[1]).max(1e-12));
+                (p, w)
             })
             .collect();
         weighted_average(&weighted)

@@ -228,6 +228,12 @@ fn blanked(line: &str, sum: &str) -> Option<String> {
         .then(|| line.replacen(&field, &format!("\"checksum\":\"{BLANK_CHECKSUM}\""), 1))
 }
 
+/// Whether a prediction (x, y, θ) is an answer: not the NaN a model gives for a row it has no
+/// answer for (`marker-ridge` for a marker it never saw).
+pub fn answered(p: &(f64, f64, f64)) -> bool {
+    p.0.is_finite() && p.1.is_finite() && p.2.is_finite()
+}
+
 /// A noise-by-distance table a filter can take: an approach 2 model's, at least one bin, each
 /// σ finite and positive and never smaller than a nearer bin's, the far edges positive and
 /// ascending, only the last bin open. The error names the first bin at fault.
@@ -597,10 +603,8 @@ impl Model {
                 rows.len()
             )));
         }
-        // Rows the model has no answer for (NaN: a marker `marker-ridge` never saw) are left
-        // out; the localizers drop them too.
-        let answered = |p: &&(f64, f64, f64)| p.0.is_finite() && p.1.is_finite() && p.2.is_finite();
-        let n = pred.iter().filter(answered).count();
+        // Rows the model has no answer for are left out; the localizers drop them too.
+        let n = pred.iter().filter(|p| answered(p)).count();
         if n == 0 && !pred.is_empty() {
             return Err(MlError::Shape(
                 "the model answers none of the held-out rows (their markers have no model)".into(),
@@ -637,7 +641,7 @@ impl Model {
         let d = rows.width;
         let mut bins: Vec<[Vec<f64>; 3]> = vec![Default::default(); NOISE_BIN_EDGES.len() + 1];
         for (i, p) in pred.iter().enumerate() {
-            if !(p.0.is_finite() && p.1.is_finite() && p.2.is_finite()) {
+            if !answered(p) {
                 continue;
             }
             let dist = super::marker_ridge::distance(&rows.features[i * d..(i + 1) * d]);

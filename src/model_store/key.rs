@@ -26,7 +26,8 @@
 
 use crate::level::LoadedLevel;
 use crate::localization::flips::{Flips, resolve_images};
-use crate::ml::dataset::{Kind, Spec, observe, poses};
+use crate::math::Pose2;
+use crate::ml::dataset::{observe, poses};
 
 use super::Ml2Training;
 
@@ -41,6 +42,7 @@ pub const PROBES: usize = 12;
 pub fn inputs(level: &LoadedLevel, recipe: &Ml2Training) -> String {
     use crate::ml::marker_ridge as mr;
     let flips = Flips::new(level);
+    let frames = fingerprint_with(level, recipe, &flips);
     // The level's name is only a label: renaming a level keeps its model.
     let mut unnamed = level.level.clone();
     unnamed.name.clear();
@@ -67,7 +69,7 @@ pub fn inputs(level: &LoadedLevel, recipe: &Ml2Training) -> String {
         json(&level.robot),
         json(&level.camera),
         level.dictionary.name,
-        fingerprint(level, recipe),
+        frames,
     )
 }
 
@@ -80,14 +82,23 @@ pub fn key(level: &LoadedLevel, recipe: &Ml2Training) -> String {
 /// dataset, rendered and read on this thread (a few milliseconds each), their flip-checked
 /// observations hashed.
 pub fn fingerprint(level: &LoadedLevel, recipe: &Ml2Training) -> u64 {
-    let mut spec = Spec::new(Kind::A);
-    spec.grid = recipe.grid;
-    spec.headings = recipe.headings;
-    let all = poses(level, &spec);
+    fingerprint_with(level, recipe, &Flips::new(level))
+}
+
+/// [`PROBES`] poses spread evenly over the recipe's dataset.
+fn probes(level: &LoadedLevel, recipe: &Ml2Training) -> Vec<Pose2> {
+    let all = poses(level, &recipe.spec());
     let step = (all.len() / PROBES).max(1);
-    let probes: Vec<_> = all.iter().step_by(step).take(PROBES).copied().collect();
-    let images: Vec<_> = observe(level, &probes).into_iter().flatten().collect();
-    let (checked, _) = resolve_images(&Flips::new(level), &images);
+    all.iter().step_by(step).take(PROBES).copied().collect()
+}
+
+/// [`fingerprint`] with the level's flip check already made.
+fn fingerprint_with(level: &LoadedLevel, recipe: &Ml2Training, flips: &Flips) -> u64 {
+    let images: Vec<_> = observe(level, &probes(level, recipe))
+        .into_iter()
+        .flatten()
+        .collect();
+    let (checked, _) = resolve_images(flips, &images);
     let mut text = String::new();
     for im in &checked {
         text += &format!("{} {:?}:", im.index, im.pose);
@@ -160,17 +171,10 @@ mod tests {
     #[test]
     fn the_fingerprint_reads_markers_from_rendered_frames() {
         let level = official();
-        let mut spec = Spec::new(Kind::A);
-        spec.grid = ML2_DEFAULT.grid;
-        spec.headings = ML2_DEFAULT.headings;
-        let all = poses(&level, &spec);
-        let probes: Vec<_> = all
-            .iter()
-            .step_by(all.len() / PROBES)
-            .take(PROBES)
-            .copied()
-            .collect();
-        let seen = observe(&level, &probes).into_iter().flatten().count();
+        let seen = observe(&level, &probes(&level, &ML2_DEFAULT))
+            .into_iter()
+            .flatten()
+            .count();
         assert!(
             seen >= PROBES / 2,
             "{seen} of {PROBES} probes show a marker"

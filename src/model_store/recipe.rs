@@ -41,6 +41,16 @@ pub struct Ml2Training {
     pub kind: ModelKind,
 }
 
+impl Ml2Training {
+    /// The dataset A it is trained on.
+    pub fn spec(&self) -> Spec {
+        let mut spec = Spec::new(Kind::A);
+        spec.grid = self.grid;
+        spec.headings = self.headings;
+        spec
+    }
+}
+
 /// The default model's: 10 cm × 63 headings, `marker-ridge` (see the module's doc).
 pub const ML2_DEFAULT: Ml2Training = Ml2Training {
     grid: 0.10,
@@ -58,9 +68,7 @@ pub fn train_ml2(
     how: &Ml2Training,
     progress: &(dyn Fn(f32) + Sync),
 ) -> Result<(Model, usize, usize), MlError> {
-    let mut spec = Spec::new(Kind::A);
-    spec.grid = how.grid;
-    spec.headings = how.headings;
+    let spec = how.spec();
     let total = crate::ml::dataset::poses(level, &spec).len().max(1) as f32;
     let ds = generate(level, &spec, &|done| progress(done as f32 / total));
     // Trained on the views as the localizers are given them at run time: flips resolved.

@@ -100,6 +100,15 @@ pub trait Factory {
 /// Decides the wheel command of each tick.
 pub trait Controller: Send + Sync {
     fn command(&mut self, input: &ControlInput) -> DriveCommand;
+    /// Gets ready to decide the next command without blocking, and says what it still waits
+    /// for (`None`: ready, or never to be: a failure is [`Controller::failure`]'s). Asked
+    /// before each tick by an app that must not block (the window: `sim::plugin::DriverWait`),
+    /// which holds the run, no tick at all, while it waits; never asked headless, where
+    /// [`Controller::command`] waits itself. A program over the bridge waits to connect and
+    /// say hello; every other controller is always ready.
+    fn waiting(&mut self, _input: &ControlInput) -> Option<String> {
+        None
+    }
     /// Whether it has nothing left to do (a route done, a replay played out). Teleop never is.
     fn finished(&self) -> bool {
         false

@@ -37,5 +37,7 @@ pub mod sim;
 pub mod telemetry;
 pub mod vision;
 
-pub use sim::plugin::{HoldAt, RunState, SimPlugin, SimSet, headless_app, headless_app_with};
+pub use sim::plugin::{
+    DriverWait, HoldAt, RunState, SimPlugin, SimSet, headless_app, headless_app_with,
+};
 pub use sim::{RunSetup, Sim, SimConfig};

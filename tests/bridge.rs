@@ -735,3 +735,172 @@ for line in sys.stdin:
     );
     assert_eq!(a["program"]["clamped"], 0);
 }
+
+/// A program on `port` that says hello `delay` after rafsim's, then drives an arc for 60
+/// periods and says done; the senses it had.
+fn arc_client(port: u16, delay: Duration) -> std::thread::JoinHandle<u32> {
+    std::thread::spawn(move || {
+        let stream = connect(port);
+        let mut out = stream.try_clone().unwrap();
+        let mut lines = BufReader::new(stream).lines();
+        let _hello = lines.next().unwrap().unwrap();
+        std::thread::sleep(delay);
+        writeln!(out, r#"{{"type":"hello","name":"arc","version":"1"}}"#).unwrap();
+        let mut senses = 0;
+        for line in lines {
+            let Ok(_) = line else { break };
+            senses += 1;
+            let done = senses >= 60;
+            if writeln!(
+                out,
+                r#"{{"type":"command","left":0.10,"right":0.14,"done":{done}}}"#
+            )
+            .is_err()
+            {
+                break;
+            }
+        }
+        senses
+    })
+}
+
+/// The window never blocks on a program: with the window's `DriverWait` each update returns at
+/// once while the program has not connected, then while its hello has not come, no tick runs
+/// (the clock stays at 0) and the wait says for what; once the program has said hello the run
+/// goes on, and it is the run a headless app (which waits inside its first tick) gives the same
+/// program: the same commands, tick for tick, and the same final pose.
+#[test]
+fn in_the_window_the_run_holds_without_blocking_until_the_program_says_hello() {
+    use rafsim::bridge::{BridgeOptions, BridgeSetup, LinkSpec};
+    use rafsim::control::{CommandLog, ControllerSetup};
+    use rafsim::sim::{Clock, RunSetup, RunStatus};
+    let setup = |port: u16| RunSetup {
+        controller: ControllerSetup::Custom(std::sync::Arc::new(BridgeSetup::new(
+            BridgeOptions::new(LinkSpec::Tcp(([127, 0, 0, 1], port).into())),
+        ))),
+        max_ticks: Some(600),
+        ..RunSetup::new(common::official_arc())
+    };
+    let finish = |app: &mut bevy::prelude::App| {
+        while app.world().resource::<RunStatus>().ended.is_none() {
+            app.update();
+        }
+        let w = app.world();
+        (
+            w.resource::<CommandLog>().commands.clone(),
+            format!(
+                "{:?}",
+                w.resource::<rafsim::physics::Physics>().robot_pose()
+            ),
+        )
+    };
+
+    // Headless: the first tick waits for the program.
+    let port = free_tcp_port();
+    let client = arc_client(port, Duration::from_millis(100));
+    let mut app = rafsim::headless_app(setup(port));
+    let headless = finish(&mut app);
+    drop(app); // the link closes: the program's loop ends
+    assert_eq!(client.join().unwrap(), 60);
+
+    // The window's way: the run holds between updates that never block.
+    let port = free_tcp_port();
+    let mut app = rafsim::headless_app_with(setup(port), |app| {
+        app.init_resource::<rafsim::DriverWait>();
+    });
+    let waited = |app: &bevy::prelude::App| {
+        let w = app.world();
+        assert_eq!(w.resource::<Clock>().tick, 0, "no tick runs while it waits");
+        w.resource::<rafsim::DriverWait>().0.clone()
+    };
+    for _ in 0..10 {
+        let started = std::time::Instant::now();
+        app.update();
+        assert!(
+            started.elapsed() < Duration::from_millis(500),
+            "an update blocked"
+        );
+        let what = waited(&app).expect("it waits for the program");
+        assert!(
+            what.starts_with(&format!("a program to connect to tcp:127.0.0.1:{port} (")),
+            "{what}"
+        );
+    }
+    let client = arc_client(port, Duration::from_millis(400));
+    let mut hello_awaited = false;
+    while let Some(what) = {
+        let started = std::time::Instant::now();
+        app.update();
+        assert!(
+            started.elapsed() < Duration::from_millis(500),
+            "an update blocked"
+        );
+        let w = app.world();
+        if w.resource::<Clock>().tick == 0 {
+            waited(&app)
+        } else {
+            None
+        }
+    } {
+        hello_awaited |= what == format!("the hello of the program on tcp:127.0.0.1:{port}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(hello_awaited, "the wait said it awaited the hello");
+    let windowed = finish(&mut app);
+    drop(app);
+    assert_eq!(client.join().unwrap(), 60);
+    assert!(headless.0.len() > 240, "{} ticks", headless.0.len());
+    assert!(windowed == headless, "the same run either way");
+}
+
+/// A program started through a wrapper (`sh -c 'python3 …; …'`) that ignores the end of its
+/// input is killed with the wrapper when the run ends: nothing of it outlives rafsim.
+#[test]
+fn what_a_wrapper_started_ends_with_the_run() {
+    if !python() {
+        return;
+    }
+    let dir = common::tmp();
+    let pid_file = dir.path().join("pid");
+    let code = format!(
+        r#"import sys, json, os, time
+open({pid:?}, "w").write(str(os.getpid()))
+sys.stdin.readline()
+print(json.dumps({{"type": "hello", "name": "stubborn"}}), flush=True)
+sys.stdin.readline()
+print(json.dumps({{"type": "command", "left": 0, "right": 0, "done": True}}), flush=True)
+time.sleep(100)
+"#,
+        pid = common::p(&pid_file)
+    );
+    let script = dir.path().join("stubborn.py");
+    std::fs::write(&script, code).unwrap();
+    let wrapper = format!("python3 {}; echo wrapper done >&2", common::p(&script));
+    let started = std::time::Instant::now();
+    let (out, report) = bridged(
+        dir.path(),
+        &["--bridge", "stdio", "--", "sh", "-c", &wrapper],
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(
+        started.elapsed() < Duration::from_secs(60),
+        "rafsim waited for the program's sleep"
+    );
+    assert_eq!(report.unwrap()["attempts"][0]["end"], "ControllerDone");
+    let pid: u32 = std::fs::read_to_string(&pid_file).unwrap().parse().unwrap();
+    // Gone, or a zombie its new parent has not reaped yet.
+    let alive = || {
+        std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+            s.rsplit(')')
+                .next()
+                .is_some_and(|t| !t.trim_start().starts_with('Z'))
+        })
+    };
+    for _ in 0..100 {
+        if !alive() {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    panic!("the wrapper's program {pid} outlived the run");
+}

@@ -317,3 +317,54 @@ fn a_program_drives_the_window_over_the_bridge() {
         "the program's stderr passes through"
     );
 }
+
+/// The window keeps drawing while it waits for a program over TCP (it connects only once the
+/// window is up, and two seconds later), and the HUD's wait ends at the program's hello: the
+/// program then drives the square's first 400 ticks as over stdio.
+#[test]
+fn the_window_draws_while_it_waits_for_a_program_to_connect() {
+    if !have_xvfb() {
+        return;
+    }
+    if !common::python3("the window's TCP bridge test is") {
+        return;
+    }
+    let dir = common::tmp();
+    let report = dir.path().join("tcp.json");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    // The example speaks over its stdin and stdout: here both are the socket.
+    let script = format!(
+        "{bin} play --scenario examples/bridge/round1.ron --exit-after-ticks 400 --frame-stats \
+         --width 800 --height 500 --report {report} --bridge tcp:127.0.0.1:{port} & pid=$!; \
+         if ! timeout 60 xdotool search --sync --onlyvisible --name rafsim >/dev/null; \
+         then echo 'the window did not appear within 60 s' >&2; kill $pid; exit 3; fi; \
+         sleep 2; \
+         python3 -c 'import socket, subprocess, sys; \
+s = socket.create_connection((\"127.0.0.1\", {port})); \
+sys.exit(subprocess.run([\"python3\", \"examples/bridge/python/square.py\"], \
+stdin=s.fileno(), stdout=s.fileno()).returncode)'; \
+         wait $pid",
+        bin = common::bin(),
+        report = report.display()
+    );
+    let out = in_xvfb("sh", &["-c", &script]);
+    ok(&out);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let waiting: u64 = stdout
+        .lines()
+        .flat_map(|l| l.split("; "))
+        .find_map(|s| s.strip_suffix(" frames drawn while the run waited for its driver"))
+        .and_then(|n| n.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no frames drawn while it waited:\n{stdout}"));
+    assert!(waiting >= 5, "{waiting} frames while it waited:\n{stdout}");
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let a = &r["attempts"][0];
+    assert_eq!(a["ticks"], 400);
+    assert_eq!(a["program"]["name"], "square");
+    assert_eq!(a["program"]["link"], format!("tcp:127.0.0.1:{port}"));
+    assert_eq!(a["program"]["periods"], 100, "{}", a["program"]);
+}

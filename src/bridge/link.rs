@@ -32,53 +32,58 @@ pub struct Link {
     socket: Option<TcpStream>,
     /// Lines received so far (for the report's "line 12 from the program").
     pub received: u64,
-    /// What it is, for the report: `stdio: python3 robot.py`, `tcp:127.0.0.1:7000`.
-    pub describe: String,
 }
 
-impl Link {
-    /// Starts `program` (its arguments after it) with its stdin and stdout piped to rafsim.
-    pub fn stdio(program: &[String]) -> Result<Self, String> {
-        let (exe, args) = program
-            .split_first()
-            .ok_or("--bridge stdio needs the program after `--`: `-- python3 my_robot.py`")?;
-        let mut child = Command::new(exe)
-            .args(args)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .map_err(|e| format!("cannot start `{exe}`: {e}"))?;
-        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
-            let _ = child.kill();
-            return Err(format!("`{exe}`: no pipes to its stdin and stdout"));
-        };
-        let (out, written) = writer(stdin);
-        Ok(Self {
-            out: Some(out),
-            written,
-            lines: reader(stdout),
-            child: Some(child),
-            socket: None,
-            received: 0,
-            describe: format!("stdio: {}", program.join(" ")),
-        })
-    }
+/// A TCP address the program is to connect to, bound, until the program comes or the wait
+/// given runs out.
+pub struct Listener {
+    listener: TcpListener,
+    at: SocketAddr,
+    wait: Duration,
+    deadline: Instant,
+}
 
-    /// Waits up to `wait` for a program to connect to `addr` (printed on stderr).
-    pub fn tcp(addr: SocketAddr, wait: Duration) -> Result<Self, String> {
+impl Listener {
+    /// Binds `addr` and says on stderr how long it waits there (counted from now).
+    pub fn bind(addr: SocketAddr, wait: Duration) -> Result<Self, String> {
         let listener = TcpListener::bind(addr).map_err(|e| format!("--bridge tcp:{addr}: {e}"))?;
         let at = listener.local_addr().unwrap_or(addr);
+        listener
+            .set_nonblocking(true)
+            .map_err(|e| format!("tcp:{at}: {e}"))?;
         eprintln!(
             "bridge: waiting {:.0} s for a program to connect to tcp:{at}",
             wait.as_secs_f64()
         );
-        listener
-            .set_nonblocking(true)
-            .map_err(|e| format!("tcp:{at}: {e}"))?;
-        let deadline = Instant::now() + wait;
+        Ok(Self {
+            listener,
+            at,
+            wait,
+            deadline: Instant::now() + wait,
+        })
+    }
+
+    /// `tcp:127.0.0.1:7000`, the port the system chose for port 0.
+    pub fn describe(&self) -> String {
+        format!("tcp:{}", self.at)
+    }
+
+    /// What it waits for, for the window: `a program to connect to tcp:… (52 s left)`.
+    pub fn waiting_for(&self) -> String {
+        let left = self.deadline.saturating_duration_since(Instant::now());
+        format!(
+            "a program to connect to {} ({:.0} s left)",
+            self.describe(),
+            left.as_secs_f64().ceil()
+        )
+    }
+
+    /// The program's link once it has connected: `block`, waiting for it until the deadline;
+    /// else `None` at once while it has not. An error past the deadline.
+    pub fn accept(&self, block: bool) -> Result<Option<Link>, String> {
+        let at = self.at;
         let stream = loop {
-            match listener.accept() {
+            match self.listener.accept() {
                 Ok((s, _)) => break s,
                 Err(e)
                     if matches!(
@@ -86,11 +91,14 @@ impl Link {
                         std::io::ErrorKind::Interrupted | std::io::ErrorKind::ConnectionAborted
                     ) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
-                    if Instant::now() >= deadline {
+                    if Instant::now() >= self.deadline {
                         return Err(format!(
                             "no program connected to tcp:{at} within {:.0} s",
-                            wait.as_secs_f64()
+                            self.wait.as_secs_f64()
                         ));
+                    }
+                    if !block {
+                        return Ok(None);
                     }
                     std::thread::sleep(Duration::from_millis(5));
                 }
@@ -105,14 +113,48 @@ impl Link {
         let read = setup(&stream).map_err(|e| format!("tcp:{at}: {e}"))?;
         let socket = stream.try_clone().ok();
         let (out, written) = writer(stream);
-        Ok(Self {
+        Ok(Some(Link {
             out: Some(out),
             written,
             lines: reader(read),
             child: None,
             socket,
             received: 0,
-            describe: format!("tcp:{at}"),
+        }))
+    }
+}
+
+impl Link {
+    /// Starts `program` (its arguments after it) with its stdin and stdout piped to rafsim.
+    pub fn stdio(program: &[String]) -> Result<Self, String> {
+        let (exe, args) = program
+            .split_first()
+            .ok_or("--bridge stdio needs the program after `--`: `-- python3 my_robot.py`")?;
+        let mut command = Command::new(exe);
+        command
+            .args(args)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        // Its own process group, so that the end of the link ends what it started too (a
+        // wrapper's program: `sh -c 'python3 robot.py'`).
+        #[cfg(unix)]
+        std::os::unix::process::CommandExt::process_group(&mut command, 0);
+        let mut child = command
+            .spawn()
+            .map_err(|e| format!("cannot start `{exe}`: {e}"))?;
+        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
+            let _ = child.kill();
+            return Err(format!("`{exe}`: no pipes to its stdin and stdout"));
+        };
+        let (out, written) = writer(stdin);
+        Ok(Self {
+            out: Some(out),
+            written,
+            lines: reader(stdout),
+            child: Some(child),
+            socket: None,
+            received: 0,
         })
     }
 
@@ -181,8 +223,9 @@ impl Link {
 }
 
 impl Drop for Link {
-    /// The program's stdin closes (it may stop on its own); a child still running a moment
-    /// later is killed, and reaped either way.
+    /// The program's stdin closes (it may stop on its own); a moment later what is still
+    /// running of its process group (the program, and what a wrapper started) is killed, and
+    /// the program reaped either way.
     fn drop(&mut self) {
         // The writer thread ends with its channel and drops the program's stdin.
         self.out = None;
@@ -190,14 +233,24 @@ impl Drop for Link {
             let _ = s.shutdown(std::net::Shutdown::Both);
         }
         if let Some(mut child) = self.child.take() {
+            let mut exited = false;
             for _ in 0..50 {
                 if matches!(child.try_wait(), Ok(Some(_))) {
-                    return;
+                    exited = true;
+                    break;
                 }
                 std::thread::sleep(Duration::from_millis(2));
             }
-            let _ = child.kill();
-            let _ = child.wait();
+            #[cfg(unix)]
+            if let Ok(group) = libc::pid_t::try_from(child.id()) {
+                // SAFETY: kill(2) with a negative pid signals that process group; it touches no
+                // memory of ours.
+                unsafe { libc::kill(-group, libc::SIGKILL) };
+            }
+            if !exited {
+                let _ = child.kill();
+                let _ = child.wait();
+            }
         }
     }
 }

@@ -10,7 +10,13 @@
 //! `rafsim replay` plays it again without the program. Between two periods the last command
 //! holds. Paced at real time (`--speed`), it does not wait: the last command that has come holds,
 //! as on a real robot. A program runs one attempt: each attempt starts it again (stdio) or waits for a new
-//! connection (TCP).
+//! connection (TCP), at the attempt's first tick.
+//!
+//! Headless, that first tick waits for the program to connect and say hello. The window must
+//! keep drawing meanwhile: it asks [`Controller::waiting`] before each tick, which reaches and
+//! greets the program without blocking, and holds the run (no tick at all) while the program has
+//! not yet connected or answered, its HUD saying what is awaited (`sim::plugin::DriverWait`).
+//! Either way the program sees the same messages and the run is the same.
 //!
 //! A program that exits, closes the link, breaks the protocol or is silent past the time-out
 //! ends the run (`ControllerFailed`; the report's `program.failure` says why) and never hangs
@@ -28,7 +34,7 @@ use base64::Engine;
 use crate::control::{ControlInput, Controller, MakeController, ProgramReport};
 use crate::level::LoadedLevel;
 use crate::robot::DriveCommand;
-use link::{Link, Silence};
+use link::{Link, Listener, Silence};
 use protocol::{Command, SimHello, Subscriptions};
 
 /// How the program is reached.
@@ -137,6 +143,12 @@ impl MakeController for BridgeSetup {
 pub struct Bridge {
     /// In a mutex only to be `Sync` (a controller is); `&mut self` reaches it without locking.
     link: Option<std::sync::Mutex<Link>>,
+    /// A TCP bridge's address, bound at the run's first tick, until the program connects.
+    listener: Option<Listener>,
+    /// Whether the program has been started (stdio) or its address bound (TCP).
+    reached: bool,
+    /// When rafsim's hello went out, until the program's came.
+    greeted: Option<Instant>,
     /// What the link is, for the report (the address a TCP link was bound at).
     link_name: String,
     level: Arc<LoadedLevel>,
@@ -162,23 +174,18 @@ pub struct Bridge {
 }
 
 impl Bridge {
-    /// Reaches the program (a failure to is the run's end at its first tick).
+    /// A bridge to the program, reached at the run's first tick (not here: the run that made
+    /// it may still hold the last attempt's link, or its address).
     fn start(options: &BridgeOptions, level: Arc<LoadedLevel>, attempt: u32) -> Self {
-        let link = match &options.link {
-            LinkSpec::Stdio(program) => Link::stdio(program),
-            LinkSpec::Tcp(addr) => Link::tcp(*addr, Duration::from_secs_f64(options.connect)),
-        };
-        let link_name = match (&link, &options.link) {
-            (Ok(l), _) => l.describe.clone(),
-            (Err(_), LinkSpec::Stdio(p)) => format!("stdio: {}", p.join(" ")),
-            (Err(_), LinkSpec::Tcp(a)) => format!("tcp:{a}"),
-        };
-        let (link, failure) = match link {
-            Ok(l) => (Some(std::sync::Mutex::new(l)), None),
-            Err(e) => (None, Some(e)),
+        let link_name = match &options.link {
+            LinkSpec::Stdio(p) => format!("stdio: {}", p.join(" ")),
+            LinkSpec::Tcp(a) => format!("tcp:{a}"),
         };
         Self {
-            link,
+            link: None,
+            listener: None,
+            reached: false,
+            greeted: None,
             link_name,
             level,
             options: options.clone(),
@@ -192,7 +199,7 @@ impl Bridge {
             pending: None,
             late: 0,
             clamped: 0,
-            failure,
+            failure: None,
             done: false,
             period: options.period,
         }
@@ -211,47 +218,126 @@ impl Bridge {
     fn fail(&mut self, why: String) -> DriveCommand {
         self.failure = Some(why);
         self.link = None;
+        self.listener = None;
         self.last = DriveCommand::STOP;
         DriveCommand::STOP
     }
 
     /// The program's next line, or why there is none.
     fn answer(&mut self, what: &str) -> Result<String, String> {
-        let timeout = Duration::from_secs_f64(self.options.timeout);
-        match self.link()?.recv(timeout) {
+        self.answer_within(what, Duration::from_secs_f64(self.options.timeout))
+    }
+
+    /// The program's next line within `wait`, or why there is none.
+    fn answer_within(&mut self, what: &str, wait: Duration) -> Result<String, String> {
+        match self.link()?.recv(wait) {
             Ok(line) => Ok(line),
-            Err(Silence::TimedOut) => Err(format!(
-                "no answer to {what} within {} s (--bridge-timeout)",
-                self.options.timeout
-            )),
+            Err(Silence::TimedOut) => Err(self.no_answer(what)),
             Err(Silence::Closed(why)) => Err(format!("{why}, waiting for the answer to {what}")),
         }
+    }
+
+    fn no_answer(&self, what: &str) -> String {
+        format!(
+            "no answer to {what} within {} s (--bridge-timeout)",
+            self.options.timeout
+        )
     }
 
     fn line_no(&mut self) -> u64 {
         self.link().map_or(0, |l| l.received)
     }
 
-    fn handshake(&mut self, input: &ControlInput) -> Result<(), String> {
-        let tick_hz = (1.0 / input.dt).round() as u32;
-        let camera_hz = input.camera_hz;
-        self.period = self.period_ticks(input.dt) as f64 * input.dt;
-        let hello = SimHello::new(
-            &self.level,
-            input.robot,
-            self.attempt,
-            self.period,
-            tick_hz,
-            camera_hz,
-        );
-        let text = serde_json::to_string(&hello).map_err(|e| e.to_string())?;
+    /// The program's link: starts the program (stdio) or binds its address (TCP) the first
+    /// time; then, `block`ing until the connect wait runs out or not at all, takes its
+    /// connection. `false`: not connected yet.
+    fn reach(&mut self, block: bool) -> Result<bool, String> {
+        if self.link.is_some() {
+            return Ok(true);
+        }
+        if !self.reached {
+            self.reached = true;
+            match &self.options.link {
+                LinkSpec::Stdio(program) => {
+                    self.link = Some(std::sync::Mutex::new(Link::stdio(program)?));
+                    return Ok(true);
+                }
+                LinkSpec::Tcp(addr) => {
+                    let wait = Duration::from_secs_f64(self.options.connect);
+                    let listener = Listener::bind(*addr, wait)?;
+                    self.link_name = listener.describe();
+                    self.listener = Some(listener);
+                }
+            }
+        }
+        let Some(listener) = &self.listener else {
+            return Err("no link".into());
+        };
+        match listener.accept(block)? {
+            Some(link) => {
+                self.listener = None;
+                self.link = Some(std::sync::Mutex::new(link));
+                Ok(true)
+            }
+            None => Ok(false),
+        }
+    }
+
+    /// The handshake: rafsim's hello out once the program is reached, the program's back;
+    /// `block`ing for each (the connect wait, then the answer's time-out) or not at all.
+    /// `false`: not done yet.
+    fn greet(&mut self, input: &ControlInput, block: bool) -> Result<bool, String> {
+        if self.hello.is_some() {
+            return Ok(true);
+        }
+        if !self.reach(block)? {
+            return Ok(false);
+        }
         let timeout = Duration::from_secs_f64(self.options.timeout);
-        self.link()?.send(&text, timeout)?;
-        let line = self.answer("rafsim's hello")?;
+        let sent = match self.greeted {
+            Some(sent) => sent,
+            None => {
+                let tick_hz = (1.0 / input.dt).round() as u32;
+                self.period = self.period_ticks(input.dt) as f64 * input.dt;
+                let hello = SimHello::new(
+                    &self.level,
+                    input.robot,
+                    self.attempt,
+                    self.period,
+                    tick_hz,
+                    input.camera_hz,
+                );
+                let text = serde_json::to_string(&hello).map_err(|e| e.to_string())?;
+                self.link()?.send(&text, timeout)?;
+                *self.greeted.insert(Instant::now())
+            }
+        };
+        let line = if block {
+            let left = timeout.saturating_sub(sent.elapsed());
+            self.answer_within("rafsim's hello", left)?
+        } else {
+            match self.link()?.recv(Duration::ZERO) {
+                Ok(line) => line,
+                Err(Silence::TimedOut) if sent.elapsed() < timeout => return Ok(false),
+                Err(Silence::TimedOut) => return Err(self.no_answer("rafsim's hello")),
+                Err(Silence::Closed(why)) => {
+                    return Err(format!("{why}, waiting for the answer to rafsim's hello"));
+                }
+            }
+        };
         let hello = protocol::parse_hello(&line)
             .map_err(|e| format!("line {} from the program: {e}", self.line_no()))?;
         self.hello = Some(hello);
-        Ok(())
+        Ok(true)
+    }
+
+    /// What the handshake waits for: the program to connect, or its hello.
+    fn awaited(&self) -> String {
+        match (&self.listener, self.greeted) {
+            (Some(l), _) => l.waiting_for(),
+            (None, Some(_)) => format!("the hello of the program on {}", self.link_name),
+            (None, None) => format!("the program on {}", self.link_name),
+        }
     }
 
     fn period_ticks(&self, dt: f64) -> u64 {
@@ -414,9 +500,7 @@ impl Controller for Bridge {
         if self.failure.is_some() {
             return DriveCommand::STOP;
         }
-        if self.hello.is_none()
-            && let Err(e) = self.handshake(input)
-        {
+        if let Err(e) = self.greet(input, true) {
             return self.fail(e);
         }
         if self.done {
@@ -435,6 +519,21 @@ impl Controller for Bridge {
         }
     }
 
+    /// Reaches the program and greets it without blocking: what is still to come.
+    fn waiting(&mut self, input: &ControlInput) -> Option<String> {
+        if self.failure.is_some() {
+            return None;
+        }
+        match self.greet(input, false) {
+            Ok(true) => None,
+            Ok(false) => Some(self.awaited()),
+            Err(e) => {
+                self.fail(e);
+                None
+            }
+        }
+    }
+
     fn finished(&self) -> bool {
         self.done
     }
@@ -443,7 +542,7 @@ impl Controller for Bridge {
         match (&self.failure, &self.hello) {
             (Some(f), _) => format!("bridge failed: {f}"),
             (None, Some(h)) => format!("{} {} over the bridge", h.name, h.version),
-            (None, None) => "bridge: waiting for the program".into(),
+            (None, None) => format!("bridge: waiting for {}", self.awaited()),
         }
     }
 

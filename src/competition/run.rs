@@ -476,9 +476,12 @@ pub fn play_in(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &O
     // A new setup restarts the run; the update that does so also runs its first tick.
     app.world_mut().insert_resource(setup);
     let mut attempt = 0;
-    let mut started = bevy::platform::time::Instant::now();
+    // Real time counts from an attempt's first tick (a program over the bridge may have taken
+    // its time to connect before it).
+    let mut began = None;
     loop {
         app.update();
+        let started = *began.get_or_insert_with(bevy::platform::time::Instant::now);
         let w = app.world();
         let run = w.resource::<MatchRun>();
         if run.outcome.is_some() {
@@ -486,7 +489,7 @@ pub fn play_in(app: &mut App, prep: &Prepared, specs: &[LocalizerSpec], opts: &O
         }
         if run.attempt() != attempt {
             attempt = run.attempt();
-            started = bevy::platform::time::Instant::now();
+            began = None;
             dt = w.resource::<RunSetup>().config.dt();
             continue;
         }

@@ -33,6 +33,9 @@ pub struct FrameStats {
     pub simulated: f64,
     pub ours: f64,
     pub ticks: u64,
+    /// Frames drawn while the run waited for its controller (a program over the bridge to
+    /// connect and say hello: [`crate::DriverWait`]), warm-up included.
+    pub waiting: u64,
     last_tick: u64,
     sim_mark: Option<(f64, bevy::platform::time::Instant)>,
 }
@@ -63,7 +66,14 @@ impl FrameStats {
             100.0 * self.sim_wall / self.simulated.max(1e-9),
             1000.0 * self.simulated / n,
             1000.0 * self.ours / n
-        )
+        ) + &if self.waiting > 0 {
+            format!(
+                "; {} frames drawn while the run waited for its driver",
+                self.waiting
+            )
+        } else {
+            String::new()
+        }
     }
 }
 
@@ -127,7 +137,14 @@ fn sim_end(world: &mut World) {
     s.last_tick = tick;
 }
 
-fn ours_begin(mut s: ResMut<FrameStats>, time: Res<Time<Real>>) {
+fn ours_begin(
+    mut s: ResMut<FrameStats>,
+    time: Res<Time<Real>>,
+    wait: Option<Res<crate::DriverWait>>,
+) {
+    if wait.is_some_and(|w| w.0.is_some()) {
+        s.waiting += 1;
+    }
     // What our systems and the UI took in the previous frame.
     let ns = OURS_NS.swap(0, std::sync::atomic::Ordering::Relaxed);
     if s.counting() {

@@ -19,6 +19,8 @@ use crate::sim::Robot;
 pub(super) fn plugin(app: &mut App) {
     app.init_resource::<UiState>()
         .init_resource::<HoldAt>()
+        // The window keeps drawing while a program over the bridge connects and says hello.
+        .init_resource::<crate::DriverWait>()
         .add_systems(Update, (keyboard, apply_ui).chain().in_set(GuiSet::Input));
 }
 

@@ -306,9 +306,12 @@ impl CameraSensor {
 // `Sim::step` in the same order. ----
 
 /// Input: the controller decides this tick's command (asking the factory server in a match);
-/// it is recorded.
+/// it is recorded. `ask_first` (the window): the controller is asked first whether it still
+/// waits to be ready ([`Controller::waiting`]); if it does, nothing is decided or recorded and
+/// this says for what (the tick is not to run).
 #[allow(clippy::too_many_arguments)]
 pub fn input_phase(
+    ask_first: bool,
     driver: &mut Driver,
     teleop: &Teleop,
     odo: &Odometry,
@@ -318,7 +321,7 @@ pub fn input_phase(
     log: &mut CommandLog,
     referee: Option<&mut Referee>,
     sight: (&CameraSensor, &Perception),
-) {
+) -> Option<String> {
     let (camera, perception) = sight;
     let answered = {
         let desk = referee.as_deref().map(|r| FactoryDesk::new(r, clock.tick));
@@ -350,6 +353,9 @@ pub fn input_phase(
             }),
             factory: desk.as_ref().map(|d| d as &dyn crate::control::Factory),
         };
+        if ask_first && let Some(what) = driver.controller.waiting(&input) {
+            return Some(what);
+        }
         robot.command = driver.controller.command(&input);
         desk.is_some_and(|d| d.answered())
     };
@@ -357,6 +363,7 @@ pub fn input_phase(
         r.answered(clock.tick);
     }
     log.commands.push(robot.command);
+    None
 }
 
 /// Drive: the motors follow the command within their limits; the body gets their twist; the
@@ -752,6 +759,7 @@ impl Sim {
         let dt = self.clock.dt();
         let mut lap = Lap::new(self.profile.is_some());
         input_phase(
+            false,
             &mut self.driver,
             &self.teleop,
             &self.odometry,

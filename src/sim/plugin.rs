@@ -72,6 +72,15 @@ pub enum RunState {
 #[derive(Resource, Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct HoldAt(pub Option<u64>);
 
+/// Where present (the window), the run never blocks on its controller: before each tick the
+/// input phase asks it whether it still waits to be ready ([`crate::control::Controller::waiting`]:
+/// a team's program over the bridge not yet connected, or its hello not yet come), and while it
+/// does no tick runs (none of its sets after the input's) and this says for what, for the HUD;
+/// `None` while the run ticks. Absent (headless), the controller's `command` waits itself.
+/// Like [`HoldAt`] it holds the run between ticks, so a run is the same with it or without.
+#[derive(Resource, Debug, Clone, Default, PartialEq, Eq)]
+pub struct DriverWait(pub Option<String>);
+
 /// The headless simulation core. Works with `MinimalPlugins`; insert a [`RunSetup`] to start.
 pub struct SimPlugin;
 
@@ -107,6 +116,21 @@ impl Plugin for SimPlugin {
                             .and_then(run_not_ended)
                             .and_then(not_held),
                     ),
+            )
+            // After the input phase: the controller may have said it still waits.
+            .configure_sets(
+                FixedUpdate,
+                (
+                    SimSet::Drive,
+                    SimSet::Physics,
+                    SimSet::Referee,
+                    SimSet::Sensors,
+                    SimSet::Perception,
+                    SimSet::Localization,
+                    SimSet::Telemetry,
+                    SimSet::Watch,
+                )
+                    .distributive_run_if(driver_ready),
             )
             .add_systems(
                 FixedUpdate,
@@ -154,6 +178,10 @@ fn not_held(hold: Option<Res<HoldAt>>, clock: Option<Res<Clock>>) -> bool {
         (Some(at), Some(clock)) => clock.tick < at,
         _ => true,
     }
+}
+
+fn driver_ready(wait: Option<Res<DriverWait>>) -> bool {
+    wait.is_none_or(|w| w.0.is_none())
 }
 
 fn run_not_ended(status: Option<Res<RunStatus>>) -> bool {
@@ -207,9 +235,14 @@ fn input_system(
     clock: Res<Clock>,
     mut log: ResMut<CommandLog>,
     mut referee: Option<ResMut<Referee>>,
-    (camera, perception): (Res<CameraSensor>, Res<Perception>),
+    (camera, perception, wait): (
+        Res<CameraSensor>,
+        Res<Perception>,
+        Option<ResMut<DriverWait>>,
+    ),
 ) {
-    input_phase(
+    let waiting = input_phase(
+        wait.is_some(),
         &mut driver,
         &teleop,
         &odo,
@@ -220,6 +253,9 @@ fn input_system(
         referee.as_deref_mut(),
         (&camera, &perception),
     );
+    if let Some(mut wait) = wait {
+        wait.set_if_neq(DriverWait(waiting));
+    }
 }
 
 fn drive_system(mut robot: ResMut<Robot>, mut physics: ResMut<Physics>, clock: Res<Clock>) {

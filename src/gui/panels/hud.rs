@@ -48,6 +48,11 @@ pub(super) fn hud(
         );
     } else if let Some(end) = v.status.as_ref().and_then(|s| s.ended) {
         ui.label(format!("attempt ended: {end:?}"));
+    } else if let Some(what) = v.wait.as_ref().and_then(|w| w.0.as_ref()) {
+        ui.colored_label(
+            Color32::YELLOW,
+            format!("waiting for {what}: the run starts at its hello"),
+        );
     }
     match_controls(ui, state, s.round, actions);
     driving(ui, v, state, session, actions);

@@ -127,6 +127,7 @@ pub struct RunView<'w> {
     pub(super) history: Option<Res<'w, History>>,
     pub(super) replayed: Option<Res<'w, Replayed>>,
     pub(super) setup: Option<Res<'w, crate::RunSetup>>,
+    pub(super) wait: Option<Res<'w, crate::DriverWait>>,
 }
 
 /// The record of tick `tick` in records sorted by tick.

@@ -24,6 +24,9 @@ pub struct Dictionary {
     /// OpenCV's `maxCorrectionBits` for this dictionary.
     pub max_correction_bits: u32,
     codes: Vec<u32>,
+    /// Each code in its four rotations (0 to 3 quarter turns clockwise), made once: the
+    /// lookup compares every candidate against all of them.
+    turned: Vec<[u32; 4]>,
 }
 
 /// A decoded marker: its id, how many quarter turns clockwise the observed bits are from the
@@ -89,9 +92,8 @@ impl Dictionary {
     /// `observed`. Ties go to the lower id and rotation, as OpenCV's linear search does.
     pub fn identify(&self, observed: u32, max_bits: u32) -> Option<Identified> {
         let mut best: Option<Identified> = None;
-        for (id, &code) in self.codes.iter().enumerate() {
-            let mut rotated = code;
-            for rotation in 0..4u8 {
+        for (id, turned) in self.turned.iter().enumerate() {
+            for (rotation, &rotated) in (0..4u8).zip(turned) {
                 let hamming = (rotated ^ observed).count_ones();
                 if hamming <= max_bits && best.is_none_or(|b| hamming < b.hamming) {
                     best = Some(Identified {
@@ -100,7 +102,6 @@ impl Dictionary {
                         hamming,
                     });
                 }
-                rotated = self.rotate_cw(rotated);
             }
         }
         best
@@ -159,12 +160,25 @@ fn parse(text: &str, name: &'static str, take: usize) -> Dictionary {
         codes.push(code);
     }
     codes.truncate(take);
-    Dictionary {
+    let mut d = Dictionary {
         name,
         marker_size: 5,
         max_correction_bits: 3,
         codes,
-    }
+        turned: Vec::new(),
+    };
+    d.turned = d
+        .codes
+        .iter()
+        .map(|&code| {
+            let mut t = [code; 4];
+            for r in 1..4 {
+                t[r] = d.rotate_cw(t[r - 1]);
+            }
+            t
+        })
+        .collect();
+    d
 }
 
 /// FNV-1a (64-bit, [`crate::io::fnv1a`]) of OpenCV 4.6's byte table of DICT_5X5_100

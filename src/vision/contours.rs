@@ -53,28 +53,14 @@ impl BitImage {
         }
     }
 
-    /// Sets row `y` from bytes that are exactly 0 or 1, eight at a time: the multiplication
-    /// gathers the low bit of each byte of a little-endian word into its top byte, in order.
+    /// Sets row `y` from bytes that are exactly 0 or 1 ([`pack_01`]).
     pub fn set_row_01(&mut self, y: usize, row: &[u8]) {
-        let out = &mut self.bits[y * self.words..(y + 1) * self.words];
-        for (k, chunk) in row.chunks(64).enumerate() {
-            #[cfg(target_arch = "x86_64")]
-            if let Ok(bytes) = <&[u8; 64]>::try_from(chunk) {
-                out[k] = pack_64_sse2(bytes);
-                continue;
-            }
-            let mut word = 0u64;
-            let mut eights = chunk.chunks_exact(8);
-            for (j, e) in eights.by_ref().enumerate() {
-                let v = u64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
-                word |= (v.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * j);
-            }
-            let done = chunk.len() - eights.remainder().len();
-            for (j, &v) in eights.remainder().iter().enumerate() {
-                word |= u64::from(v) << (done + j);
-            }
-            out[k] = word;
-        }
+        pack_01(row, &mut self.bits[y * self.words..(y + 1) * self.words]);
+    }
+
+    /// Row `y`'s words, to be written directly (bits past the width must stay 0).
+    pub fn row_words_mut(&mut self, y: usize) -> &mut [u64] {
+        &mut self.bits[y * self.words..(y + 1) * self.words]
     }
 
     #[inline]
@@ -88,8 +74,23 @@ impl BitImage {
 
     /// The 8 neighbours of (x, y) as bits, bit d for [`DIRS`]`[d]`; outside the image is
     /// background.
-    #[inline]
+    #[inline(always)]
     fn neighbours(&self, x: i32, y: i32) -> u8 {
+        if x >= 1 && y >= 1 && (x as usize) + 1 < self.w && (y as usize) + 1 < self.h {
+            // Inside: bits x - 1 ..= x + 1 of three rows, each from its word and, where they
+            // straddle two, the next.
+            let (i, y) = (x as usize - 1, y as usize);
+            let (word, bit) = (i / 64, (i % 64) as u32);
+            let three = |row: usize| -> u32 {
+                let words = &self.bits[row * self.words..][..self.words];
+                let mut v = words[word] >> bit;
+                if bit > 61 {
+                    v |= words[word + 1] << (64 - bit);
+                }
+                (v & 7) as u32
+            };
+            return Self::gather(three(y - 1), three(y), three(y + 1));
+        }
         // Bits x - 1, x, x + 1 of row `yy` as bits 0, 1, 2.
         let three = |yy: i32| -> u32 {
             if yy < 0 || yy as usize >= self.h {
@@ -109,17 +110,13 @@ impl BitImage {
                 bit(x - 1) | bit(x) << 1 | bit(x + 1) << 2
             }
         };
-        let (up, mid, down) = (three(y - 1), three(y), three(y + 1));
-        // E 0, NE 1, N 2, NW 3, W 4, SW 5, S 6, SE 7.
-        let m = (mid >> 2 & 1)
-            | (up >> 2 & 1) << 1
-            | (up >> 1 & 1) << 2
-            | (up & 1) << 3
-            | (mid & 1) << 4
-            | (down & 1) << 5
-            | (down >> 1 & 1) << 6
-            | (down >> 2 & 1) << 7;
-        m as u8
+        Self::gather(three(y - 1), three(y), three(y + 1))
+    }
+
+    /// The neighbour bits from three rows' bits x - 1, x, x + 1 (as bits 0, 1, 2): one look-up.
+    #[inline(always)]
+    fn gather(up: u32, mid: u32, down: u32) -> u8 {
+        GATHER[(up | mid << 3 | down << 6) as usize & 511]
     }
 
     /// Appends row `y`'s runs of foreground to `runs`.
@@ -162,6 +159,52 @@ impl BitImage {
         }
     }
 }
+
+/// Bytes that are exactly 0 or 1 as the bits of `out`'s words (bit x % 64 of word x / 64),
+/// eight at a time: the multiplication gathers the low bit of each byte of a little-endian
+/// word into its top byte, in order.
+pub fn pack_01(row: &[u8], out: &mut [u64]) {
+    for (k, chunk) in row.chunks(64).enumerate() {
+        #[cfg(target_arch = "x86_64")]
+        if let Ok(bytes) = <&[u8; 64]>::try_from(chunk) {
+            out[k] = pack_64_sse2(bytes);
+            continue;
+        }
+        let mut word = 0u64;
+        let mut eights = chunk.chunks_exact(8);
+        for (j, e) in eights.by_ref().enumerate() {
+            let v = u64::from_le_bytes([e[0], e[1], e[2], e[3], e[4], e[5], e[6], e[7]]);
+            word |= (v.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * j);
+        }
+        let done = chunk.len() - eights.remainder().len();
+        for (j, &v) in eights.remainder().iter().enumerate() {
+            word |= u64::from(v) << (done + j);
+        }
+        out[k] = word;
+    }
+}
+
+/// [`BitImage::neighbours`]'s bits from the 3 × 3 block's rows (bits 0-2 the row above, 3-5
+/// the pixel's, 6-8 the one below; west to east), in [`DIRS`]' order.
+const GATHER: [u8; 512] = {
+    let mut t = [0u8; 512];
+    let mut i = 0;
+    while i < 512 {
+        let (up, mid, down) = (i & 7, i >> 3 & 7, i >> 6 & 7);
+        // E 0, NE 1, N 2, NW 3, W 4, SW 5, S 6, SE 7.
+        let m = (mid >> 2 & 1)
+            | (up >> 2 & 1) << 1
+            | (up >> 1 & 1) << 2
+            | (up & 1) << 3
+            | (mid & 1) << 4
+            | (down & 1) << 5
+            | (down >> 1 & 1) << 6
+            | (down >> 2 & 1) << 7;
+        t[i] = m as u8;
+        i += 1;
+    }
+    t
+};
 
 /// 64 bytes that are exactly 0 or 1 as the bits of a word, sixteen at a time: shifted left by
 /// 7, each byte's low bit is its sign bit, which `movemask` gathers (SSE2: every x86-64 has it).

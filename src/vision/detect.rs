@@ -23,7 +23,7 @@
 //! to match OpenCV's exact semantics (rounded box mean, replicated border, `src ≤ mean − 7`),
 //! which imageproc's `adaptive_threshold` does not. Known divergences: `docs/vision.md`.
 
-use super::contours::{BitImage, outer_borders};
+use super::contours::{BitImage, outer_borders, pack_01};
 use crate::math::det::DetMath;
 use glam::DVec2;
 use image::GrayImage;
@@ -309,31 +309,33 @@ impl BoxSums {
         // The test in f32 where every value it compares is an integer below 2^24 (OpenCV's
         // windows and constant: 23 px and 7 give at most 2^19), else in u64.
         let largest = (2 * 255 * area).max((2 * (255 + i64::from(idelta)).max(0) as u64) * area);
-        let rows = |row: &dyn Fn(Row, &mut [u8])| self.threshold_rows(img, win, row);
+        let rows = |row: &RowBits| self.threshold_rows(img, win, row);
         if largest < 1 << 24 {
-            let a = area as f32;
             #[cfg(target_arch = "x86_64")]
             if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the CPU has AVX2 (checked just above).
-                return rows(&|r, dst| unsafe { row_f32_avx2(r, idelta, a, dst) });
+                return rows(&|r, _, words| unsafe {
+                    row_bits_avx2(r, idelta, area as i32, words)
+                });
             }
-            rows(&|r, dst| row_f32(r, idelta, a, dst))
+            let a = area as f32;
+            rows(&|r, dst, words| {
+                row_f32(r, idelta, a, dst);
+                pack_01(dst, words);
+            })
         } else {
-            rows(&|r, dst| {
+            rows(&|r, dst, words| {
                 for (x, d) in dst.iter_mut().enumerate() {
                     *d = u8::from(foreground_u64(r.sum(x), i32::from(r.src[x]) + idelta, area));
                 }
+                pack_01(dst, words);
             })
         }
     }
 
-    /// The threshold of window `win`, each row's 0/1 bytes written by `row`.
-    fn threshold_rows(
-        &self,
-        img: &GrayImage,
-        win: usize,
-        row: &dyn Fn(Row, &mut [u8]),
-    ) -> BitImage {
+    /// The threshold of window `win`, each row's bits written by `row` (given a row of bytes
+    /// to use on the way).
+    fn threshold_rows(&self, img: &GrayImage, win: usize, row: &RowBits) -> BitImage {
         let raw = img.as_raw();
         let mut out = BitImage::new(self.w, self.h);
         let mut dst = vec![0u8; self.w];
@@ -349,12 +351,14 @@ impl BoxSums {
                 bottom_right: &bottom[win..],
                 src: &raw[y * w..][..w],
             };
-            row(r, &mut dst);
-            out.set_row_01(y, &dst);
+            row(r, &mut dst, out.row_words_mut(y));
         }
         out
     }
 }
+
+/// Writes one row of a threshold's bits (its words), given a row of bytes to use on the way.
+type RowBits<'a> = dyn Fn(Row, &mut [u8], &mut [u64]) + 'a;
 
 /// One row of the threshold: the summed-area table at each pixel's window corners (all as long
 /// as the row) and the pixels.
@@ -393,12 +397,66 @@ fn row_f32(r: Row, idelta: i32, area: f32, dst: &mut [u8]) {
     }
 }
 
-/// [`row_f32`] compiled for AVX2 (eight lanes instead of SSE2's four): the same integer and
-/// exact-f32 operations, so the same bits on any CPU; chosen at run time where the CPU has it.
+/// A row's foreground as bits, eight pixels an instruction (AVX2), the test of
+/// [`foreground_f32`] in exact i32 arithmetic (where `threshold_bits` takes the f32 test, every
+/// value is below 2^24), each eight lanes' signs gathered by `movemask` straight into the row's
+/// words: no bytes in between. Chosen at run time where the CPU has AVX2; the same bits as
+/// [`row_f32`] packed (a test), so the same on any CPU.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn row_f32_avx2(r: Row, idelta: i32, area: f32, dst: &mut [u8]) {
-    row_f32(r, idelta, area, dst);
+fn row_bits_avx2(r: Row, idelta: i32, area: i32, words: &mut [u64]) {
+    use std::arch::x86_64::*;
+    let n = r.src.len();
+    let (tl, tr, bl, br) = (
+        &r.top_left[..n],
+        &r.top_right[..n],
+        &r.bottom_left[..n],
+        &r.bottom_right[..n],
+    );
+    let words = &mut words[..n.div_ceil(64)];
+    words.fill(0);
+    let (delta, area_v, one, zero) = (
+        _mm256_set1_epi32(idelta),
+        _mm256_set1_epi32(area),
+        _mm256_set1_epi32(1),
+        _mm256_setzero_si256(),
+    );
+    // The foreground of pixels x..x + 8 as the low 8 bits.
+    let eight = |x: usize| -> u64 {
+        debug_assert!(x + 8 <= n);
+        // SAFETY: x + 8 <= n, and every slice read has n entries.
+        let (sum, src) = unsafe {
+            let load = |s: &[u32]| _mm256_loadu_si256(s.as_ptr().add(x).cast::<__m256i>());
+            let sum = _mm256_sub_epi32(
+                _mm256_sub_epi32(_mm256_add_epi32(load(br), load(tl)), load(tr)),
+                load(bl),
+            );
+            let src =
+                _mm256_cvtepu8_epi32(_mm_loadl_epi64(r.src.as_ptr().add(x).cast::<__m128i>()));
+            (sum, src)
+        };
+        let lhs = _mm256_slli_epi32::<1>(sum);
+        let k = _mm256_add_epi32(src, delta);
+        let twice_less = _mm256_max_epi32(_mm256_sub_epi32(_mm256_slli_epi32::<1>(k), one), zero);
+        let rhs = _mm256_mullo_epi32(twice_less, area_v);
+        let even = _mm256_cmpeq_epi32(_mm256_and_si256(k, one), zero);
+        let fg = _mm256_or_si256(
+            _mm256_or_si256(_mm256_cmpgt_epi32(one, k), _mm256_cmpgt_epi32(lhs, rhs)),
+            _mm256_and_si256(_mm256_cmpeq_epi32(lhs, rhs), even),
+        );
+        _mm256_movemask_ps(_mm256_castsi256_ps(fg)) as u32 as u64
+    };
+    let full = n / 8;
+    for b in 0..full {
+        let x = 8 * b;
+        words[x / 64] |= eight(x) << (x % 64);
+    }
+    for x in 8 * full..n {
+        let k = i32::from(r.src[x]) + idelta;
+        if foreground_u64(r.sum(x), k, area as u64) {
+            words[x / 64] |= 1 << (x % 64);
+        }
+    }
 }
 
 /// Whether a pixel is foreground: round(sum / area) ≥ k (OpenCV's box mean rounds half to
@@ -640,8 +698,20 @@ fn filter_too_close(cands: Vec<Candidate>, rate: f64) -> Vec<Vec<Candidate>> {
         .collect()
 }
 
-/// Bilinear sample with clamped borders.
+/// Bilinear sample with clamped borders: [`sample_inside`] where the clamps cannot act (the
+/// same bits, without them), else [`sample_clamped`].
+#[inline(always)]
 fn sample(img: &GrayImage, p: DVec2) -> f64 {
+    let (w, h) = (img.width(), img.height());
+    if p.x >= 0.0 && p.y >= 0.0 && p.x < f64::from(w) - 1.0 && p.y < f64::from(h) - 1.0 {
+        sample_inside(img.as_raw(), w as usize, p)
+    } else {
+        sample_clamped(img, p)
+    }
+}
+
+/// Bilinear sample with clamped borders, at any point.
+fn sample_clamped(img: &GrayImage, p: DVec2) -> f64 {
     let (w, h) = (img.width() as usize, img.height() as usize);
     let x = p.x.clamp(0.0, (w - 1) as f64);
     let y = p.y.clamp(0.0, (h - 1) as f64);
@@ -697,14 +767,17 @@ fn identify(
     let h = homography(&square, &cand.corners)?;
     let k = p.cell_samples.max(1) as usize;
     let m = p.perspective_remove_ignored_margin_per_cell;
+    // Each sample's offset in its cell, past the margin (the same for every cell).
+    let within: Vec<f64> = (0..k)
+        .map(|j| (j as f64 + 0.5) / k as f64 * (1.0 - 2.0 * m))
+        .collect();
     let mut means = Vec::with_capacity(cells * cells);
     for r in 0..cells {
         for c in 0..cells {
             let mut sum = 0.0;
-            for i in 0..k {
-                for j in 0..k {
-                    let u = c as f64 + m + (j as f64 + 0.5) / k as f64 * (1.0 - 2.0 * m);
-                    let v = r as f64 + m + (i as f64 + 0.5) / k as f64 * (1.0 - 2.0 * m);
+            for &di in &within {
+                for &dj in &within {
+                    let (u, v) = (c as f64 + m + dj, r as f64 + m + di);
                     sum += sample(img, apply(&h, DVec2::new(u, v)));
                 }
             }
@@ -931,18 +1004,21 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
     // Every gradient sample lies within `win + 1` of `q` (and the sums' rounding far less than
     // the spare pixel): where that square is inside the image, the samples skip the clamps.
     let reach = f64::from(win) + 2.0;
+    let mut grid = SampleGrid::new(win + 1);
     for _ in 0..p.corner_refinement_max_iterations {
         let (mut a, mut b, mut c, mut bb1, mut bb2) = (0.0, 0.0, 0.0, 0.0, 0.0);
         let inside = q.x - reach >= 0.0
             && q.x + reach < w - 1.0
             && q.y - reach >= 0.0
             && q.y + reach < h - 1.0;
+        let shared = inside && grid.fill(raw, stride, q);
         for &(o, m) in &weights {
-            let at = q + o;
-            let (gx, gy) = if inside {
-                gradient(at, |p| sample_inside(raw, stride, p))
+            let (gx, gy) = if shared {
+                grid.gradient(o.x as i32, o.y as i32)
+            } else if inside {
+                gradient(q + o, |p| sample_inside(raw, stride, p))
             } else {
-                gradient(at, |p| sample(img, p))
+                gradient(q + o, |p| sample(img, p))
             };
             let (gxx, gxy, gyy) = (gx * gx * m, gx * gy * m, gy * gy * m);
             a += gxx;
@@ -965,6 +1041,80 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
         start
     } else {
         q
+    }
+}
+
+/// The bilinear samples of an image at `q + (i, j)` for every integer offset within `reach`
+/// of `q`, each [`sample_inside`]'s bits: the gradients of [`refine_corner`]'s window read
+/// four samples each at those points (`(q + o) ± X`, `± Y`), which this computes once per
+/// point, and every point's horizontal step once per row.
+///
+/// The same bits only where `q + o ± 1` is exactly `q + (o ± 1)` for every offset: true when
+/// `q.x + k` and `q.y + k` are exact for every |k| ≤ `reach`, which [`Self::fill`] checks (it
+/// fails within `reach` below a power of two, where adding rounds off `q`'s last bit). There
+/// each point's fraction is `q`'s own, so the horizontal interpolation of a row is shared by
+/// the two rows of points that read it.
+struct SampleGrid {
+    reach: i32,
+    side: usize,
+    /// Row `r`, column `c`: the sample at `q + (c − reach, r − reach)`.
+    values: Vec<f64>,
+    /// Horizontal interpolations, one row more than `values`.
+    rows: Vec<f64>,
+}
+
+impl SampleGrid {
+    fn new(reach: i32) -> Self {
+        let side = (2 * reach + 1) as usize;
+        Self {
+            reach,
+            side,
+            values: vec![0.0; side * side],
+            rows: vec![0.0; (side + 1) * side],
+        }
+    }
+
+    /// Samples around `q` (the caller has checked that `q ± (reach + 1)` lies inside the
+    /// image, minus its last pixel); `false`, nothing filled, where the offsets are not exact.
+    fn fill(&mut self, raw: &[u8], stride: usize, q: DVec2) -> bool {
+        let k = f64::from(self.reach);
+        // Positive and finite here (inside the image): the same exponent at q and q + reach
+        // means no addition of |k| <= reach rounds (below q the spacing only gets finer).
+        let same_binade = |v: f64| (v + k).to_bits() >> 52 == v.to_bits() >> 52;
+        if !(same_binade(q.x) && same_binade(q.y)) {
+            return false;
+        }
+        let (x0, y0) = (q.x as usize, q.y as usize);
+        // Exact: q and its integer part are within a factor of two (q >= 1 inside the window).
+        let (fx, fy) = (q.x - x0 as f64, q.y - y0 as f64);
+        let r = self.reach as usize;
+        let (left, top) = (x0 - r, y0 - r);
+        let side = self.side;
+        for (row, out) in self.rows.chunks_exact_mut(side).enumerate() {
+            let line = &raw[(top + row) * stride + left..][..side + 1];
+            for (c, v) in out.iter_mut().enumerate() {
+                *v = f64::from(line[c]) * (1.0 - fx) + f64::from(line[c + 1]) * fx;
+            }
+        }
+        for (row, out) in self.values.chunks_exact_mut(side).enumerate() {
+            let (upper, lower) = (
+                &self.rows[row * side..][..side],
+                &self.rows[(row + 1) * side..][..side],
+            );
+            for c in 0..side {
+                out[c] = upper[c] * (1.0 - fy) + lower[c] * fy;
+            }
+        }
+        true
+    }
+
+    /// [`gradient`] at `q + (i, j)`, |i|, |j| < reach.
+    #[inline(always)]
+    fn gradient(&self, i: i32, j: i32) -> (f64, f64) {
+        let at = |di: i32, dj: i32| {
+            self.values[(j + dj + self.reach) as usize * self.side + (i + di + self.reach) as usize]
+        };
+        ((at(1, 0) - at(-1, 0)) * 0.5, (at(0, 1) - at(0, -1)) * 0.5)
     }
 }
 
@@ -1028,13 +1178,13 @@ mod tests {
         for p in points {
             assert_eq!(
                 sample_inside(raw, stride, p).to_bits(),
-                sample(&img, p).to_bits(),
+                sample_clamped(&img, p).to_bits(),
                 "{p}"
             );
         }
     }
 
-    /// The AVX2 build of a threshold row gives the plain (SSE2, wasm32) build's bytes, on rows
+    /// The AVX2 build of a threshold row gives the plain (SSE2, wasm32) build's bits, on rows
     /// of every width around the vector lengths, at each of OpenCV's windows; and a summed-area
     /// table built in a reused buffer is the fresh one.
     #[test]
@@ -1063,10 +1213,16 @@ mod tests {
                     row_f32(r, 7, a, &mut plain);
                     #[cfg(target_arch = "x86_64")]
                     if std::arch::is_x86_feature_detected!("avx2") {
-                        let mut wide = vec![9u8; n];
+                        let mut packed = vec![0u64; n.div_ceil(64)];
+                        pack_01(&plain, &mut packed);
+                        let mut wide = vec![!0u64; n.div_ceil(64) + 1];
                         // SAFETY: the CPU has AVX2 (checked just above).
-                        unsafe { row_f32_avx2(r, 7, a, &mut wide) };
-                        assert_eq!(wide, plain, "window {win}, row {y}, width {n}");
+                        unsafe { row_bits_avx2(r, 7, win as i32 * win as i32, &mut wide) };
+                        assert_eq!(
+                            wide[..packed.len()],
+                            packed,
+                            "window {win}, row {y}, width {n}"
+                        );
                     }
                     assert!(plain.iter().all(|&b| b <= 1));
                 }

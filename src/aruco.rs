@@ -23,9 +23,8 @@ pub struct Dictionary {
     pub marker_size: usize,
     /// OpenCV's `maxCorrectionBits` for this dictionary.
     pub max_correction_bits: u32,
-    codes: Vec<u32>,
-    /// Each code in its four rotations (0 to 3 quarter turns clockwise), made once: the
-    /// lookup compares every candidate against all of them.
+    /// Each id's code in its four rotations (0 to 3 quarter turns clockwise; the printed code
+    /// first), made once: the look-up compares every candidate against all of them.
     turned: Vec<[u32; 4]>,
 }
 
@@ -54,16 +53,16 @@ impl Dictionary {
     pub const NAMES: &'static [&'static str] = &["DICT_5X5_50", "DICT_5X5_100"];
 
     pub fn len(&self) -> usize {
-        self.codes.len()
+        self.turned.len()
     }
 
     pub fn is_empty(&self) -> bool {
-        self.codes.is_empty()
+        self.turned.is_empty()
     }
 
     /// The printed code of `id` (rotation 0), or `None` outside the dictionary.
     pub fn code(&self, id: u32) -> Option<u32> {
-        self.codes.get(id as usize).copied()
+        self.turned.get(id as usize).map(|t| t[0])
     }
 
     /// Whether the printed cell at (`row`, `col`) of the inner grid is white.
@@ -164,11 +163,9 @@ fn parse(text: &str, name: &'static str, take: usize) -> Dictionary {
         name,
         marker_size: 5,
         max_correction_bits: 3,
-        codes,
         turned: Vec::new(),
     };
-    d.turned = d
-        .codes
+    d.turned = codes
         .iter()
         .map(|&code| {
             let mut t = [code; 4];

@@ -145,8 +145,6 @@ pub struct Bridge {
     link: Option<std::sync::Mutex<Link>>,
     /// A TCP bridge's address, bound at the run's first tick, until the program connects.
     listener: Option<Listener>,
-    /// Whether the program has been started (stdio) or its address bound (TCP).
-    reached: bool,
     /// When rafsim's hello went out, until the program's came.
     greeted: Option<Instant>,
     /// What the link is, for the report (the address a TCP link was bound at).
@@ -184,7 +182,6 @@ impl Bridge {
         Self {
             link: None,
             listener: None,
-            reached: false,
             greeted: None,
             link_name,
             level,
@@ -230,18 +227,18 @@ impl Bridge {
 
     /// The program's next line within `wait`, or why there is none.
     fn answer_within(&mut self, what: &str, wait: Duration) -> Result<String, String> {
-        match self.link()?.recv(wait) {
-            Ok(line) => Ok(line),
-            Err(Silence::TimedOut) => Err(self.no_answer(what)),
-            Err(Silence::Closed(why)) => Err(format!("{why}, waiting for the answer to {what}")),
-        }
+        self.link()?.recv(wait).map_err(|s| self.silence(s, what))
     }
 
-    fn no_answer(&self, what: &str) -> String {
-        format!(
-            "no answer to {what} within {} s (--bridge-timeout)",
-            self.options.timeout
-        )
+    /// Why no answer to `what` came: the time-out passed, or the link closed.
+    fn silence(&self, silence: Silence, what: &str) -> String {
+        match silence {
+            Silence::TimedOut => format!(
+                "no answer to {what} within {} s (--bridge-timeout)",
+                self.options.timeout
+            ),
+            Silence::Closed(why) => format!("{why}, waiting for the answer to {what}"),
+        }
     }
 
     fn line_no(&mut self) -> u64 {
@@ -255,8 +252,8 @@ impl Bridge {
         if self.link.is_some() {
             return Ok(true);
         }
-        if !self.reached {
-            self.reached = true;
+        // Neither a link nor a listener (and no failure, which ends the calls): the first time.
+        if self.listener.is_none() {
             match &self.options.link {
                 LinkSpec::Stdio(program) => {
                     self.link = Some(std::sync::Mutex::new(Link::stdio(program)?));
@@ -312,18 +309,15 @@ impl Bridge {
                 *self.greeted.insert(Instant::now())
             }
         };
-        let line = if block {
-            let left = timeout.saturating_sub(sent.elapsed());
-            self.answer_within("rafsim's hello", left)?
+        let wait = if block {
+            timeout.saturating_sub(sent.elapsed())
         } else {
-            match self.link()?.recv(Duration::ZERO) {
-                Ok(line) => line,
-                Err(Silence::TimedOut) if sent.elapsed() < timeout => return Ok(false),
-                Err(Silence::TimedOut) => return Err(self.no_answer("rafsim's hello")),
-                Err(Silence::Closed(why)) => {
-                    return Err(format!("{why}, waiting for the answer to rafsim's hello"));
-                }
-            }
+            Duration::ZERO
+        };
+        let line = match self.link()?.recv(wait) {
+            Ok(line) => line,
+            Err(Silence::TimedOut) if !block && sent.elapsed() < timeout => return Ok(false),
+            Err(s) => return Err(self.silence(s, "rafsim's hello")),
         };
         let hello = protocol::parse_hello(&line)
             .map_err(|e| format!("line {} from the program: {e}", self.line_no()))?;
@@ -447,17 +441,12 @@ impl Bridge {
                 Err(Silence::TimedOut) => {
                     self.late += 1;
                     if sent.elapsed().as_secs_f64() > self.options.timeout {
-                        return Err(format!(
-                            "no answer to the sense of tick {tick} within {} s (--bridge-timeout)",
-                            self.options.timeout
-                        ));
+                        return Err(
+                            self.silence(Silence::TimedOut, &format!("the sense of tick {tick}"))
+                        );
                     }
                 }
-                Err(Silence::Closed(why)) => {
-                    return Err(format!(
-                        "{why}, waiting for the answer to the sense of tick {tick}"
-                    ));
-                }
+                Err(s) => return Err(self.silence(s, &format!("the sense of tick {tick}"))),
             }
         }
         if self.pending.is_none() {

@@ -101,14 +101,19 @@ impl Plugin for SimPlugin {
                 FixedUpdate,
                 (
                     SimSet::Input,
-                    SimSet::Drive,
-                    SimSet::Physics,
-                    SimSet::Referee,
-                    SimSet::Sensors,
-                    SimSet::Perception,
-                    SimSet::Localization,
-                    SimSet::Telemetry,
-                    SimSet::Watch,
+                    // After the input phase: the controller may have said it still waits.
+                    (
+                        SimSet::Drive,
+                        SimSet::Physics,
+                        SimSet::Referee,
+                        SimSet::Sensors,
+                        SimSet::Perception,
+                        SimSet::Localization,
+                        SimSet::Telemetry,
+                        SimSet::Watch,
+                    )
+                        .chain()
+                        .run_if(driver_ready),
                 )
                     .chain()
                     .run_if(
@@ -116,21 +121,6 @@ impl Plugin for SimPlugin {
                             .and_then(run_not_ended)
                             .and_then(not_held),
                     ),
-            )
-            // After the input phase: the controller may have said it still waits.
-            .configure_sets(
-                FixedUpdate,
-                (
-                    SimSet::Drive,
-                    SimSet::Physics,
-                    SimSet::Referee,
-                    SimSet::Sensors,
-                    SimSet::Perception,
-                    SimSet::Localization,
-                    SimSet::Telemetry,
-                    SimSet::Watch,
-                )
-                    .distributive_run_if(driver_ready),
             )
             .add_systems(
                 FixedUpdate,

@@ -91,24 +91,11 @@ impl BitImage {
             };
             return Self::gather(three(y - 1), three(y), three(y + 1));
         }
-        // Bits x - 1, x, x + 1 of row `yy` as bits 0, 1, 2.
+        // At the image's edges, each pixel by itself (outside is background).
         let three = |yy: i32| -> u32 {
-            if yy < 0 || yy as usize >= self.h {
-                return 0;
-            }
-            let row = &self.bits[yy as usize * self.words..][..self.words];
-            let bit = |xx: i32| -> u32 {
-                if xx < 0 || xx as usize >= self.w {
-                    return 0;
-                }
-                ((row[xx as usize / 64] >> (xx as usize % 64)) & 1) as u32
-            };
-            if x >= 1 && (x as usize + 1) % 64 >= 2 && (x as usize + 1) < self.w {
-                // x - 1 ..= x + 1 in one word.
-                ((row[(x as usize - 1) / 64] >> ((x as usize - 1) % 64)) & 7) as u32
-            } else {
-                bit(x - 1) | bit(x) << 1 | bit(x + 1) << 2
-            }
+            u32::from(self.get(x - 1, yy))
+                | u32::from(self.get(x, yy)) << 1
+                | u32::from(self.get(x + 1, yy)) << 2
         };
         Self::gather(three(y - 1), three(y), three(y + 1))
     }

@@ -1002,7 +1002,7 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
     let (w, h) = (f64::from(img.width()), f64::from(img.height()));
     let (raw, stride) = (img.as_raw().as_slice(), img.width() as usize);
     // Every gradient sample lies within `win + 1` of `q` (and the sums' rounding far less than
-    // the spare pixel): where that square is inside the image, the samples skip the clamps.
+    // the spare pixel): where that square is inside the image, the grid can hold them.
     let reach = f64::from(win) + 2.0;
     let mut grid = SampleGrid::new(win + 1);
     for _ in 0..p.corner_refinement_max_iterations {
@@ -1015,8 +1015,6 @@ fn refine_corner(img: &GrayImage, start: DVec2, win: i32, p: &DetectorParams) ->
         for &(o, m) in &weights {
             let (gx, gy) = if shared {
                 grid.gradient(o.x as i32, o.y as i32)
-            } else if inside {
-                gradient(q + o, |p| sample_inside(raw, stride, p))
             } else {
                 gradient(q + o, |p| sample(img, p))
             };

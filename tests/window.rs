@@ -33,8 +33,9 @@ fn in_xvfb(program: &str, args: &[&str]) -> Output {
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner);
     // A display xvfb-run did not bring up (`XOpenDisplayFailed` before any of ours ran: seen
-    // again in CI on 2026-12-24 with the lock held, the server not yet accepting) is tried
-    // again, twice at most; anything else is the test's to judge.
+    // again in CI on 2026-12-24 with the lock held, the server not yet accepting; xdotool says
+    // it as `Can't open display`, seen in CI on 2026-12-25) is tried again, twice at most;
+    // anything else is the test's to judge.
     let mut tries = 0;
     loop {
         let mut cmd = Command::new("xvfb-run");
@@ -48,7 +49,9 @@ fn in_xvfb(program: &str, args: &[&str]) -> Output {
         // A window that hangs fails the test with the command instead of holding CI.
         let out = common::output_within(&mut cmd, std::time::Duration::from_secs(300));
         tries += 1;
-        let no_display = String::from_utf8_lossy(&out.stderr).contains("XOpenDisplayFailed");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let no_display =
+            stderr.contains("XOpenDisplayFailed") || stderr.contains("Can't open display");
         if !no_display || tries == 3 {
             return out;
         }
